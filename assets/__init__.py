@@ -1,0 +1,1 @@
+"""MJCF model files of the bipeds (installed as gait_envs.assets)."""

@@ -1,0 +1,198 @@
+"""``Sprint20m-v0``: the SLIP biped sprints a fixed distance from rest (thesis Ch. 3)."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from gait_envs.envs.base import BipedEnv
+from gait_envs.models import SLIP_BIPED
+from gait_envs.models.slip import SIDES, SlipBiped
+
+OBS_SIZE = 20
+
+
+class SprintEnv(BipedEnv):
+    """
+    ## Description
+    The modified SLIP biped of Celik's dissertation (Chapter 3, Appendix A): a trunk
+    on a hip, two telescoping spring legs with point feet, hip torques and axial leg
+    forces, and the Marhefka–Orin foot contact of eqs. 3.9–3.13 computed natively.
+    From rest, move the trunk's centre of mass past ``distance`` metres (20 m) as
+    fast as possible.  The figure of merit is ``info["finish_time"]``; the thesis'
+    PD jog takes 6.64 s and its time-optimal sprint 2.79 s.
+
+    ## Action space
+    ``Box(-1, 1, (4,), float32)``, held for one control period (``control_dt``,
+    25 ms by default: the thesis' 40 Hz nodes) and mapped linearly to the
+    actuator ranges (Appendix A bounds, times ``bounds_scale``).  Values outside
+    [-1, 1] are clipped; NaN/inf or a wrong shape raise ``ValueError``.
+
+    | Num | Actuator | Range (bounds_scale = 1) | Unit |
+    |-----|----------|--------------------------|------|
+    | 0 | ``T_R`` right hip torque (+ flexes the hip, − on the trunk) | ±140 | N·m |
+    | 1 | ``T_L`` left hip torque | ±140 | N·m |
+    | 2 | ``F_R`` right leg axial force (+ extends) | ±400 | N |
+    | 3 | ``F_L`` left leg axial force | ±400 | N |
+
+    ## Observation space
+    ``Box(-inf, inf, (20,), float64)``:
+
+    | Num | Observation | Unit |
+    |-----|-------------|------|
+    | 0 | hip height ``y`` | m |
+    | 1–2 | leg lengths ``l_R``, ``l_L`` | m |
+    | 3 | trunk angle ``theta_t`` (negative = forward lean) | rad |
+    | 4–5 | hip angles ``theta_R``, ``theta_L`` (positive = flexed) | rad |
+    | 6–12 | velocities of ``x, y, l_R, l_L, theta_t, theta_R, theta_L`` | m/s, rad/s |
+    | 13–14 | foot heights above the floor (R, L) | m |
+    | 15–18 | ground reaction forces on the feet: x_R, z_R, x_L, z_L | body weights |
+    | 19 | distance the trunk COM still has to go | m |
+
+    ## Rewards
+    Per step, with terms in ``info["reward_terms"]``:
+    ``forward`` = ``forward_reward_weight`` × trunk-COM advance in the step [m];
+    ``time`` = −``time_cost`` × control period [s];
+    ``ctrl`` = −``ctrl_cost_weight`` × mean(action²) × control period;
+    ``fall`` = −``fall_penalty`` on the step that falls.
+
+    ## Starting state
+    Rest: zero velocities, leg lengths 1.0 m, trunk upright and legs vertical (plus
+    uniform noise of ``reset_noise_scale`` rad on the three angles), both feet at the
+    floor's static penetration, trunk COM at x = 0.
+
+    ## Episode end
+    Terminates when the trunk COM passes ``distance`` (``info["finish_time"]`` is
+    interpolated within the step to the crossing instant) or on a fall: a NaN state,
+    hip height outside [0.7, 1.3] m or an angle outside ±π/2 (Appendix A bounds)
+    sets ``info["fell"] = True``.  Truncates at ``time_limit`` seconds.
+
+    ## Arguments
+    ``distance`` [m], ``control_dt`` [s], ``bounds_scale`` (scales the actuator
+    ranges, thesis §3.4 uses 0.9 and 1.1), ``time_limit`` [s], the reward weights,
+    ``reset_noise_scale`` [rad], ``render_mode``, ``width``, ``height``.
+    Rendering is offscreen through MuJoCo; headless machines set ``MUJOCO_GL=egl``
+    (Debian package ``libegl1``) or ``MUJOCO_GL=osmesa`` (``libosmesa6``).
+    """
+
+    model_file = SLIP_BIPED
+
+    def __init__(
+        self,
+        distance: float = 20.0,
+        control_dt: float = 0.025,
+        bounds_scale: float = 1.0,
+        time_limit: float = 15.0,
+        forward_reward_weight: float = 1.0,
+        time_cost: float = 1.0,
+        ctrl_cost_weight: float = 0.01,
+        fall_penalty: float = 10.0,
+        reset_noise_scale: float = 0.0,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+    ):
+        for name, value in (("distance", distance), ("bounds_scale", bounds_scale), ("time_limit", time_limit)):
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if not np.isfinite(reset_noise_scale) or reset_noise_scale < 0:
+            raise ValueError(f"reset_noise_scale must be >= 0, got {reset_noise_scale!r}")
+        self.distance = float(distance)
+        self.bounds_scale = float(bounds_scale)
+        self.time_limit = float(time_limit)
+        self.forward_reward_weight = forward_reward_weight
+        self.time_cost = time_cost
+        self.ctrl_cost_weight = ctrl_cost_weight
+        self.fall_penalty = fall_penalty
+        self.reset_noise_scale = reset_noise_scale
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float64)
+        super().__init__(control_dt, obs_space, render_mode, width, height, camera_name="track")
+        self.biped = SlipBiped(self.model, self.data)
+        self._angle_bounds = self.model.jnt_range[[self.model.joint(n).id for n in ("theta_t", "theta_R", "theta_L")]]
+        self._height_bounds = self.model.jnt_range[self.model.joint("l_R").id]  # y shares l's [0.7, 1.3]
+        self._finish_time: float | None = None
+
+    def edit_model(self, model: mujoco.MjModel) -> None:
+        model.actuator_ctrlrange[:] *= self.bounds_scale
+
+    # state ----------------------------------------------------------------------------
+    def rest_state(self, trunk_angle: float = 0.0, hip_angles=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+        """qpos, qvel at rest: legs 1.0 m, feet at the static penetration, trunk COM at x = 0."""
+        m = self.model
+        qpos = m.qpos0.copy()
+        a = self.biped.contact_params("R")[1]
+        static_penetration = (self.biped.body_weight / (2.0 * a)) ** (1.0 / 3.0)
+        z_t = m.body_ipos[self.biped.trunk_body][2]
+        qpos[m.joint("theta_t").qposadr[0]] = trunk_angle
+        for side, angle in zip(SIDES, hip_angles):
+            qpos[m.joint(f"theta_{side}").qposadr[0]] = angle
+            qpos[m.joint(f"l_{side}").qposadr[0]] = 1.0
+        qpos[m.joint("y").qposadr[0]] = min(np.cos(hip_angles[0]), np.cos(hip_angles[1])) - static_penetration
+        qpos[m.joint("x").qposadr[0]] = z_t * np.sin(trunk_angle)  # trunk COM x = x - z_t sin(theta_t) = 0
+        return qpos, np.zeros(m.nv)
+
+    def reset_model(self):
+        noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, size=3)
+        qpos, qvel = self.rest_state(noise[0], (noise[1], noise[2]))
+        self.set_state(qpos, qvel)
+        self._finish_time = None
+        return self._get_obs()
+
+    def _get_obs(self) -> np.ndarray:
+        b = self.biped
+        p, v = b.p, b.v
+        weight = b.body_weight
+        grf = np.concatenate([b.contact_force(s) for s in SIDES]) / weight
+        heights = [b.foot_position(s)[1] for s in SIDES]
+        return np.concatenate([p[1:], v, heights, grf, [self.distance - b.trunk_com[0]]])
+
+    # dynamics -------------------------------------------------------------------------
+    def step(self, action):
+        a = self.check_action(action)
+        x_before = self.biped.trunk_com[0]
+        t_before = self.data.time
+        self.data.ctrl[:] = self.action_to_ctrl(a)
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        mujoco.mj_forward(self.model, self.data)  # read-outs (contact forces) at the new state
+        x_after = self.biped.trunk_com[0]
+        dt = self.dt
+
+        fell = self._fell()
+        finished = not fell and x_after >= self.distance
+        if finished:
+            frac = (self.distance - x_before) / (x_after - x_before)
+            self._finish_time = t_before + frac * (self.data.time - t_before)
+        terms = {
+            "forward": self.forward_reward_weight * (x_after - x_before if np.isfinite(x_after) else 0.0),
+            "time": -self.time_cost * dt,
+            "ctrl": -self.ctrl_cost_weight * float(np.mean(a**2)) * dt,
+            "fall": -self.fall_penalty if fell else 0.0,
+        }
+        obs = self._get_obs()
+        if fell:
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        truncated = not (fell or finished) and self.data.time >= self.time_limit - 1e-9
+        info = {
+            "reward_terms": terms,
+            "trunk_com_x": float(x_after) if np.isfinite(x_after) else float("nan"),
+            "time": float(self.data.time),
+            "fell": bool(fell),
+            "finished": bool(finished),
+            "finish_time": self._finish_time,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(sum(terms.values())), bool(fell or finished), truncated, info
+
+    def _fell(self) -> bool:
+        q = self.data.qpos
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(self.data.qvel))):
+            return True
+        y = self.biped.hip_height
+        if not (self._height_bounds[0] <= y <= self._height_bounds[1]):
+            return True
+        angles = np.array([self.biped.trunk_angle, self.biped.hip_angle("R"), self.biped.hip_angle("L")])
+        return bool(np.any(angles < self._angle_bounds[:, 0]) or np.any(angles > self._angle_bounds[:, 1]))
+
+    def _get_reset_info(self):
+        return {"time": 0.0, "fell": False, "finished": False, "finish_time": None}
