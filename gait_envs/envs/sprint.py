@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from gait_envs import _native
 from gait_envs.envs.base import BipedEnv
 from gait_envs.models import SLIP_BIPED
 from gait_envs.models.slip import SIDES, SlipBiped
@@ -111,6 +112,18 @@ class SprintEnv(BipedEnv):
         self._angle_bounds = self.model.jnt_range[[self.model.joint(n).id for n in ("theta_t", "theta_R", "theta_L")]]
         self._height_bounds = self.model.jnt_range[self.model.joint("l_R").id]  # y shares l's [0.7, 1.3]
         self._finish_time: float | None = None
+        self._weight = self.biped.body_weight
+        m, b = self.model, self.biped
+        grf_slots = [_native.CONTACT_OUT * b._contact_slot[s] + k for s in SIDES for k in (0, 1)]
+        self._idx = {  # precomputed read-out indices: the step's hot path avoids name look-ups
+            "p_obs": b.thesis_index[1:],
+            "v": b.dof_index,
+            "feet": np.array([b.foot_site[s] for s in SIDES]),
+            "grf": np.array(grf_slots),
+            "trunk": b.trunk_body,
+            "y": m.joint("y").qposadr[0],
+            "angles": np.array([m.joint(n).qposadr[0] for n in ("theta_t", "theta_R", "theta_L")]),
+        }
 
     def edit_model(self, model: mujoco.MjModel) -> None:
         model.actuator_ctrlrange[:] *= self.bounds_scale
@@ -139,22 +152,25 @@ class SprintEnv(BipedEnv):
         return self._get_obs()
 
     def _get_obs(self) -> np.ndarray:
-        b = self.biped
-        p, v = b.p, b.v
-        weight = b.body_weight
-        grf = np.concatenate([b.contact_force(s) for s in SIDES]) / weight
-        heights = [b.foot_position(s)[1] for s in SIDES]
-        return np.concatenate([p[1:], v, heights, grf, [self.distance - b.trunk_com[0]]])
+        d, idx = self.data, self._idx
+        return np.concatenate([
+            d.qpos[idx["p_obs"]],
+            d.qvel[idx["v"]],
+            d.site_xpos[idx["feet"], 2],
+            d.userdata[idx["grf"]] / self._weight,
+            [self.distance - d.xipos[idx["trunk"], 0]],
+        ])
 
     # dynamics -------------------------------------------------------------------------
     def step(self, action):
         a = self.check_action(action)
-        x_before = self.biped.trunk_com[0]
+        trunk = self._idx["trunk"]
+        x_before = self.data.xipos[trunk, 0]
         t_before = self.data.time
         self.data.ctrl[:] = self.action_to_ctrl(a)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         mujoco.mj_forward(self.model, self.data)  # read-outs (contact forces) at the new state
-        x_after = self.biped.trunk_com[0]
+        x_after = self.data.xipos[trunk, 0]
         dt = self.dt
 
         fell = self._fell()
@@ -165,7 +181,7 @@ class SprintEnv(BipedEnv):
         terms = {
             "forward": self.forward_reward_weight * (x_after - x_before if np.isfinite(x_after) else 0.0),
             "time": -self.time_cost * dt,
-            "ctrl": -self.ctrl_cost_weight * float(np.mean(a**2)) * dt,
+            "ctrl": -self.ctrl_cost_weight * float(a @ a) / a.size * dt,
             "fall": -self.fall_penalty if fell else 0.0,
         }
         obs = self._get_obs()
@@ -185,14 +201,15 @@ class SprintEnv(BipedEnv):
         return obs, float(sum(terms.values())), bool(fell or finished), truncated, info
 
     def _fell(self) -> bool:
+        """NaN state, or hip height / angles outside Appendix A's bounds."""
         q = self.data.qpos
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(self.data.qvel))):
+        if not (np.isfinite(q).all() and np.isfinite(self.data.qvel).all()):
             return True
-        y = self.biped.hip_height
-        if not (self._height_bounds[0] <= y <= self._height_bounds[1]):
+        y_lo, y_hi = self._height_bounds
+        if not y_lo <= q[self._idx["y"]] <= y_hi:
             return True
-        angles = np.array([self.biped.trunk_angle, self.biped.hip_angle("R"), self.biped.hip_angle("L")])
-        return bool(np.any(angles < self._angle_bounds[:, 0]) or np.any(angles > self._angle_bounds[:, 1]))
+        angles = q[self._idx["angles"]]
+        return bool((angles < self._angle_bounds[:, 0]).any() or (angles > self._angle_bounds[:, 1]).any())
 
     def _get_reset_info(self):
         return {"time": 0.0, "fell": False, "finished": False, "finish_time": None}

@@ -1,0 +1,213 @@
+"""Geyer & Herr (2010) muscle-reflex walking controller, with a rectus femoris
+reflex as in Wang et al. (2012).
+
+The thesis (section 4.2.3) generates its walking initial guess with these
+reflex loops.  Each leg is in stance while its vertical ground reaction force
+exceeds a threshold (delayed like the knee loop) and in swing otherwise:
+
+stance
+    SOL, GAS, VAS: positive force feedback ``S0 + G F/F_max``; TA: length
+    feedback minus SOL-force inhibition; VAS inhibited by knee over-extension
+    and, on the trailing leg in double support, by the contralateral load;
+    HAM, GLU, HFL: trunk-pitch PD scaled by the leg's share of body weight;
+    trailing leg in double support: HFL += dS, GLU -= dS.
+swing
+    SOL, GAS, VAS at prestimulation; TA length feedback; HFL length feedback
+    minus HAM-length inhibition plus the trunk lean at take-off; HAM, GLU
+    positive force feedback.
+all phases
+    RF length feedback (Wang et al. 2012; SCONE's GH2010+RF variant).
+
+Every sensory signal reaches its muscles through a delay line sampled at the
+controller's rate: 20 ms for the ankle, 10 ms for the knee and the contact
+signal, 5 ms for the hip and trunk.  Excitations are clipped to [0.01, 1].
+Parameters (values, units, sources) live in ``gait_envs/data/reflex_params.json``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from importlib.resources import files
+from typing import Mapping
+
+import numpy as np
+
+MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "RF", "GLU", "HFL")
+SIDES = ("R", "L")
+SOL, TA, GAS, VAS, HAM, RF, GLU, HFL = range(len(MUSCLES))
+PARAMS_FILE = "reflex_params.json"
+
+
+def load_params(overrides: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Reflex parameters from ``reflex_params.json`` (values only), with overrides.
+
+    An override naming no known parameter, or a non-finite value, raises ``ValueError``.
+    """
+    table = json.loads((files("gait_envs") / "data" / PARAMS_FILE).read_text())["parameters"]
+    params = {name: float(entry["value"]) for name, entry in table.items()}
+    for name, value in (overrides or {}).items():
+        if name not in params:
+            raise ValueError(f"unknown reflex parameter {name!r}; known: {sorted(params)}")
+        if not np.isfinite(value):
+            raise ValueError(f"reflex parameter {name!r} must be finite, got {value!r}")
+        params[name] = float(value)
+    return params
+
+
+@dataclass
+class Sensors:
+    """One sample of what the reflexes feel, both legs (index 0 = R, 1 = L)."""
+
+    force: np.ndarray  # (2, 8) muscle-tendon force / F_max
+    length: np.ndarray  # (2, 8) fibre length / l_opt
+    knee_angle: np.ndarray  # (2,) GH knee inner angle [rad], pi = straight
+    knee_velocity: np.ndarray  # (2,) its rate [rad/s], > 0 extends
+    load: np.ndarray  # (2,) vertical GRF / body weight
+    lean: float  # trunk pitch from vertical [rad], forward positive
+    lean_rate: float  # [rad/s]
+
+    def as_vector(self) -> np.ndarray:
+        return np.concatenate([self.force.ravel(), self.length.ravel(), self.knee_angle,
+                               self.knee_velocity, self.load, [self.lean, self.lean_rate]])
+
+    @classmethod
+    def from_vector(cls, v: np.ndarray) -> "Sensors":
+        return cls(force=v[0:16].reshape(2, 8), length=v[16:32].reshape(2, 8), knee_angle=v[32:34],
+                   knee_velocity=v[34:36], load=v[36:38], lean=float(v[38]), lean_rate=float(v[39]))
+
+
+def read_sensors(biped) -> Sensors:
+    """Samples a ``MusculoBiped`` in the controller's conventions.
+
+    Converts the thesis' knee angle (0 = straight, flexion negative) to the GH
+    inner angle ``pi + theta_k`` and the trunk angle to forward-lean-positive.
+    """
+    force = np.array([[biped.muscle_force(f"{m}_{s}") / biped.max_isometric_force(f"{m}_{s}") for m in MUSCLES]
+                      for s in SIDES])
+    length = np.array([[biped.fiber_length(f"{m}_{s}") / biped.optimal_fiber_length(f"{m}_{s}") for m in MUSCLES]
+                       for s in SIDES])
+    knee = np.array([np.pi + biped.joint_angle(f"knee_{s}") for s in SIDES])
+    knee_vel = np.array([biped.joint_velocity(f"knee_{s}") for s in SIDES])
+    load = np.array([biped.contact_force(s)[1] for s in SIDES]) / biped.body_weight
+    return Sensors(force=force, length=length, knee_angle=knee, knee_velocity=knee_vel, load=load,
+                   lean=TRUNK_LEAN_SIGN * biped.trunk_angle, lean_rate=TRUNK_LEAN_SIGN * biped.joint_velocity("theta_t"))
+
+
+# MusculoBiped.trunk_angle is the thesis' theta_t; GH's lean is forward positive.
+TRUNK_LEAN_SIGN = -1.0
+
+
+class DelayLine:
+    """Ring buffer of sensor vectors; ``get(steps)`` returns the sample ``steps`` calls ago."""
+
+    def __init__(self, size: int, first: np.ndarray):
+        self._buf = np.repeat(first[None, :], size + 1, axis=0)
+        self._i = 0
+
+    def push(self, v: np.ndarray) -> None:
+        self._i = (self._i + 1) % len(self._buf)
+        self._buf[self._i] = v
+
+    def get(self, steps: int) -> np.ndarray:
+        if not 0 <= steps < len(self._buf):
+            raise ValueError(f"delay of {steps} steps exceeds the buffer of {len(self._buf) - 1}")
+        return self._buf[(self._i - steps) % len(self._buf)]
+
+
+class ReflexController:
+    """Muscle excitations from delayed reflex loops (Geyer & Herr 2010 + RF).
+
+    Call it once per control period ``dt`` with a ``MusculoBiped`` (or with
+    ``Sensors``); it returns the 16 excitations in ``[excitation_min,
+    excitation_max]``, ordered as ``actuator_names`` (``SOL_R ... HFL_L``).
+    ``order_for(model)`` maps them to a model's actuator order.
+    """
+
+    actuator_names = tuple(f"{m}_{s}" for s in SIDES for m in MUSCLES)
+
+    def __init__(self, *, dt: float, params: Mapping[str, float] | None = None):
+        if not np.isfinite(dt) or dt <= 0:
+            raise ValueError(f"controller period dt must be a positive number of seconds, got {dt!r}")
+        self.dt = float(dt)
+        self.p = load_params(params)
+        self.steps = {k: int(round(self.p[f"delay_{k}"] / self.dt)) for k in ("short", "medium", "long")}
+        self._line: DelayLine | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the sensory history and the gait phase (call at episode start)."""
+        self._line = None
+        self.stance = np.zeros(2, dtype=bool)
+        self.lean_takeoff = np.zeros(2)
+        self.touchdown_time = np.full(2, -np.inf)
+        self.time = 0.0
+
+    def order_for(self, model) -> np.ndarray:
+        """Index array ``idx`` with ``ctrl[idx] = excitations`` for a model's actuators."""
+        return np.array([model.actuator(name).id for name in self.actuator_names])
+
+    # ---------------------------------------------------------------------------------
+    def __call__(self, source) -> np.ndarray:
+        sensors = source if isinstance(source, Sensors) else read_sensors(source)
+        vector = sensors.as_vector()
+        if self._line is None:
+            self._line = DelayLine(max(self.steps.values()), vector)
+            self.stance = vector[36:38] > self.p["stance_load_threshold"]
+        else:
+            self._line.push(vector)
+        long, medium, short = (Sensors.from_vector(self._line.get(self.steps[k])) for k in ("long", "medium", "short"))
+        self._update_phase(medium, short)
+        u = self.excitations(long=long, medium=medium, short=short)
+        self.time += self.dt
+        return u
+
+    def _update_phase(self, medium: Sensors, short: Sensors) -> None:
+        """Stance/swing from the delayed contact signal; records touch-down times and take-off lean."""
+        stance = medium.load > self.p["stance_load_threshold"]
+        self.touchdown_time[stance & ~self.stance] = self.time
+        took_off = ~stance & self.stance
+        self.lean_takeoff[took_off] = short.lean - self.p["theta_ref"]
+        self.stance = stance
+
+    def trailing(self) -> np.ndarray:
+        """Per leg: in double support and the other leg touched down more recently."""
+        both = self.stance.all()
+        return np.array([both and self.touchdown_time[1] > self.touchdown_time[0],
+                         both and self.touchdown_time[0] > self.touchdown_time[1]])
+
+    def excitations(self, *, long: Sensors, medium: Sensors, short: Sensors) -> np.ndarray:
+        """The reflex laws on delayed sensor samples; shape (16,) in ``actuator_names`` order."""
+        p = self.p
+        pos = lambda x: np.maximum(x, 0.0)  # noqa: E731  [x]^+
+        trailing = self.trailing()
+        u = np.zeros((2, len(MUSCLES)))
+        for leg in range(2):
+            other = 1 - leg
+            ta_stretch = p["G_TA"] * pos(long.length[leg, TA] - p["l_off_TA"])
+            rf_stretch = p["G_RF"] * pos(short.length[leg, RF] - p["l_off_RF"])
+            u[leg, RF] = p["S0_RF"] + rf_stretch
+            if self.stance[leg]:
+                u[leg, SOL] = p["S0_SOL"] + p["G_SOL"] * long.force[leg, SOL]
+                u[leg, TA] = p["S0_TA"] + ta_stretch - p["G_SOL_TA"] * long.force[leg, SOL]
+                u[leg, GAS] = p["S0_GAS"] + p["G_GAS"] * long.force[leg, GAS]
+                over = medium.knee_angle[leg] - p["phi_k_off"]
+                over_extension = over if (over > 0 and medium.knee_velocity[leg] > 0) else 0.0
+                u[leg, VAS] = (p["S0_VAS"] + p["G_VAS"] * medium.force[leg, VAS] - p["k_phi"] * over_extension
+                               - trailing[leg] * p["k_bw"] * pos(medium.load[other]))
+                pd = p["k_p"] * (short.lean - p["theta_ref"]) + p["k_d"] * short.lean_rate
+                share = np.clip(short.load[leg], 0.0, 1.0) if p["load_sharing"] > 0 else 1.0
+                u[leg, HAM] = p["S0_BAL"] + min(share * pos(pd), 1.0)
+                u[leg, GLU] = p["glu_stance_factor"] * (p["S0_BAL"] + min(share * pos(pd), 1.0)
+                                                        - trailing[leg] * p["delta_S"])
+                u[leg, HFL] = p["S0_BAL"] + min(share * pos(-pd), 1.0) + trailing[leg] * p["delta_S"]
+            else:
+                u[leg, SOL] = p["S0_SOL"]
+                u[leg, GAS] = p["S0_GAS"]
+                u[leg, VAS] = 0.0
+                u[leg, TA] = p["S0_TA"] + ta_stretch
+                u[leg, HFL] = (p["S0_HFL"] + p["G_HFL"] * pos(short.length[leg, HFL] - p["l_off_HFL"])
+                               - p["G_HAM_HFL"] * pos(short.length[leg, HAM] - p["l_off_HAM"])
+                               + p["k_lean"] * self.lean_takeoff[leg])
+                u[leg, HAM] = p["S0_HAM"] + p["G_HAM"] * short.force[leg, HAM]
+                u[leg, GLU] = p["S0_GLU"] + p["G_GLU"] * short.force[leg, GLU]
+        return np.clip(u.ravel(), p["excitation_min"], p["excitation_max"])

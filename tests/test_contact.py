@@ -1,0 +1,134 @@
+"""Foot-floor contact: native C laws vs the numpy reference, vs eqs. 3.9-3.13 by hand,
+and their mapping into the full model's generalised forces."""
+from __future__ import annotations
+
+import ctypes
+
+import mujoco
+import numpy as np
+import pytest
+
+from gait_envs import _native
+from gait_envs.contact import BOGERT, MARHEFKA_ORIN, contact_point, marhefka_orin
+from gait_envs.models.slip import SIDES, SlipBiped
+
+SLIP_CONTACT = (5e7, 0.75, 50.0, 0.6, 0.001, 0.05)  # a, b, c, mu, s_height [m], s_vel [m/s]
+CH4_CONTACT = (1.0, 5e7, 1.0, 1.0, 50.0)  # k1 [N/m], k2 [N/m^3], b [s/m], mu, c [s/m] (Appendix B)
+
+
+def native_point(kind: int, params, height: float, vel_x: float, vel_z: float) -> np.ndarray:
+    """gait_contact_point of the compiled library."""
+    lib = _native.library()
+    par = (ctypes.c_double * len(params))(*params)
+    out = (ctypes.c_double * _native.CONTACT_OUT)()
+    lib.gait_contact_point(kind, par, height, vel_x, vel_z, out)
+    return np.array(out[:])
+
+
+@pytest.mark.parametrize("kind, params", [
+    (MARHEFKA_ORIN, SLIP_CONTACT),
+    (MARHEFKA_ORIN, (5e7, 0.75, 50.0, 0.6, 0.05, 0.05)),  # the seed's literal s = 0.05 m
+    (BOGERT, CH4_CONTACT + (0.0,)),
+    (BOGERT, CH4_CONTACT + (1.0,)),  # with the separation case of eq. 5.8
+])
+def test_native_matches_numpy_reference(kind, params, rng):
+    heights = np.concatenate([rng.uniform(-0.03, 0.03, 400), [0.0, -1e-4, 1e-4]])
+    for h in heights:
+        vx, vz = rng.uniform(-4.0, 4.0, 2)
+        ref = contact_point(kind, params, h, vx, vz)
+        np.testing.assert_allclose(native_point(kind, params, h, vx, vz), ref, rtol=1e-12, atol=1e-12)
+
+
+def test_unknown_law_gives_no_force():
+    assert np.array_equal(native_point(0, SLIP_CONTACT, -0.01, 1.0, -1.0), np.zeros(3))
+    assert np.array_equal(contact_point(7, SLIP_CONTACT, -0.01, 1.0, -1.0), np.zeros(3))
+
+
+# Eqs. 3.9-3.13 evaluated by hand, with H(0.01 m / 0.001 m) = 1 - 2.06e-9 taken as 1:
+#   y_f = -0.01 m, y_f' = -0.5 m/s, x_f' = 0.2 m/s:
+#     GRF_y = 5e7 * 0.01^3 * (1 + 0.75 * 0.5) = 68.75 N
+#     GRF_x = 0.6 * 68.75 * tanh(0.2 / 0.05) + 50 * 0.2 = 41.25 * 0.999329300 + 10 = 51.22233 N
+#   y_f = -0.005 m, y_f' = +2 m/s (pulled out faster than 1/b), x_f' = -1 m/s:
+#     GRF_y = 5e7 * 1.25e-7 * (1 - 0.75 * 2) = -3.125 N (sticky: the thesis' form)
+#     GRF_x = 0.6 * (-3.125) * tanh(-20) + 50 * (-1) = 1.875 - 50 = -48.125 N
+#   y_f = 0.002 m above the floor: H(-2) = 1.8e-18, so no force (< 1e-15 N)
+@pytest.mark.parametrize("height, vel_x, vel_z, force_x, force_z", [
+    (-0.01, 0.2, -0.5, -51.22233, 68.75),
+    (-0.005, -1.0, 2.0, 48.125, -3.125),
+    (0.002, 3.0, -1.0, 0.0, 0.0),
+])
+def test_marhefka_orin_by_hand(height, vel_x, vel_z, force_x, force_z):
+    """Force on the foot = (-GRF_x, GRF_y) of eqs. 3.9-3.13."""
+    out = native_point(MARHEFKA_ORIN, SLIP_CONTACT, height, vel_x, vel_z)
+    np.testing.assert_allclose(out[:2], [force_x, force_z], rtol=1e-6, atol=1e-15)
+    assert out[2] == pytest.approx(max(-height, 0.0), abs=1e-15)
+
+
+def test_friction_opposes_sliding(rng):
+    """With the foot loaded, the horizontal force on it always points against its sliding."""
+    for _ in range(500):
+        h = rng.uniform(-0.03, 0.0)
+        vx = rng.uniform(-5.0, 5.0)
+        vz = rng.uniform(-3.0, 1.0)  # GRF_y > 0 needs the penetration rate above -1/b
+        fx, fz, _ = native_point(MARHEFKA_ORIN, SLIP_CONTACT, h, vx, vz)
+        assert fz > 0
+        assert np.sign(fx) == -np.sign(vx)
+        assert abs(fx) <= SLIP_CONTACT[3] * fz + SLIP_CONTACT[2] * abs(vx) + 1e-9  # Coulomb + viscous bound
+
+
+def slip_state(slip: SlipBiped, rng, penetration=(0.01, 0.015)) -> None:
+    """Hip over feet pressed into the floor, with sliding and vertical foot speeds."""
+    m, d = slip.model, slip.data
+    angles = rng.uniform(-0.4, 0.4, 2)
+    lengths = rng.uniform(0.9, 1.1, 2)
+    d.qpos[m.joint("theta_t").qposadr[0]] = rng.uniform(-0.5, 0.5)
+    for side, angle, length in zip(SIDES, angles, lengths):
+        d.qpos[m.joint(f"theta_{side}").qposadr[0]] = angle
+        d.qpos[m.joint(f"l_{side}").qposadr[0]] = length
+    d.qpos[m.joint("y").qposadr[0]] = max(ln * np.cos(a) - p for ln, a, p in zip(lengths, angles, penetration))
+    d.qvel[:] = rng.normal(0.0, 0.3, m.nv)
+    d.qvel[m.joint("x").dofadr[0]] = rng.uniform(-3.0, 3.0)
+    mujoco.mj_forward(m, d)
+
+
+def test_generalised_force_is_jacobian_transpose(slip, rng):
+    """The callback's share of qfrc_passive equals sum_feet J^T F, F from the numpy reference."""
+    m, d = slip.model, slip.data
+    for _ in range(20):
+        slip_state(slip, rng)
+        expected = np.zeros(m.nv)
+        for side in SIDES:
+            site = slip.foot_site[side]
+            jac = np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jac, None, site)
+            vel = jac @ d.qvel
+            fx, fz, delta = contact_point(int(m.site_user[site, 0]), m.site_user[site, 1:], d.site_xpos[site, 2],
+                                          vel[0], vel[2])
+            assert fz > 1.0
+            expected += jac[0] * fx + jac[2] * fz
+            np.testing.assert_allclose(slip.contact_force(side), [fx, fz], rtol=1e-12)
+            assert slip.penetration(side) == pytest.approx(delta, rel=1e-12)
+        contact = d.qfrc_passive - d.qfrc_spring - d.qfrc_damper
+        np.testing.assert_allclose(contact, expected, rtol=1e-10, atol=1e-9)
+
+
+def test_models_with_different_parameters_side_by_side(slip_model, rng):
+    """Callbacks are process-global but read site_user: two models, two different, correct forces."""
+    stiff = mujoco.MjModel(slip_model) if hasattr(mujoco.MjModel, "__copy__") else None
+    stiff = slip_model.__copy__() if stiff is None else stiff
+    feet = [slip_model.site(f"foot_{s}").id for s in SIDES]
+    stiff.site_user[feet, 1] *= 3.0  # a
+    stiff.site_user[feet, 4] = 1.0  # mu
+    a, b = SlipBiped(slip_model, mujoco.MjData(slip_model)), SlipBiped(stiff, mujoco.MjData(stiff))
+    slip_state(a, rng)
+    b.data.qpos[:], b.data.qvel[:] = a.data.qpos, a.data.qvel
+    mujoco.mj_forward(stiff, b.data)
+    mujoco.mj_forward(slip_model, a.data)  # interleaved: the second model must not leak into the first
+    for side in SIDES:
+        height, (vx, vz) = a.foot_position(side)[1], a.foot_velocity(side)
+        for biped in (a, b):
+            site = biped.foot_site[side]
+            ref = marhefka_orin(biped.model.site_user[site, 1:], height, vx, vz)
+            np.testing.assert_allclose(biped.contact_force(side), ref[:2], rtol=1e-12)
+        assert b.contact_force(side)[1] == pytest.approx(3.0 * a.contact_force(side)[1], rel=1e-12)
+        assert not np.allclose(a.contact_force(side), b.contact_force(side))

@@ -1,0 +1,179 @@
+"""Geyer-Herr reflex controller: the reflex laws on synthetic sensor streams, and
+the closed loop on the musculoskeletal biped."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gait_envs.controllers.reflex import (GAS, GLU, HAM, HFL, MUSCLES, RF, SOL, TA, VAS, ReflexController,
+                                          Sensors, load_params)
+
+DT = 0.001  # s, controller period = model timestep
+N = len(MUSCLES)
+
+
+def sensors(*, load=(1.0, 0.0), force=None, length=None, knee=(3.0, 3.0), knee_vel=(0.0, 0.0),
+            lean=0.105, lean_rate=0.0) -> Sensors:
+    """A sensor sample: by default right leg loaded, left in the air, trunk at its reference lean."""
+    return Sensors(force=np.zeros((2, N)) if force is None else np.asarray(force, float),
+                   length=np.ones((2, N)) if length is None else np.asarray(length, float),
+                   knee_angle=np.array(knee, float), knee_velocity=np.array(knee_vel, float),
+                   load=np.array(load, float), lean=lean, lean_rate=lean_rate)
+
+
+def excitation(u: np.ndarray, leg: int, muscle: int) -> float:
+    return float(u[leg * N + muscle])
+
+
+def test_sol_positive_force_feedback_is_delayed_by_the_long_loop():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    delay = round(p["delay_long"] / DT)
+    assert delay == 20
+    ctrl(sensors())
+    force = np.zeros((2, N))
+    force[0, SOL] = 0.5
+    outputs = [excitation(ctrl(sensors(force=force)), 0, SOL) for _ in range(delay + 2)]
+    before, after = p["S0_SOL"] + 0.0, p["S0_SOL"] + p["G_SOL"] * 0.5
+    # The force step is sensed at list index 0; the excitation sees it exactly `delay` calls later.
+    assert outputs[delay - 1] == pytest.approx(before)
+    assert outputs[delay] == pytest.approx(after)
+    assert outputs[-1] == pytest.approx(after)
+
+
+def test_vas_uses_the_medium_and_hip_muscles_the_short_delay():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    ctrl(sensors())
+    force = np.zeros((2, N))
+    force[0, VAS] = 0.4
+    out = [excitation(ctrl(sensors(force=force)), 0, VAS) for _ in range(12)]
+    m = round(p["delay_medium"] / DT)
+    assert out[m - 1] == pytest.approx(p["S0_VAS"])
+    assert out[m] == pytest.approx(p["S0_VAS"] + p["G_VAS"] * 0.4)
+
+    ctrl.reset()
+    ctrl(sensors(load=(0.0, 1.0)))  # right leg swings
+    force = np.zeros((2, N))
+    force[0, HAM] = 0.5
+    out = [excitation(ctrl(sensors(load=(0.0, 1.0), force=force)), 0, HAM) for _ in range(8)]
+    s = round(p["delay_short"] / DT)
+    assert out[s - 1] == pytest.approx(p["S0_HAM"])
+    assert out[s] == pytest.approx(p["S0_HAM"] + p["G_HAM"] * 0.5)
+
+
+def test_stance_swing_switch_on_contact_after_the_contact_delay():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    force = np.full((2, N), 0.5)
+    ctrl(sensors(load=(1.0, 1.0), force=force))
+    assert ctrl.stance.all()
+    lift = [ctrl(sensors(load=(1.0, 0.0), force=force)) for _ in range(15)]
+    m = round(p["delay_medium"] / DT)
+    assert ctrl.stance.tolist() == [True, False]
+    # Before the delayed contact signal drops, the left SOL is still on F+; afterwards at prestimulation.
+    assert excitation(lift[m - 1], 1, SOL) == pytest.approx(p["S0_SOL"] + p["G_SOL"] * 0.5)
+    assert excitation(lift[m], 1, SOL) == pytest.approx(p["S0_SOL"])
+    assert excitation(lift[-1], 1, VAS) == pytest.approx(p["excitation_min"])  # VAS silent in swing
+    assert excitation(lift[-1], 0, SOL) == pytest.approx(p["S0_SOL"] + p["G_SOL"] * 0.5)  # right stays in stance
+
+
+def test_ta_stretch_reflex_and_soleus_inhibition():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    force, length = np.zeros((2, N)), np.ones((2, N))
+    length[:, TA] = 0.9
+    force[:, SOL] = 0.2
+    for _ in range(30):
+        u = ctrl(sensors(force=force, length=length))
+    stretch = p["G_TA"] * (0.9 - p["l_off_TA"])
+    assert excitation(u, 0, TA) == pytest.approx(p["S0_TA"] + stretch - p["G_SOL_TA"] * 0.2)  # stance
+    assert excitation(u, 1, TA) == pytest.approx(p["S0_TA"] + stretch)  # swing: no inhibition
+    length[:, TA] = p["l_off_TA"] - 0.1  # below the offset: no stretch reflex
+    for _ in range(30):
+        u = ctrl(sensors(length=length))
+    assert excitation(u, 1, TA) == pytest.approx(max(p["S0_TA"], p["excitation_min"]))
+
+
+def test_knee_overextension_inhibits_vas_only_while_extending():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    force = np.zeros((2, N))
+    force[0, VAS] = 0.5
+    knee = p["phi_k_off"] + 0.1
+    for _ in range(20):
+        extending = ctrl(sensors(force=force, knee=(knee, 3.0), knee_vel=(1.0, 0.0)))
+    for _ in range(20):
+        flexing = ctrl(sensors(force=force, knee=(knee, 3.0), knee_vel=(-1.0, 0.0)))
+    base = p["S0_VAS"] + p["G_VAS"] * 0.5
+    assert excitation(flexing, 0, VAS) == pytest.approx(base)
+    assert excitation(extending, 0, VAS) == pytest.approx(base - p["k_phi"] * 0.1)
+
+
+def test_trunk_pd_in_stance_scales_with_leg_load():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    lean = p["theta_ref"] + 0.1  # leaning forward: hip extensors fire
+    for _ in range(10):
+        u = ctrl(sensors(load=(0.5, 0.0), lean=lean))
+    pd = p["k_p"] * 0.1
+    assert excitation(u, 0, HAM) == pytest.approx(p["S0_BAL"] + 0.5 * pd)
+    assert excitation(u, 0, GLU) == pytest.approx(p["glu_stance_factor"] * (p["S0_BAL"] + 0.5 * pd))
+    assert excitation(u, 0, HFL) == pytest.approx(p["S0_BAL"])
+    for _ in range(10):
+        u = ctrl(sensors(load=(0.5, 0.0), lean=p["theta_ref"] - 0.1))  # leaning back: hip flexors fire
+    assert excitation(u, 0, HFL) == pytest.approx(p["S0_BAL"] + 0.5 * pd)
+    assert excitation(u, 0, HAM) == pytest.approx(p["S0_BAL"])
+
+
+def test_double_support_shifts_the_trailing_leg_to_swing_preparation():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    for _ in range(20):
+        ctrl(sensors(load=(1.0, 0.0)))
+    for _ in range(20):  # left foot strikes: right leg now trails
+        u = ctrl(sensors(load=(0.5, 0.5)))
+    assert ctrl.trailing().tolist() == [True, False]
+    assert excitation(u, 0, HFL) == pytest.approx(p["S0_BAL"] + p["delta_S"])
+    assert excitation(u, 1, HFL) == pytest.approx(p["S0_BAL"])
+    assert excitation(u, 0, GLU) == pytest.approx(p["excitation_min"])  # 0.7 (0.05 - 0.25) < 0.01
+    assert excitation(u, 0, VAS) == pytest.approx(max(p["S0_VAS"] - p["k_bw"] * 0.5, p["excitation_min"]))
+
+
+def test_swing_hfl_uses_the_take_off_lean_and_ham_inhibition():
+    ctrl = ReflexController(dt=DT)
+    p = ctrl.p
+    lean_at_takeoff = p["theta_ref"] + 0.05
+    for _ in range(20):
+        ctrl(sensors(load=(1.0, 1.0), lean=lean_at_takeoff))
+    length = np.ones((2, N))
+    length[0, HFL], length[0, HAM] = 0.8, 0.9
+    for _ in range(20):
+        u = ctrl(sensors(load=(0.0, 1.0), lean=0.0, length=length))  # right leg swings, trunk now upright
+    expected = (p["S0_HFL"] + p["G_HFL"] * (0.8 - p["l_off_HFL"]) - p["G_HAM_HFL"] * (0.9 - p["l_off_HAM"])
+                + p["k_lean"] * 0.05)
+    assert excitation(u, 0, HFL) == pytest.approx(max(expected, p["excitation_min"]))
+    assert excitation(u, 0, RF) == pytest.approx(p["S0_RF"])  # RF at l_opt: no stretch
+
+
+def test_excitations_stay_in_bounds_for_any_sensor_input():
+    rng = np.random.default_rng(0)
+    ctrl = ReflexController(dt=DT)
+    lo, hi = ctrl.p["excitation_min"], ctrl.p["excitation_max"]
+    for _ in range(500):
+        s = sensors(load=rng.uniform(0, 2, 2), force=rng.uniform(0, 3, (2, N)), length=rng.uniform(0.2, 2, (2, N)),
+                    knee=rng.uniform(2, 3.3, 2), knee_vel=rng.normal(0, 10, 2), lean=rng.normal(0, 1),
+                    lean_rate=rng.normal(0, 10))
+        u = ctrl(s)
+        assert u.shape == (2 * N,)
+        assert np.all(u >= lo) and np.all(u <= hi)
+
+
+def test_bad_parameters_raise():
+    with pytest.raises(ValueError, match="G_SOLE"):
+        load_params({"G_SOLE": 1.0})
+    with pytest.raises(ValueError, match="G_SOL"):
+        load_params({"G_SOL": float("nan")})
+    with pytest.raises(ValueError, match="dt"):
+        ReflexController(dt=0.0)
+    assert load_params({"G_SOL": 2.0})["G_SOL"] == 2.0
