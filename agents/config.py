@@ -22,8 +22,8 @@ class PPOConfig:
     """stable-baselines3 PPO settings (rl-zoo3 MuJoCo defaults unless noted)."""
 
     learning_rate: float = 3e-4
-    n_steps: int = 2048  # env steps per rollout and env copy
-    batch_size: int = 64
+    rollout_steps: int = 2048  # env steps per rollout, all env copies together
+    batch_size: int = 256  # rl-zoo: 64; 256 trains 1.7x faster here (benchmarks/rl_throughput.py)
     n_epochs: int = 10
     gamma: float = 0.99  # 0.99 per 25 ms step: a ~2.5 s horizon, about one 20 m sprint
     gae_lambda: float = 0.95
@@ -33,8 +33,9 @@ class PPOConfig:
     net_arch: tuple[int, ...] = (64, 64)
     log_std_init: float = -0.5  # initial action std 0.6 of the [-1, 1] range: fewer blow-ups than std 1
 
-    def kwargs(self) -> dict[str, Any]:
+    def kwargs(self, n_envs: int) -> dict[str, Any]:
         kw = dataclasses.asdict(self)
+        kw["n_steps"] = max(kw.pop("rollout_steps") // n_envs, 1)
         net_arch, log_std = list(kw.pop("net_arch")), kw.pop("log_std_init")
         kw["policy_kwargs"] = {"net_arch": {"pi": net_arch, "vf": net_arch}, "log_std_init": log_std}
         return kw
@@ -54,7 +55,7 @@ class SACConfig:
     gradient_steps: int = 1
     net_arch: tuple[int, ...] = (256, 256)
 
-    def kwargs(self) -> dict[str, Any]:
+    def kwargs(self, n_envs: int) -> dict[str, Any]:
         kw = dataclasses.asdict(self)
         kw["policy_kwargs"] = {"net_arch": list(kw.pop("net_arch"))}
         return kw

@@ -117,7 +117,7 @@ def summarize(episodes: list[Episode], metric: str) -> dict:
                  "fell_fraction": float(np.mean([e.fell for e in episodes])),
                  "mean_forward_distance": float(np.mean([e.forward_distance for e in episodes])),
                  "mean_speed": float(np.mean([e.mean_speed for e in episodes])),
-                 "env_steps": int(sum(e.env_steps for e in episodes))}
+                 "episode_steps": int(sum(e.env_steps for e in episodes))}
     if metric == "finish_time":
         times = np.array([e.finish_time for e in episodes if e.finish_time is not None], dtype=float)
         out["finish_fraction"] = len(times) / len(episodes)

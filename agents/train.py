@@ -105,7 +105,7 @@ class TrainingMonitor(BaseCallback):
         venv = self.model.get_env()
         normalizer = venv if isinstance(venv, VecNormalize) else None
         result = evaluate_policy(self.model, self.cfg, self.cfg.eval_episodes, EVAL_SEED_OFFSET + self.seed, normalizer)
-        entry = {"env_steps": int(self.num_timesteps), "wall_time_s": self.wall_time(), **result}
+        entry = {**result, "env_steps": int(self.num_timesteps), "wall_time_s": self.wall_time()}
         self.curve.append(entry)
         write_json(self.out / "learning_curve.json", {"env_id": self.cfg.env_id, "metric": self.cfg.metric,
                                                        "evaluations": self.curve})
@@ -182,7 +182,7 @@ def train(*, env_id: str, algo: str, timesteps: int, seed: int, out: Path, n_env
         curve = read_json(out / "learning_curve.json")["evaluations"][: latest["evaluations"]]
         wall_before = float(latest["wall_time_s"])
     else:
-        model = cls("MlpPolicy", venv, seed=seed, device="cpu", tensorboard_log=tb, verbose=0, **algo_cfg.kwargs())
+        model = cls("MlpPolicy", venv, seed=seed, device="cpu", tensorboard_log=tb, verbose=0, **algo_cfg.kwargs(n_envs))
         curve, wall_before = [], 0.0
 
     run_info = {"env_id": cfg.env_id, "algo": algo, "seed": seed, "n_envs": n_envs, "timesteps": timesteps,

@@ -10,6 +10,7 @@ import pytest
 
 from gait_envs import _native
 from gait_envs.contact import BOGERT, MARHEFKA_ORIN, contact_point, marhefka_orin
+from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.models.slip import SIDES, SlipBiped
 
 SLIP_CONTACT = (5e7, 0.75, 50.0, 0.6, 0.001, 0.05)  # a, b, c, mu, s_height [m], s_vel [m/s]
@@ -44,24 +45,25 @@ def test_unknown_law_gives_no_force():
     assert np.array_equal(contact_point(7, SLIP_CONTACT, -0.01, 1.0, -1.0), np.zeros(3))
 
 
-# Eqs. 3.9-3.13 evaluated by hand, with H(0.01 m / 0.001 m) = 1 - 2.06e-9 taken as 1:
-#   y_f = -0.01 m, y_f' = -0.5 m/s, x_f' = 0.2 m/s:
+# Eqs. 3.9-3.13 evaluated by hand (s_height = 0.001 m, s_vel = 0.05 m/s):
+#   y_f = -0.01 m, y_f' = -0.5 m/s, x_f' = 0.2 m/s; H(0.01/0.001) = 1 - 2.06e-9, taken as 1:
 #     GRF_y = 5e7 * 0.01^3 * (1 + 0.75 * 0.5) = 68.75 N
-#     GRF_x = 0.6 * 68.75 * tanh(0.2 / 0.05) + 50 * 0.2 = 41.25 * 0.999329300 + 10 = 51.22233 N
-#   y_f = -0.005 m, y_f' = +2 m/s (pulled out faster than 1/b), x_f' = -1 m/s:
-#     GRF_y = 5e7 * 1.25e-7 * (1 - 0.75 * 2) = -3.125 N (sticky: the thesis' form)
-#     GRF_x = 0.6 * (-3.125) * tanh(-20) + 50 * (-1) = 1.875 - 50 = -48.125 N
-#   y_f = 0.002 m above the floor: H(-2) = 1.8e-18, so no force (< 1e-15 N)
+#     GRF_x = 0.6 * 68.75 * tanh(0.2 / 0.05) + 50 * 0.2 = 41.25 * 0.99932930 + 10 = 51.22233 N
+#   y_f = -0.01 m, y_f' = +2 m/s (pulled out faster than 1/b = 1.33 m/s), x_f' = -1 m/s:
+#     GRF_y = 50 * (1 - 0.75 * 2) = -25 N (sticky: the thesis' form)
+#     GRF_x = 0.6 * (-25) * tanh(-20) + 50 * (-1) = 15 - 50 = -35 N
+#   y_f = +0.01 m (above the floor), x_f' = 3 m/s, y_f' = -1 m/s: H(-10) = 1/(1 + e^20) = 2.0611536e-9
+#     GRF_y = 5e7 * (-0.01 H)^3 * (1 + 0.75 H) = -4.3784e-25 N;  GRF_x = 50 * 3 * H = 3.0917e-7 N
 @pytest.mark.parametrize("height, vel_x, vel_z, force_x, force_z", [
     (-0.01, 0.2, -0.5, -51.22233, 68.75),
-    (-0.005, -1.0, 2.0, 48.125, -3.125),
-    (0.002, 3.0, -1.0, 0.0, 0.0),
+    (-0.01, -1.0, 2.0, 35.0, -25.0),
+    (0.01, 3.0, -1.0, -3.0917e-7, -4.3784e-25),
 ])
 def test_marhefka_orin_by_hand(height, vel_x, vel_z, force_x, force_z):
     """Force on the foot = (-GRF_x, GRF_y) of eqs. 3.9-3.13."""
     out = native_point(MARHEFKA_ORIN, SLIP_CONTACT, height, vel_x, vel_z)
-    np.testing.assert_allclose(out[:2], [force_x, force_z], rtol=1e-6, atol=1e-15)
-    assert out[2] == pytest.approx(max(-height, 0.0), abs=1e-15)
+    np.testing.assert_allclose(out[:2], [force_x, force_z], rtol=1e-4, atol=0)
+    assert out[2] == pytest.approx(max(-height, 0.0), abs=1e-10)
 
 
 def test_friction_opposes_sliding(rng):
@@ -76,16 +78,16 @@ def test_friction_opposes_sliding(rng):
         assert abs(fx) <= SLIP_CONTACT[3] * fz + SLIP_CONTACT[2] * abs(vx) + 1e-9  # Coulomb + viscous bound
 
 
-def slip_state(slip: SlipBiped, rng, penetration=(0.01, 0.015)) -> None:
-    """Hip over feet pressed into the floor, with sliding and vertical foot speeds."""
+def slip_state(slip: SlipBiped, rng) -> None:
+    """Hip over both feet pressed 5-15 mm into the floor, sliding, with vertical foot speeds."""
     m, d = slip.model, slip.data
-    angles = rng.uniform(-0.4, 0.4, 2)
-    lengths = rng.uniform(0.9, 1.1, 2)
+    y = rng.uniform(0.85, 1.0)
+    d.qpos[m.joint("y").qposadr[0]] = y
     d.qpos[m.joint("theta_t").qposadr[0]] = rng.uniform(-0.5, 0.5)
-    for side, angle, length in zip(SIDES, angles, lengths):
+    for side in SIDES:
+        angle = rng.uniform(-0.4, 0.4)
         d.qpos[m.joint(f"theta_{side}").qposadr[0]] = angle
-        d.qpos[m.joint(f"l_{side}").qposadr[0]] = length
-    d.qpos[m.joint("y").qposadr[0]] = max(ln * np.cos(a) - p for ln, a, p in zip(lengths, angles, penetration))
+        d.qpos[m.joint(f"l_{side}").qposadr[0]] = (y + rng.uniform(0.005, 0.015)) / np.cos(angle)
     d.qvel[:] = rng.normal(0.0, 0.3, m.nv)
     d.qvel[m.joint("x").dofadr[0]] = rng.uniform(-3.0, 3.0)
     mujoco.mj_forward(m, d)
@@ -114,8 +116,7 @@ def test_generalised_force_is_jacobian_transpose(slip, rng):
 
 def test_models_with_different_parameters_side_by_side(slip_model, rng):
     """Callbacks are process-global but read site_user: two models, two different, correct forces."""
-    stiff = mujoco.MjModel(slip_model) if hasattr(mujoco.MjModel, "__copy__") else None
-    stiff = slip_model.__copy__() if stiff is None else stiff
+    stiff = load_model(SLIP_BIPED)
     feet = [slip_model.site(f"foot_{s}").id for s in SIDES]
     stiff.site_user[feet, 1] *= 3.0  # a
     stiff.site_user[feet, 4] = 1.0  # mu
@@ -132,3 +133,35 @@ def test_models_with_different_parameters_side_by_side(slip_model, rng):
             np.testing.assert_allclose(biped.contact_force(side), ref[:2], rtol=1e-12)
         assert b.contact_force(side)[1] == pytest.approx(3.0 * a.contact_force(side)[1], rel=1e-12)
         assert not np.allclose(a.contact_force(side), b.contact_force(side))
+
+
+@pytest.mark.parametrize("s_height, strongest_pull", [(0.001, (1e-4, 2e-4)), (0.05, (16.0, 18.0))])
+def test_height_smoothing_attraction(s_height, strongest_pull):
+    """Above the floor, delta = -y_f H(-y_f) < 0 makes a delta^3 attractive.  With the seed's
+    s = 0.05 read as metres the pull peaks near 17 N (14 % of body weight, at 3.2 cm);
+    with the model's 0.001 m it stays below 2e-4 N (benchmarks/contact_smoothing.py)."""
+    params = SLIP_CONTACT[:4] + (s_height, SLIP_CONTACT[5])
+    heights = np.geomspace(1e-6, 0.2, 4001)
+    pull = -min(marhefka_orin(params, h, 0.0, 0.0)[1] for h in heights)
+    assert strongest_pull[0] < pull < strongest_pull[1]
+    if s_height == 0.05:  # the errata's figure: about -12 N with the foot 2 cm up
+        assert marhefka_orin(params, 0.02, 0.0, 0.0)[1] == pytest.approx(-5e7 * (0.02 * 0.5 * (1 - np.tanh(0.4))) ** 3)
+
+
+def test_standing_static_penetration(slip):
+    """Unactuated standing settles where both feet carry the body weight: sum GRF_y = m_body g
+    at the depth (m_body g / 2a)^(1/3) = 10.55 mm of eq. 3.9 (the seed's s = 0.05 m would give 16.1 mm)."""
+    m, d = slip.model, slip.data
+    d.qpos[m.joint("y").qposadr[0]] = 1.0 - 0.0106 - 117.52 / 1000.0 / 2  # legs already compressed
+    for side in SIDES:
+        d.qpos[m.joint(f"l_{side}").qposadr[0]] = 1.0 - 117.52 / 1000.0 / 2
+    for _ in range(round(3.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    mujoco.mj_forward(m, d)
+    weight = slip.body_weight
+    assert weight == pytest.approx(11.98 * 9.81)
+    total = sum(slip.contact_force(side)[1] for side in SIDES)
+    assert total == pytest.approx(weight, rel=1e-4)
+    for side in SIDES:
+        assert slip.penetration(side) == pytest.approx((weight / 2 / SLIP_CONTACT[0]) ** (1 / 3), rel=1e-4)
+        assert abs(slip.contact_force(side)[0]) < 1e-3

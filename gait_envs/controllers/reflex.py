@@ -76,25 +76,35 @@ class Sensors:
                    knee_velocity=v[34:36], load=v[36:38], lean=float(v[38]), lean_rate=float(v[39]))
 
 
-def read_sensors(biped) -> Sensors:
-    """Samples a ``MusculoBiped`` in the controller's conventions.
-
-    Converts the thesis' knee angle (0 = straight, flexion negative) to the GH
-    inner angle ``pi + theta_k`` and the trunk angle to forward-lean-positive.
-    """
-    force = np.array([[biped.muscle_force(f"{m}_{s}") / biped.max_isometric_force(f"{m}_{s}") for m in MUSCLES]
-                      for s in SIDES])
-    length = np.array([[biped.fiber_length(f"{m}_{s}") / biped.optimal_fiber_length(f"{m}_{s}") for m in MUSCLES]
-                       for s in SIDES])
-    knee = np.array([np.pi + biped.joint_angle(f"knee_{s}") for s in SIDES])
-    knee_vel = np.array([biped.joint_velocity(f"knee_{s}") for s in SIDES])
-    load = np.array([biped.contact_force(s)[1] for s in SIDES]) / biped.body_weight
-    return Sensors(force=force, length=length, knee_angle=knee, knee_velocity=knee_vel, load=load,
-                   lean=TRUNK_LEAN_SIGN * biped.trunk_angle, lean_rate=TRUNK_LEAN_SIGN * biped.joint_velocity("theta_t"))
-
-
-# MusculoBiped.trunk_angle is the thesis' theta_t; GH's lean is forward positive.
+# MusculoBiped.trunk_angle is the thesis' theta_t (negative leans forward); GH's lean is forward positive.
 TRUNK_LEAN_SIGN = -1.0
+
+
+class SensorReader:
+    """Samples a ``MusculoBiped`` in the controller's conventions: forces per F_max and
+    fibre lengths per l_opt in (side, ``MUSCLES``) order, GH knee inner angle
+    ``pi + knee`` (its rate > 0 extends), vertical GRF per body weight, forward lean."""
+
+    def __init__(self, biped):
+        self.biped = biped
+        index = {name: k for k, name in enumerate(biped.muscle_names)}
+        missing = [f"{m}_{s}" for s in SIDES for m in MUSCLES if f"{m}_{s}" not in index]
+        if missing:
+            raise ValueError(f"model lacks the reflex controller's muscles {missing}")
+        self.order = np.array([[index[f"{m}_{s}"] for m in MUSCLES] for s in SIDES])
+        self.f_max = biped.params.f_max[self.order]
+        self.l_opt = biped.params.l_opt[self.order]
+        self.body_weight = biped.body_weight
+
+    def __call__(self) -> Sensors:
+        b = self.biped
+        return Sensors(force=b.muscle_forces[self.order] / self.f_max,
+                       length=b.fiber_lengths[self.order] / self.l_opt,
+                       knee_angle=np.array([b.inner_angle(f"knee_{s}") for s in SIDES]),
+                       knee_velocity=np.array([b.joint_velocity(f"knee_{s}") for s in SIDES]),
+                       load=np.array([b.contact_force(s)[1] for s in SIDES]) / self.body_weight,
+                       lean=TRUNK_LEAN_SIGN * b.trunk_angle,
+                       lean_rate=TRUNK_LEAN_SIGN * b.trunk_angular_velocity)
 
 
 class DelayLine:
@@ -132,6 +142,7 @@ class ReflexController:
         self.p = load_params(params)
         self.steps = {k: int(round(self.p[f"delay_{k}"] / self.dt)) for k in ("short", "medium", "long")}
         self._line: DelayLine | None = None
+        self._reader: SensorReader | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -148,7 +159,12 @@ class ReflexController:
 
     # ---------------------------------------------------------------------------------
     def __call__(self, source) -> np.ndarray:
-        sensors = source if isinstance(source, Sensors) else read_sensors(source)
+        if isinstance(source, Sensors):
+            sensors = source
+        else:
+            if self._reader is None or self._reader.biped is not source:
+                self._reader = SensorReader(source)
+            sensors = self._reader()
         vector = sensors.as_vector()
         if self._line is None:
             self._line = DelayLine(max(self.steps.values()), vector)
@@ -211,3 +227,114 @@ class ReflexController:
                 u[leg, HAM] = p["S0_HAM"] + p["G_HAM"] * short.force[leg, HAM]
                 u[leg, GLU] = p["S0_GLU"] + p["G_GLU"] * short.force[leg, GLU]
         return np.clip(u.ravel(), p["excitation_min"], p["excitation_max"])
+
+
+# --- closed-loop walking on the musculoskeletal biped -----------------------------------
+FALL_HIP_HEIGHT = 0.6  # m: below this the hip has collapsed
+FALL_TRUNK_ANGLE = 1.0  # rad from vertical
+CONTROL_DT = 0.001  # s, controller period (2 model steps of 0.5 ms); delays are whole periods
+INITIAL_ACTIVATION = 0.05  # muscle activation of the start posture
+
+
+def walking_posture(model, params: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(qpos, qvel, act) of GH2010's start: right leg in early stance, left swung forward,
+    forward speed ``init_speed``; the lowest contact point on the floor, each muscle
+    at ``INITIAL_ACTIVATION`` and its equilibrium fibre length."""
+    import mujoco
+
+    from gait_envs import muscle as hill
+    from gait_envs.models.musculo import MusculoBiped
+
+    data = mujoco.MjData(model)
+    biped = MusculoBiped(model, data)
+    qpos = model.qpos0.copy()
+    angles = {"theta_t": TRUNK_LEAN_SIGN * params["init_trunk_lean"], "y": 0.0}
+    for side, role in (("R", "stance"), ("L", "swing")):
+        for joint in ("hip", "knee", "ankle"):
+            angles[f"{joint}_{side}"] = params[f"init_{role}_{joint}"]
+    for name, value in angles.items():
+        qpos[model.joint(name).qposadr[0]] = value
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    lowest = min(biped.foot_points(s)[:, 1].min() for s in SIDES)
+    qpos[model.joint("y").qposadr[0]] = -lowest
+    data.qpos[:] = qpos
+    mujoco.mj_fwdPosition(model, data)
+    qvel = np.zeros(model.nv)
+    qvel[model.joint("x").dofadr[0]] = params["init_speed"]
+    p = hill.parameters(model)
+    l_mt = hill.musculotendon_length(model, data, p)
+    act = np.zeros(model.na)
+    for k, i in enumerate(p.actuator):
+        adr = model.actuator_actadr[i]
+        act[adr] = hill.equilibrium_fiber_length(p.gain[k], p.bias[k], l_mt[k], INITIAL_ACTIVATION)
+        act[adr + 1] = INITIAL_ACTIVATION
+    return qpos, qvel, act
+
+
+def fell(biped) -> bool:
+    """A fall: non-finite state, hip below ``FALL_HIP_HEIGHT`` or trunk beyond ``FALL_TRUNK_ANGLE``."""
+    data = biped.data
+    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        return True
+    return bool(biped.joint_angle("y") < FALL_HIP_HEIGHT or abs(biped.trunk_angle) > FALL_TRUNK_ANGLE)
+
+
+def walk(model, *, duration: float, params: Mapping[str, float] | None = None, stop_on_fall: bool = True,
+         progress=None) -> dict[str, np.ndarray]:
+    """Simulates reflex walking from ``walking_posture`` for ``duration`` seconds.
+
+    The controller runs every ``CONTROL_DT``; its excitations are held in between.
+    Returns records at each control instant (nodes): ``t``, ``qpos``, ``qvel``,
+    ``act`` (plus the final state), and per interval ``ctrl`` (excitations in the
+    model's actuator order), ``grf`` (R/L, x/z, N), ``metabolic`` (W/kg),
+    ``activation`` (``actuator_names`` order), ``moment`` (muscle generalised
+    forces); ``fell`` and ``duration`` (time walked).  ``progress(t)`` is called
+    every simulated second.
+    """
+    import mujoco
+
+    from gait_envs.models.musculo import MusculoBiped
+
+    if not np.isfinite(duration) or duration <= 0:
+        raise ValueError(f"walk duration must be a positive number of seconds, got {duration!r}")
+    data = mujoco.MjData(model)
+    biped = MusculoBiped(model, data)
+    controller = ReflexController(dt=CONTROL_DT, params=params)
+    substeps = int(round(CONTROL_DT / model.opt.timestep))
+    if substeps < 1 or abs(substeps * model.opt.timestep - CONTROL_DT) > 1e-9:
+        raise ValueError(f"model timestep {model.opt.timestep} s does not divide the control period {CONTROL_DT} s")
+    data.qpos[:], data.qvel[:], data.act[:] = walking_posture(model, controller.p)
+    order = controller.order_for(model)
+    names = controller.actuator_names
+    periods = int(round(duration / CONTROL_DT))
+    per_second = int(round(1.0 / CONTROL_DT))
+    rec = {k: [] for k in ("t", "qpos", "qvel", "act", "ctrl", "grf", "metabolic", "activation", "moment")}
+    has_fallen = False
+    for k in range(periods):
+        mujoco.mj_forward(model, data)  # derived quantities (GRF, muscle forces) of this state
+        data.ctrl[order] = controller(biped)
+        rec["t"].append(data.time)
+        rec["qpos"].append(data.qpos.copy())
+        rec["qvel"].append(data.qvel.copy())
+        rec["act"].append(data.act.copy())
+        rec["ctrl"].append(data.ctrl.copy())
+        rec["grf"].append([biped.contact_force(s) for s in SIDES])
+        rec["metabolic"].append(biped.metabolic_rate())
+        rec["activation"].append([biped.activation(n) for n in names])
+        rec["moment"].append(data.qfrc_actuator.copy())
+        mujoco.mj_step(model, data, nstep=substeps)
+        if progress is not None and (k + 1) % per_second == 0:
+            progress(data.time)
+        if fell(biped):
+            has_fallen = True
+            if stop_on_fall:
+                break
+    rec["t"].append(data.time)
+    rec["qpos"].append(data.qpos.copy())
+    rec["qvel"].append(data.qvel.copy())
+    rec["act"].append(data.act.copy())
+    out = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+    out["fell"] = np.array(has_fallen)
+    out["duration"] = np.array(data.time)
+    return out

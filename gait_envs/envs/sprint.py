@@ -11,6 +11,9 @@ from gait_envs.models import SLIP_BIPED
 from gait_envs.models.slip import SIDES, SlipBiped
 
 OBS_SIZE = 20
+# Saturation of each observation: far beyond any state short of a fall (which ends the episode),
+# finite so that the space is a proper Box.  m, m, m, rad x3, m/s | rad/s x7, m x2, body weights x4, m
+OBS_LIMIT = np.array([3.0] * 3 + [np.pi] * 3 + [100.0] * 7 + [3.0] * 2 + [100.0] * 4 + [1000.0])
 
 
 class SprintEnv(BipedEnv):
@@ -37,18 +40,18 @@ class SprintEnv(BipedEnv):
     | 3 | ``F_L`` left leg axial force | ±400 | N |
 
     ## Observation space
-    ``Box(-inf, inf, (20,), float64)``:
+    ``Box(-OBS_LIMIT, OBS_LIMIT, (20,), float64)``; values saturate at ±limit:
 
-    | Num | Observation | Unit |
-    |-----|-------------|------|
-    | 0 | hip height ``y`` | m |
-    | 1–2 | leg lengths ``l_R``, ``l_L`` | m |
-    | 3 | trunk angle ``theta_t`` (negative = forward lean) | rad |
-    | 4–5 | hip angles ``theta_R``, ``theta_L`` (positive = flexed) | rad |
-    | 6–12 | velocities of ``x, y, l_R, l_L, theta_t, theta_R, theta_L`` | m/s, rad/s |
-    | 13–14 | foot heights above the floor (R, L) | m |
-    | 15–18 | ground reaction forces on the feet: x_R, z_R, x_L, z_L | body weights |
-    | 19 | distance the trunk COM still has to go | m |
+    | Num | Observation | Limit | Unit |
+    |-----|-------------|-------|------|
+    | 0 | hip height ``y`` | 3 | m |
+    | 1–2 | leg lengths ``l_R``, ``l_L`` | 3 | m |
+    | 3 | trunk angle ``theta_t`` (negative = forward lean) | π | rad |
+    | 4–5 | hip angles ``theta_R``, ``theta_L`` (positive = flexed) | π | rad |
+    | 6–12 | velocities of ``x, y, l_R, l_L, theta_t, theta_R, theta_L`` | 100 | m/s, rad/s |
+    | 13–14 | foot heights above the floor (R, L) | 3 | m |
+    | 15–18 | ground reaction forces on the feet: x_R, z_R, x_L, z_L | 100 | body weights |
+    | 19 | distance the trunk COM still has to go | 1000 | m |
 
     ## Rewards
     Per step, with terms in ``info["reward_terms"]``:
@@ -106,7 +109,7 @@ class SprintEnv(BipedEnv):
         self.ctrl_cost_weight = ctrl_cost_weight
         self.fall_penalty = fall_penalty
         self.reset_noise_scale = reset_noise_scale
-        obs_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float64)
+        obs_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, dtype=np.float64)
         super().__init__(control_dt, obs_space, render_mode, width, height, camera_name="track")
         self.biped = SlipBiped(self.model, self.data)
         self._angle_bounds = self.model.jnt_range[[self.model.joint(n).id for n in ("theta_t", "theta_R", "theta_L")]]
@@ -153,13 +156,14 @@ class SprintEnv(BipedEnv):
 
     def _get_obs(self) -> np.ndarray:
         d, idx = self.data, self._idx
-        return np.concatenate([
+        obs = np.concatenate([
             d.qpos[idx["p_obs"]],
             d.qvel[idx["v"]],
             d.site_xpos[idx["feet"], 2],
             d.userdata[idx["grf"]] / self._weight,
             [self.distance - d.xipos[idx["trunk"], 0]],
         ])
+        return np.clip(obs, -OBS_LIMIT, OBS_LIMIT, out=obs)
 
     # dynamics -------------------------------------------------------------------------
     def step(self, action):

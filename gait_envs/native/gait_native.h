@@ -27,8 +27,29 @@ void gait_contact_point(int kind, const mjtNum* params, mjtNum height,
 /* Adds all contact-site forces of the model to qfrc_passive. */
 void gait_contact_passive(const mjModel* m, mjData* d);
 
+/* Passive joint moment (Appendix B) of one hinge: user = jnt_user (k3, b2, k4),
+ * range = jnt_range.  Writes the elastic and the damping part. */
+void gait_joint_moment(const mjtNum* user, const mjtNum range[2], mjtNum theta,
+                       mjtNum theta_dot, mjtNum out[2]);
+
 /* Adds user passive joint moments (jnt_user) to qfrc_passive. */
 void gait_joint_passive(const mjModel* m, mjData* d);
+
+/* Hill-type musculotendon (Appendix B): gait_muscle_state writes, from the
+ * actuator's gainprm and biasprm, the MT length, fibre length and activation:
+ * F_SEE (N), F_CE (N), v_CE (m/s, shortening negative), f_l, f_v, F_HPE, F_LPE (N). */
+#define GAIT_MUSCLE_OUT 7
+void gait_muscle_state(const mjtNum* gain, const mjtNum* bias, mjtNum l_mt, mjtNum l_ce,
+                       mjtNum a, mjtNum out[GAIT_MUSCLE_OUT]);
+
+/* He et al. (1991) activation rate; dyn = dynprm (t_act, t_deact, a_min). */
+mjtNum gait_activation_rate(const mjtNum* dyn, mjtNum u, mjtNum a);
+
+/* Whether actuator id is a gait_envs muscle (user dynamics, act = [l_CE, a]). */
+int gait_is_muscle(const mjModel* m, int id);
+
+/* Musculotendon length l_MT of muscle actuator id (m). */
+mjtNum gait_muscle_length(const mjModel* m, const mjData* d, int id);
 
 /* The installed callbacks. */
 void gait_passive(const mjModel* m, mjData* d);

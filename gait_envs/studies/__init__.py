@@ -6,4 +6,6 @@ figures, and returns the summary).  Register a study by adding it here.
 """
 STUDIES: dict[str, str] = {
     "jog": "gait_envs.studies.jog",
+    "reflex-walk": "gait_envs.studies.reflex_walk",
+    "sprint20m": "gait_envs.studies.sprint20m",
 }

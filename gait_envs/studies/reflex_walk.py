@@ -1,0 +1,173 @@
+"""reflex-walk: Geyer & Herr (2010) reflex walking of the musculoskeletal biped (thesis section 4.2.3).
+
+The walk is the thesis' initial guess for its optimal walking cycles.  Writes
+``summary.json`` (speed, stride length and frequency, peak vertical GRF,
+metabolic rate, beside the thesis/experimental values), ``solution.npz`` (every
+model step) and figures over one gait cycle from left heel strike to left heel
+strike in the layout of thesis Figs. 4-2 (joint angles, moments, GRFs) and 4-3
+(muscle activations).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gait_envs.controllers.reflex import MUSCLES, SIDES, ReflexController, load_params, walk
+from gait_envs.io import write_json, write_solution
+
+MODEL_FILE = "musculo_biped.xml"
+DURATION = 20.0  # s, the walk the study asks for
+QUICK_DURATION = 3.0  # s, CI variant
+HEEL_STRIKE_LOAD = 0.05  # body weights: a foot starts a stance when its vertical GRF exceeds this
+MIN_STANCE = 0.1  # s: loads shorter than this (bounces) are not stances
+
+# Thesis / experimental values (Ch. 4): speed prescribed from Kadaba et al. 1989, SL and SF from
+# Chao et al. 1983 (Fig. 4-1), peak vertical GRF from Chao et al. 1983, metabolic rate Burdett et al. 1983.
+REFERENCE = {
+    "speed": 1.306,  # m/s
+    "stride_length": 1.361,  # m
+    "stride_frequency": 0.96,  # Hz
+    "peak_grf_bw": [1.10, 0.08],  # mean, SD [body weights]
+    "metabolic_rate": 4.7,  # W/kg
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--duration", type=float, default=None,
+                        help=f"seconds to walk (default {DURATION}, --quick {QUICK_DURATION})")
+    parser.add_argument("--params", type=Path, default=None,
+                        help="JSON object of reflex parameter overrides {name: value}")
+
+
+def stance_starts(t: np.ndarray, fz: np.ndarray, body_weight: float) -> np.ndarray:
+    """Indices of heel strikes: the vertical GRF rises above ``HEEL_STRIKE_LOAD`` BW
+    and the foot then stays loaded at least ``MIN_STANCE``."""
+    loaded = fz > HEEL_STRIKE_LOAD * body_weight
+    rises = np.flatnonzero(loaded[1:] & ~loaded[:-1]) + 1
+    dt = t[1] - t[0] if len(t) > 1 else 1.0
+    need = max(int(round(MIN_STANCE / dt)), 1)
+    return np.array([i for i in rises if loaded[i:i + need].all() and i + need <= len(loaded)], dtype=int)
+
+
+def analyse(traj: dict[str, np.ndarray], *, body_weight: float, body_mass: float, x_index: int,
+            settle: float) -> dict:
+    """Gait measures over the complete left strides that start after ``settle`` seconds."""
+    t = traj["t"][:-1]
+    strikes = stance_starts(t, traj["grf"][:, 1, 1], body_weight)
+    strikes = strikes[t[strikes] >= settle] if len(strikes) > 2 else strikes
+    result = {"strides": int(max(len(strikes) - 1, 0)), "left_heel_strikes": t[strikes]}
+    if len(strikes) < 2:
+        return result | {k: float("nan") for k in ("speed", "stride_length", "stride_frequency", "peak_grf_bw",
+                                                    "metabolic_rate")}
+    x = traj["qpos"][:-1, x_index]
+    a, b = strikes[0], strikes[-1]
+    durations = np.diff(t[strikes])
+    lengths = np.diff(x[strikes])
+    peaks = [traj["grf"][i:j, side, 1].max() / body_weight
+             for i, j in zip(strikes[:-1], strikes[1:]) for side in range(2)]
+    return result | {
+        "speed": float((x[b] - x[a]) / (t[b] - t[a])),
+        "stride_length": float(lengths.mean()),
+        "stride_frequency": float(1.0 / durations.mean()),
+        "peak_grf_bw": float(np.mean(peaks)),
+        "peak_grf_bw_sd": float(np.std(peaks)),
+        "metabolic_rate": float(traj["metabolic"][a:b].mean() / body_mass),
+    }
+
+
+def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float, out: Path) -> list[Path]:
+    """Figs. 4-2 (angles, moments, GRFs) and 4-3 (activations) of the left leg over one cycle."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    i, j = cycle
+    gait = np.linspace(0.0, 100.0, j - i)
+    deg = np.degrees
+    joints = ("ankle_L", "knee_L", "hip_L")
+    fig, axes = plt.subplots(3, 3, figsize=(11, 8), sharex=True)
+    for row, name in enumerate(joints):
+        q, d = model.joint(name).qposadr[0], model.joint(name).dofadr[0]
+        axes[row, 0].plot(gait, deg(traj["qpos"][i:j, q]))
+        axes[row, 0].set_ylabel(f"{name.split('_')[0]} angle (deg)")
+        axes[row, 1].plot(gait, traj["moment"][i:j, d] / body_weight * 9.81)
+        axes[row, 1].set_ylabel(f"{name.split('_')[0]} moment (N m/kg)")
+    axes[0, 2].plot(gait, deg(traj["qpos"][i:j, model.joint("theta_t").qposadr[0]]))
+    axes[0, 2].set_ylabel("trunk angle (deg)")
+    axes[1, 2].plot(gait, traj["grf"][i:j, 1, 0] / body_weight)
+    axes[1, 2].set_ylabel("GRF x (BW)")
+    axes[2, 2].plot(gait, traj["grf"][i:j, 1, 1] / body_weight)
+    axes[2, 2].axhline(REFERENCE["peak_grf_bw"][0], color="gray", ls="--", lw=0.8)
+    axes[2, 2].set_ylabel("GRF y (BW)")
+    for ax in axes[-1]:
+        ax.set_xlabel("% gait cycle (left heel strike)")
+    fig.suptitle("Reflex walking: left leg over one gait cycle (cf. thesis Fig. 4-2)")
+    fig.tight_layout()
+    kin = out / "gait_cycle.png"
+    fig.savefig(kin, dpi=110)
+    plt.close(fig)
+
+    names = ReflexController.actuator_names
+    fig, axes = plt.subplots(4, 2, figsize=(9, 8), sharex=True, sharey=True)
+    for k, muscle in enumerate(MUSCLES):
+        ax = axes.flat[k]
+        ax.plot(gait, traj["activation"][i:j, names.index(f"{muscle}_L")])
+        ax.set_title(muscle, fontsize=9)
+        ax.set_ylim(0, 1)
+    for ax in axes[-1]:
+        ax.set_xlabel("% gait cycle")
+    fig.suptitle("Muscle activations, left leg (cf. thesis Fig. 4-3)")
+    fig.tight_layout()
+    act = out / "activations.png"
+    fig.savefig(act, dpi=110)
+    plt.close(fig)
+    return [kin, act]
+
+
+def run(args: argparse.Namespace) -> dict:
+    from gait_envs.models import load_model
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    duration = args.duration if args.duration is not None else (QUICK_DURATION if args.quick else DURATION)
+    overrides = json.loads(Path(args.params).read_text()) if args.params else {}
+    params = load_params(overrides)
+    model = load_model(MODEL_FILE)
+    body_mass = float(model.body_subtreemass[0])
+    body_weight = body_mass * -float(model.opt.gravity[2])
+    traj = walk(model, duration=duration, params=params,
+                progress=lambda t: print(f"reflex-walk: {t:.0f}/{duration:.0f} s", file=sys.stderr, flush=True))
+    walked = float(traj["duration"])
+    metrics = analyse(traj, body_weight=body_weight, body_mass=body_mass, x_index=model.joint("x").qposadr[0],
+                      settle=min(5.0, 0.3 * walked))
+    write_solution(out / "solution.npz", t=traj["t"], qpos=traj["qpos"], qvel=traj["qvel"], act=traj["act"],
+                   ctrl=traj["ctrl"], timestep=model.opt.timestep, model=MODEL_FILE, grf=traj["grf"],
+                   activation=traj["activation"])
+    figures = []
+    strikes = stance_starts(traj["t"][:-1], traj["grf"][:, 1, 1], body_weight)
+    if len(strikes) >= 2:
+        figures = [str(p) for p in plot_cycle(traj, (strikes[-2], strikes[-1]), model=model,
+                                              body_weight=body_weight, out=out)]
+    summary = {
+        "study": "reflex-walk",
+        "speed": metrics["speed"],
+        "stride_length": metrics["stride_length"],
+        "stride_frequency": metrics["stride_frequency"],
+        "peak_grf_bw": metrics["peak_grf_bw"],
+        "metabolic_rate": metrics["metabolic_rate"],
+        "duration": walked,
+        "fell": bool(traj["fell"]),
+        "strides_analysed": metrics["strides"],
+        "reference": REFERENCE,
+        "units": {"speed": "m/s", "stride_length": "m", "stride_frequency": "Hz", "peak_grf_bw": "body weights",
+                  "metabolic_rate": "W/kg", "duration": "s"},
+        "params": params,
+        "figures": figures,
+    }
+    write_json(out / "summary.json", summary)
+    return summary

@@ -1,0 +1,269 @@
+"""IPOPT (CasADi's bundled build) on a ``MultipleShooting`` NLP.
+
+CasADi's ``nlpsol("ipopt")`` gets the objective and the linear/boundary constraints as
+CasADi expressions (exact derivatives) and the continuity defects as a
+``casadi.Callback`` whose Jacobian is the transcription's sparse finite difference.
+The Hessian is IPOPT's limited-memory quasi-Newton approximation.  Each iteration
+prints one progress line; every ``checkpoint_every`` iterations the iterate goes to
+``out_dir/checkpoint.npz``; a failed solve keeps the best iterate seen.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from optimizers.checkpoint import BEST, CHECKPOINT, Checkpoint
+from optimizers.shooting import Guess, MultipleShooting
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """IPOPT settings (names follow IPOPT's options where there is one)."""
+
+    max_iterations: int = 3000
+    tolerance: float = 1e-4  # IPOPT tol: scaled overall optimality error
+    constraint_tolerance: float = 1e-6  # constr_viol_tol: max |defect| [m, rad, m/s, rad/s] (thesis 1e-6)
+    acceptable_tolerance: float = 1e-2  # acceptable_tol, with the same constraint tolerance
+    acceptable_iterations: int = 15  # acceptable_iter
+    hessian_memory: int = 20  # limited_memory_max_history
+    mu_strategy: str = "adaptive"
+    max_wall_time: float = 1e20  # s
+    checkpoint_every: int = 10  # iterations between checkpoints (0: none)
+    print_level: int = 0  # IPOPT's own output (0: only the progress lines below)
+    progress: bool = True  # one line per iteration
+
+    def __post_init__(self):
+        for name in ("max_iterations", "acceptable_iterations", "hessian_memory", "checkpoint_every", "print_level"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or value < 0:
+                raise ValueError(f"SolverOptions.{name} must be a non-negative integer, got {value!r}")
+        for name in ("tolerance", "constraint_tolerance", "acceptable_tolerance", "max_wall_time"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ValueError(f"SolverOptions.{name} must be a positive number, got {value!r}")
+        if self.mu_strategy not in ("adaptive", "monotone"):
+            raise ValueError(f"SolverOptions.mu_strategy must be 'adaptive' or 'monotone', got {self.mu_strategy!r}")
+        if self.print_level > 12:
+            raise ValueError(f"SolverOptions.print_level must be 0..12, got {self.print_level!r}")
+
+    def ipopt(self) -> dict:
+        return {
+            "hessian_approximation": "limited-memory",
+            "limited_memory_max_history": self.hessian_memory,
+            "max_iter": self.max_iterations,
+            "tol": self.tolerance,
+            "constr_viol_tol": self.constraint_tolerance,
+            "acceptable_tol": self.acceptable_tolerance,
+            "acceptable_constr_viol_tol": self.constraint_tolerance,
+            "acceptable_iter": self.acceptable_iterations,
+            "mu_strategy": self.mu_strategy,
+            "max_wall_time": float(self.max_wall_time),
+            "print_level": self.print_level,
+            "sb": "yes",
+        }
+
+
+@dataclass
+class SolveResult:
+    w: np.ndarray  # scaled NLP variables of the returned iterate
+    status: str  # IPOPT's return status
+    success: bool  # IPOPT converged (to tolerance or to the acceptable level)
+    iterations: int  # over all resumed runs
+    objective: float
+    max_defect: float  # max |continuity defect| of the returned iterate [physical units]
+    max_violation: float  # max violation of all constraints and bounds
+    wall_time: float  # s, this run
+    history: list  # (iteration, objective, violation) per iteration
+
+
+class _Defects(ca.Callback):
+    """g(w) = continuity defects, with the sparse FD Jacobian."""
+
+    def __init__(self, shooting: MultipleShooting):
+        ca.Callback.__init__(self)
+        self.shooting = shooting
+        self._jacobian = None
+        self.construct("defects", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.shooting.n_var, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.shooting.n_defect, 1)
+
+    def eval(self, arg):
+        return [ca.DM(self.shooting.defects(np.asarray(arg[0]).ravel()))]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jacobian = _DefectJacobian(name, self.shooting, opts)
+        return self._jacobian
+
+
+class _DefectJacobian(ca.Callback):
+    def __init__(self, name, shooting: MultipleShooting, opts):
+        ca.Callback.__init__(self)
+        self.shooting = shooting
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2  # w, nominal defects
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.shooting.n_var if i == 0 else self.shooting.n_defect, 1)
+
+    def get_sparsity_out(self, i):
+        return self.shooting.jacobian_sparsity
+
+    def eval(self, arg):
+        values = self.shooting.jacobian(np.asarray(arg[0]).ravel())
+        return [ca.DM(self.shooting.jacobian_sparsity, values)]
+
+
+class _Monitor(ca.Callback):
+    """IPOPT's intermediate callback: progress line, best iterate, checkpoints."""
+
+    def __init__(self, *, n_var: int, lbg, ubg, lbx, ubx, options: SolverOptions, out_dir: Path | None,
+                 first_iteration: int):
+        ca.Callback.__init__(self)
+        self.n_var, self.n_con = n_var, len(lbg)
+        self.lbg, self.ubg, self.lbx, self.ubx = lbg, ubg, lbx, ubx
+        self.options, self.out_dir = options, out_dir
+        self.iteration = first_iteration - 1
+        self.history: list[tuple[int, float, float]] = []
+        self.best: Checkpoint | None = None
+        self.start = time.perf_counter()
+        self.construct("monitor", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = {"x": self.n_var, "f": 1, "g": self.n_con, "lam_x": self.n_var, "lam_g": self.n_con, "lam_p": 0}
+        return ca.Sparsity.dense(n[ca.nlpsol_out(i)], 1)
+
+    def violation(self, w, g) -> float:
+        return float(max(np.max(self.lbg - g, initial=0.0), np.max(g - self.ubg, initial=0.0),
+                         np.max(self.lbx - w, initial=0.0), np.max(w - self.ubx, initial=0.0)))
+
+    def eval(self, arg):
+        self.iteration += 1
+        w, f, g = (np.asarray(a).ravel() for a in arg[:3])
+        cp = Checkpoint(w=w.copy(), lam_x=np.asarray(arg[3]).ravel(), lam_g=np.asarray(arg[4]).ravel(),
+                        iteration=self.iteration, objective=float(f[0]), violation=self.violation(w, g))
+        self.history.append((cp.iteration, cp.objective, cp.violation))
+        if self.best is None or self._better(cp, self.best):
+            self.best = cp
+        if self.options.progress:
+            print(f"iter {cp.iteration:5d}  objective {cp.objective:.6g}  violation {cp.violation:.3e}  "
+                  f"{time.perf_counter() - self.start:7.1f} s", flush=True, file=sys.stdout)
+        every = self.options.checkpoint_every
+        if self.out_dir is not None and every and cp.iteration % every == 0:
+            cp.save(self.out_dir / CHECKPOINT)
+            self.best.save(self.out_dir / BEST)
+        return [0]
+
+    def _better(self, a: Checkpoint, b: Checkpoint) -> bool:
+        """Feasible beats infeasible; among feasible the lower objective, else the lower violation."""
+        tol = self.options.constraint_tolerance
+        fa, fb = a.violation <= tol, b.violation <= tol
+        if fa != fb:
+            return fa
+        return a.objective < b.objective if fa else a.violation < b.violation
+
+
+def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = SolverOptions(), *,
+          out_dir: Path | None = None, resume: bool = False) -> SolveResult:
+    """Solves the NLP from ``guess`` (or from ``out_dir``'s checkpoint with ``resume``)."""
+    w0 = shooting.check_guess(guess)
+    w = ca.MX.sym("w", shooting.n_var)
+    defects = _Defects(shooting)
+    extra, lbe, ube, _ = shooting.constraints(w)
+    g = ca.vertcat(defects(w), extra)
+    lbg = np.concatenate([np.zeros(shooting.n_defect), lbe])
+    ubg = np.concatenate([np.zeros(shooting.n_defect), ube])
+    lbx, ubx = shooting.scaled_lower, shooting.scaled_upper
+    out_dir = None if out_dir is None else Path(out_dir)
+    first_iteration, lam_x0, lam_g0 = 0, None, None
+    warm = {}
+    if resume:
+        if out_dir is None:
+            raise ValueError("resume needs an out_dir holding a checkpoint")
+        path = out_dir / CHECKPOINT
+        if path.is_file():
+            cp = Checkpoint.load(path, n_var=shooting.n_var, n_con=len(lbg))
+            w0, lam_x0, lam_g0, first_iteration = cp.w, cp.lam_x, cp.lam_g, cp.iteration
+            warm = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9}
+            print(f"resuming from {path} (iteration {cp.iteration}, violation {cp.violation:.3e})", flush=True)
+        else:
+            print(f"no checkpoint at {path}: starting from the initial guess", flush=True)
+    monitor = _Monitor(n_var=shooting.n_var, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx, options=options,
+                       out_dir=out_dir, first_iteration=first_iteration)
+    nlp = {"x": w, "f": shooting.objective(w), "g": g}
+    solver = ca.nlpsol("shooting", "ipopt", nlp, {
+        "ipopt": {**options.ipopt(), **warm},
+        "print_time": False,
+        "iteration_callback": monitor,
+        "iteration_callback_ignore_errors": False,
+    })
+    args = {"x0": w0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+    if lam_x0 is not None:
+        args.update(lam_x0=lam_x0, lam_g0=lam_g0)
+    start = time.perf_counter()
+    sol = solver(**args)
+    wall = time.perf_counter() - start
+    stats = solver.stats()
+    status = str(stats.get("return_status", "unknown"))
+    success = bool(stats.get("success", False))
+    w_final = np.asarray(sol["x"]).ravel()
+    final = Checkpoint(w=w_final, lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(),
+                       iteration=monitor.iteration, objective=float(sol["f"]),
+                       violation=monitor.violation(w_final, np.asarray(sol["g"]).ravel()))
+    if not success and monitor.best is not None and monitor._better(monitor.best, final):
+        final = monitor.best
+    if out_dir is not None:
+        final.save(out_dir / CHECKPOINT)
+        final.save(out_dir / BEST)
+    max_defect = float(np.max(np.abs(shooting.defects(final.w))))
+    if not success:
+        print(f"IPOPT did not converge: {status}; keeping the best iterate "
+              f"(iteration {final.iteration}, objective {final.objective:.6g}, violation {final.violation:.3e})",
+              flush=True)
+    return SolveResult(w=final.w, status=status, success=success, iterations=monitor.iteration,
+                       objective=final.objective, max_defect=max_defect, max_violation=final.violation,
+                       wall_time=wall, history=monitor.history)
+
+
+def default_threads() -> int:
+    """Rollout threads: the CPUs this process may use."""
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def options_dict(options: SolverOptions) -> dict:
+    return asdict(options)
