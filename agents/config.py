@@ -23,7 +23,7 @@ class PPOConfig:
 
     learning_rate: float = 3e-4
     rollout_steps: int = 2048  # env steps per rollout, all env copies together
-    batch_size: int = 256  # rl-zoo: 64; 256 trains 1.7x faster here (benchmarks/rl_throughput.py)
+    batch_size: int = 256  # rl-zoo: 64; 256 cuts PPO wall time by a quarter (benchmarks/rl_throughput.py)
     n_epochs: int = 10
     gamma: float = 0.99  # 0.99 per 25 ms step: a ~2.5 s horizon, about one 20 m sprint
     gae_lambda: float = 0.95
@@ -89,22 +89,42 @@ class EnvConfig:
         return dataclasses.asdict(self)
 
 
-# Sprint20m-v0: the env's default time cost (1 per second) makes standing still
-# (-15 over the 15 s limit) worse than falling at once (-10), so early policies
-# learn to fall.  Without it, the return is the distance run minus the fall
-# penalty; the discount (gamma 0.99 per 25 ms) still rewards covering it sooner,
-# and finishing ends the episode with nothing lost.  A small reset noise gives
-# evaluation a finish-time distribution instead of one repeated episode.
+# Sprint20m-v0 reward (env kwargs; the env's defaults are left alone).  With the
+# default time cost of 1/s, standing still for the 15 s limit (-15) is worse than
+# falling at once (-10); with a fall penalty of 10 m-equivalents, any attempt that
+# falls before 10 m scores below standing.  PPO probes of 50 k steps learned to
+# stand in both cases (docs/model-notes.md, "RL agents").  Here the return is the
+# trunk-COM distance run minus a fall penalty worth 1 m, so moving forward pays
+# from the first metre; the discount (gamma 0.99 per 25 ms) still rewards covering
+# it sooner, and finishing ends the episode with nothing lost.  A small reset
+# noise makes evaluation a finish-time distribution instead of one repeated episode.
 SPRINT_ENV_KWARGS: dict[str, Any] = {
     "time_cost": 0.0,  # 1/s
-    "fall_penalty": 10.0,  # per fall
+    "fall_penalty": 1.0,  # per fall, in units of forward reward (1 = 1 m)
     "forward_reward_weight": 1.0,  # 1/m
     "ctrl_cost_weight": 0.01,
     "reset_noise_scale": 0.01,  # rad
 }
 
+# MaxSpeed-v0 (16 muscles, 10 ms control): the same reasoning as the sprint, over
+# its 5 s limit; a fall costs 1 m of progress instead of 10.
+MAX_SPEED_ENV_KWARGS: dict[str, Any] = {
+    "fall_penalty": 1.0,  # per fall, in metres of forward reward
+    "reset_noise_scale": 0.01,  # rad
+}
+
+# Walk-v0 keeps its reward (speed tracking, effort, alive bonus 1/s, fall 10):
+# the alive bonus already makes standing better than falling.
+WALK_ENV_KWARGS: dict[str, Any] = {
+    "reset_noise_scale": 0.01,  # rad
+}
+
+MUSCULO_EVAL = {"eval_freq": 20_000, "eval_episodes": 3}  # episodes of 500-1000 steps at ~200-500 steps/s
+
 CONFIGS: dict[str, EnvConfig] = {
     "Sprint20m-v0": EnvConfig(env_id="Sprint20m-v0", env_kwargs=SPRINT_ENV_KWARGS, metric="finish_time"),
+    "MaxSpeed-v0": EnvConfig(env_id="MaxSpeed-v0", env_kwargs=MAX_SPEED_ENV_KWARGS, **MUSCULO_EVAL),
+    "Walk-v0": EnvConfig(env_id="Walk-v0", env_kwargs=WALK_ENV_KWARGS, **MUSCULO_EVAL),
 }
 
 DEFAULT = EnvConfig(env_id="")

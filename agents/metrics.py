@@ -119,6 +119,7 @@ def gait_metrics(solution: dict[str, np.ndarray], distance: float = 20.0) -> dic
     inside = s["t"] <= until
     dt = np.diff(s["t"], append=s["t"][-1])[inside]
     fx = s["grf"][inside, :, 0].sum(axis=1)
+    fz = s["grf"][inside, :, 1].sum(axis=1)
     weight = float(s["body_weight"])
     complete = [p.duration for p in phases if p.touchdown and p.end < until]
     return {
@@ -131,5 +132,6 @@ def gait_metrics(solution: dict[str, np.ndarray], distance: float = 20.0) -> dic
         "net_horizontal_impulse": float(np.sum(fx * dt) / weight),
         "propulsive_impulse": float(np.sum(np.clip(fx, 0, None) * dt) / weight),
         "braking_impulse": float(np.sum(np.clip(fx, None, 0) * dt) / weight),
+        "vertical_impulse": float(np.sum(fz * dt) / weight),
         "stances": [dict(vars(p), duration=p.duration) for p in phases],
     }

@@ -53,11 +53,14 @@ class Episode:
     fell: bool
     finished: bool
     finish_time: float | None
+    average_speed: float | None = None  # m/s, the env's own info["average_speed"] where it reports one
     trajectory: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
     @property
     def mean_speed(self) -> float:
+        if self.average_speed is not None:
+            return self.average_speed
         return self.forward_distance / self.duration if self.duration > 0 else 0.0
 
     def summary(self) -> dict:
@@ -107,7 +110,8 @@ def run_episode(model, env: gym.Env, *, seed: int, obs_normalizer: VecNormalize 
     return Episode(seed=seed, env_return=total, reward_terms=terms, env_steps=n, duration=float(data.time),
                    forward_distance=distance, fell=bool(info.get("fell", False)),
                    finished=bool(info.get("finished", False)),
-                   finish_time=None if finish is None else float(finish), trajectory=trajectory, frames=frames)
+                   finish_time=None if finish is None else float(finish), trajectory=trajectory, frames=frames,
+                   average_speed=float(info["average_speed"]) if "average_speed" in info else None)
 
 
 def summarize(episodes: list[Episode], metric: str) -> dict:

@@ -185,7 +185,10 @@ def train(*, env_id: str, algo: str, timesteps: int, seed: int, out: Path, n_env
         model = cls("MlpPolicy", venv, seed=seed, device="cpu", tensorboard_log=tb, verbose=0, **algo_cfg.kwargs(n_envs))
         curve, wall_before = [], 0.0
 
+    probe = venv.get_attr("unwrapped", [0])[0]
     run_info = {"env_id": cfg.env_id, "algo": algo, "seed": seed, "n_envs": n_envs, "timesteps": timesteps,
+                "model": {"file": getattr(probe, "model_file", ""), "timestep": float(probe.model.opt.timestep),
+                          "control_dt": float(probe.dt)},
                 "config": cfg.to_dict(), "algo_config": dataclasses.asdict(algo_cfg),
                 "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
                 "env_steps": int(model.num_timesteps), "wall_time_s": wall_before, "complete": False}

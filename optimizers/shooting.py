@@ -104,6 +104,8 @@ class MultipleShooting:
         self._x0 = mujoco.mj_stateSize(self._model, mujoco.mjtState.mjSTATE_TIME.value)
         self._cache_key: bytes | None = None
         self._cache_value: np.ndarray | None = None
+        self._jac_key: bytes | None = None
+        self._jac_value: np.ndarray | None = None
         self.rollout_count = 0  # interval integrations done, for benchmarks
         self._build_sparsity()
 
@@ -208,8 +210,11 @@ class MultipleShooting:
         self.jacobian_rows, self.jacobian_cols = rows.ravel()[self._ccs_order], cols.ravel()[self._ccs_order]
 
     def jacobian(self, w: np.ndarray) -> np.ndarray:
-        """Nonzeros of d(defects)/dw in the CCS order of ``jacobian_sparsity``."""
+        """Nonzeros of d(defects)/dw in the CCS order of ``jacobian_sparsity`` (cached:
+        CasADi asks for it once per batch of directional derivatives)."""
         w = np.asarray(w, dtype=float)
+        if w.tobytes() == self._jac_key:
+            return self._jac_value.copy()
         m, nx, nu, h = self.m, self.nx, self.nu, self.fd_step
         nominal = self.defects(w).reshape(m, nx)
         z = self.unscale(w)
@@ -230,7 +235,10 @@ class MultipleShooting:
         blocks = np.empty((m, nx, g + 1))
         blocks[..., :g] = ((ends - s_hat[None]) / h).transpose(1, 2, 0)
         blocks[..., g] = -range_s[1:]
-        return blocks.ravel()[self._ccs_order]
+        # A perturbed interval that diverged (NaN) while its nominal did not: no derivative information.
+        values = np.nan_to_num(blocks.ravel()[self._ccs_order], nan=0.0, posinf=0.0, neginf=0.0)
+        self._jac_key, self._jac_value = w.tobytes(), values
+        return values.copy()
 
     def jacobian_matrix(self, w: np.ndarray) -> sp.csc_matrix:
         """The defect Jacobian as a scipy matrix (tests, diagnostics)."""

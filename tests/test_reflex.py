@@ -177,3 +177,104 @@ def test_bad_parameters_raise():
     with pytest.raises(ValueError, match="dt"):
         ReflexController(dt=0.0)
     assert load_params({"G_SOL": 2.0})["G_SOL"] == 2.0
+
+
+# --- gait analysis of the study --------------------------------------------------------------
+def test_gait_measures_of_a_synthetic_walk():
+    from gait_envs.studies.reflex_walk import analyse
+
+    dt, bw, period, speed = 0.001, 700.0, 1.1, 1.3  # s, N, s (stride), m/s
+    t = np.arange(0.0, 6.0, dt)
+    phase = (t % period) / period
+    left = np.where(phase < 0.6, 1.2 * bw * np.sin(np.pi * phase / 0.6), 0.0)  # 60 % stance, peak 1.2 BW
+    right = np.roll(left, int(round(0.5 * period / dt)))
+    grf = np.zeros((len(t), 2, 2))
+    grf[:, 0, 1], grf[:, 1, 1] = right, left
+    qpos = np.zeros((len(t) + 1, 9))
+    qpos[:-1, 0] = speed * t
+    traj = {"t": np.append(t, t[-1] + dt), "qpos": qpos, "grf": grf, "metabolic": np.full(len(t), 4.0)}  # W/kg
+    m = analyse(traj, body_weight=bw, x_index=0, settle=1.0)
+    assert m["strides"] >= 3
+    assert m["stride_frequency"] == pytest.approx(1 / period, rel=1e-3)
+    assert m["stride_length"] == pytest.approx(speed * period, rel=1e-3)
+    assert m["speed"] == pytest.approx(speed, rel=1e-3)
+    assert m["peak_grf_bw"] == pytest.approx(1.2, rel=1e-3)
+    assert m["metabolic_rate"] == pytest.approx(4.0)
+
+
+# --- closed loop on the musculoskeletal biped --------------------------------------------------
+@pytest.fixture(scope="module")
+def musculo_model():
+    from gait_envs.models import load_model
+
+    return load_model("musculo_biped.xml")
+
+
+@pytest.fixture(scope="module")
+def quick_walk(musculo_model):
+    from gait_envs.controllers.reflex import walk
+
+    return walk(musculo_model, duration=3.0)
+
+
+def test_quick_reflex_walk_moves_forward_without_falling(quick_walk, musculo_model):
+    traj = quick_walk
+    assert not bool(traj["fell"])
+    assert float(traj["duration"]) == pytest.approx(3.0, abs=1e-6)
+    x = traj["qpos"][:, musculo_model.joint("x").qposadr[0]]
+    assert (x[-1] - x[0]) / 3.0 > 0.8  # m/s
+    # Both feet take turns: each is loaded and unloaded during the walk.
+    bw = musculo_model.body_subtreemass[0] * 9.81
+    for side in range(2):
+        fz = traj["grf"][:, side, 1] / bw
+        assert fz.max() > 0.8 and fz.min() < 0.01
+    ctrl = traj["ctrl"]
+    assert ctrl.min() >= 0.01 - 1e-12 and ctrl.max() <= 1.0 + 1e-12
+
+
+def test_walk_obeys_sol_force_feedback_in_stance(musculo_model):
+    """In closed loop, SOL's excitation in stance is S0 + G F_SOL/F_max of 20 ms before."""
+    import mujoco
+
+    from gait_envs.controllers.reflex import CONTROL_DT, walking_posture
+    from gait_envs.models.musculo import MusculoBiped
+
+    data = mujoco.MjData(musculo_model)
+    biped = MusculoBiped(musculo_model, data)
+    ctrl = ReflexController(dt=CONTROL_DT)
+    data.qpos[:], data.qvel[:], data.act[:] = walking_posture(musculo_model, ctrl.p)
+    sol, force, stance = [], [], []
+    for _ in range(400):
+        mujoco.mj_forward(musculo_model, data)
+        u = ctrl(biped)
+        sol.append(excitation(u, 0, SOL))
+        force.append(biped.muscle_force("SOL_R") / biped.max_isometric_force("SOL_R"))
+        stance.append(bool(ctrl.stance[0]))
+        data.ctrl[ctrl.order_for(musculo_model)] = u
+        mujoco.mj_step(musculo_model, data, nstep=2)
+    lag = round(ctrl.p["delay_long"] / CONTROL_DT)
+    k = np.array([i for i in range(lag, 400) if stance[i]])
+    assert len(k) > 100
+    expected = np.clip(ctrl.p["S0_SOL"] + ctrl.p["G_SOL"] * np.array(force)[k - lag], 0.01, 1.0)
+    np.testing.assert_allclose(np.array(sol)[k], expected, rtol=1e-9)
+    assert max(force) > 0.1  # the soleus does carry load in stance
+
+
+def test_controller_drives_the_walk_env(musculo_model):
+    import gymnasium as gym
+
+    import gait_envs  # noqa: F401  registers the envs
+    from gait_envs.controllers.reflex import walking_posture
+
+    env = gym.make("Walk-v0", control_dt=0.001, time_limit=1.0)
+    ctrl = ReflexController(dt=env.unwrapped.dt)
+    env.reset(options={"initial_state": walking_posture(env.unwrapped.model, ctrl.p)})
+    for _ in range(1000):
+        action = ctrl.action(env)
+        assert np.all(np.abs(action) <= 1.0 + 1e-9)
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert not info["fell"] and truncated
+    assert info["average_speed"] > 0.8
+    env.close()

@@ -38,27 +38,27 @@ class JogConfig:
     """Gains and targets of the PD jog (units in the comments)."""
 
     # (i) trunk posture, by the stance hip torque
-    trunk_kp: float = 300.0  # N m/rad, trunk angle error -> stance hip torque
+    trunk_kp: float = 300.0  # N m/rad, trunk angle -> stance hip torque
     trunk_kd: float = 40.0  # N m s/rad, trunk angular rate -> stance hip torque
-    # (ii) swing-leg placement (Raibert): foot lands half a stance ahead plus a speed correction
+    # (ii) swing-leg placement (Raibert): land half a stance ahead of the hip, less a speed correction
     swing_kp: float = 150.0  # N m/rad, swing hip angle error -> hip torque
     swing_kd: float = 12.0  # N m s/rad
     target_speed: float = 4.3  # m/s, the speed the foot placement servoes to
-    speed_gain: float = 0.06  # m per m/s of speed shortfall, foot placed closer under the hip
-    max_placement_offset: float = 0.12  # m, cap on the speed correction (limits the acceleration)
-    stance_time_guess: float = 0.2  # s, stance duration assumed before the first one is measured
-    max_touchdown_angle: float = 0.6  # rad, cap on the swing-leg target angle
-    # (iii) leg forces: stance leg as a stiff spring with thrust, swing leg retracted
+    speed_gain: float = 0.06  # m of foot-placement shift per m/s of speed shortfall
+    max_placement_offset: float = 0.12  # m, cap on that shift (it sets the acceleration)
+    stance_time_guess: float = 0.2  # s, stance duration assumed before one is measured
+    max_touchdown_angle: float = 0.6  # rad, cap on the touchdown hip angle
+    # (iii) stance-leg sweep and thrust, swing-leg retraction
+    start_sweep: float = 30.0  # N m, stance-hip extension torque of the first stance (falls forward from rest)
+    start_sweep_time: float = 0.15  # s, how long the first stance sweeps
     stance_kp: float = 1700.0  # N/m, virtual stance-leg stiffness added to the leg spring
-    stance_kd: float = 0.0  # N s/m, added stance-leg damping
-    stance_length: float = 1.0  # m, rest length of the virtual stance spring
-    thrust: float = 120.0  # N, extra leg force while the stance leg extends (push-off)
-    sweep_torque: float = 0.0  # N m, stance-hip extension torque during push-off
+    stance_length: float = 1.0  # m, rest length of that virtual spring
+    thrust: float = 120.0  # N, extra stance-leg force for the push-off
+    thrust_angle: float = 0.6  # rad, the push-off starts once the extending stance leg is behind this hip angle
     swing_length: float = 0.8  # m, retracted swing-leg length (foot clearance)
-    touchdown_length: float = 1.0  # m, swing-leg length at touchdown
-    extend_angle: float = 0.0  # rad, swing hip angle past which the leg re-extends for landing
-    swing_leg_kp: float = 3000.0  # N/m, swing-leg length servo
-    swing_leg_kd: float = 100.0  # N s/m
+    touchdown_length: float = 1.0  # m, swing-leg length for the landing
+    extend_angle: float = 0.15  # rad, hip flexion past which the swing leg re-extends
+    swing_leg_kp: float = 800.0  # N/m, swing-leg length feedback on top of the spring feedforward
     # phase detection
     contact_threshold: float = 0.02  # body weights, vertical GRF that marks a contact
     min_swing_time: float = 0.1  # s, a swing shorter than this cannot end in a touchdown
@@ -73,60 +73,82 @@ class JogConfig:
 
 
 class JogController:
-    """Event-based PD controller: Sprint20m-v0 observation in, actuator controls (N m, N) out."""
+    """Event-based PD controller: Sprint20m-v0 observation in, actuator controls (N m, N) out.
 
-    def __init__(self, config: JogConfig, control_dt: float, ctrl_low: np.ndarray, ctrl_high: np.ndarray):
+    Each leg is in stance (loaded foot) or swing.  The stance hip holds the trunk
+    upright; the swing leg that lands next servoes to the Raibert touchdown angle,
+    the other swing leg mirrors the stance (or landing) leg, scissor-fashion.
+    """
+
+    def __init__(self, model: mujoco.MjModel, config: JogConfig, control_dt: float):
         self.config = config
-        self.control_dt = control_dt
-        self.ctrl_low = np.asarray(ctrl_low, dtype=float)
-        self.ctrl_high = np.asarray(ctrl_high, dtype=float)
+        self.control_dt = float(control_dt)
+        self.ctrl_low = model.actuator_ctrlrange[:, 0].copy()
+        self.ctrl_high = model.actuator_ctrlrange[:, 1].copy()
+        leg = model.joint("l_R")
+        self.leg_stiffness = float(model.jnt_stiffness[leg.id])  # N/m, the leg spring of the MJCF
+        self.leg_rest_length = float(model.qpos_spring[leg.qposadr[0]])  # m
         self.reset()
 
     def reset(self) -> None:
-        # From rest the right leg stands and the left leg starts its first swing.
+        # From rest the right leg stands and the left leg starts the first swing.
         self.phase = {"R": STANCE, "L": SWING}
         self.phase_time = {"R": 0.0, "L": 0.0}
+        self.time = 0.0
+        self.next_lander = "L"
         self.stance_time = self.config.stance_time_guess
 
     def _update_phases(self, obs: np.ndarray) -> None:
         c = self.config
+        self.time += self.control_dt
         for side in SIDES:
             self.phase_time[side] += self.control_dt
             loaded = obs[_OBS_GRF_Z[side]] > c.contact_threshold
             if self.phase[side] == SWING and loaded and self.phase_time[side] >= c.min_swing_time:
                 self.phase[side], self.phase_time[side] = STANCE, 0.0
-            elif self.phase[side] == STANCE and not loaded and self.phase_time[side] > 0.0:
-                self.stance_time = self.phase_time[side]
+                self.next_lander = _other(side)
+            elif self.phase[side] == STANCE and not loaded:
+                if self.time > self.phase_time[side] + self.control_dt:  # a full stance, not the start
+                    self.stance_time = self.phase_time[side]
                 self.phase[side], self.phase_time[side] = SWING, 0.0
 
     def touchdown_angle(self, speed: float) -> float:
-        """Raibert foot placement: the hip angle that puts the foot at the neutral point
-        v T_stance / 2 ahead of the hip, minus a capped correction for a speed shortfall."""
+        """Raibert foot placement: the hip angle that puts the foot v T_stance / 2 ahead
+        of the hip (the neutral point) less a capped shift for a speed shortfall."""
         c = self.config
-        offset = np.clip(c.speed_gain * (c.target_speed - speed), -c.max_placement_offset, c.max_placement_offset)
-        reach = 0.5 * speed * self.stance_time - offset
+        shift = np.clip(c.speed_gain * (c.target_speed - speed), -c.max_placement_offset, c.max_placement_offset)
+        reach = 0.5 * speed * self.stance_time - shift
         angle = np.arcsin(np.clip(reach / c.touchdown_length, -1.0, 1.0))
         return float(np.clip(angle, -c.max_touchdown_angle, c.max_touchdown_angle))
+
+    def _leg_force_for(self, length_ref: float, length: float, gain: float) -> float:
+        """Leg force that holds ``length_ref`` against the leg spring, plus feedback."""
+        return self.leg_stiffness * (length_ref - self.leg_rest_length) + gain * (length_ref - length)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         c = self.config
         self._update_phases(obs)
-        speed = obs[_OBS_HIP_SPEED]
-        target = self.touchdown_angle(speed)
+        angle = {s: obs[_OBS_HIP_ANGLE[s]] for s in SIDES}
+        angle_rate = {s: obs[_OBS_HIP_RATE[s]] for s in SIDES}
+        length = {s: obs[_OBS_LEG_LENGTH[s]] for s in SIDES}
+        length_rate = {s: obs[_OBS_LEG_RATE[s]] for s in SIDES}
+        target = self.touchdown_angle(obs[_OBS_HIP_SPEED])
+        stance = [s for s in SIDES if self.phase[s] == STANCE]
         torque = dict.fromkeys(SIDES, 0.0)
         force = dict.fromkeys(SIDES, 0.0)
-        stance = [s for s in SIDES if self.phase[s] == STANCE]
         for side in SIDES:
-            length, rate = obs[_OBS_LEG_LENGTH[side]], obs[_OBS_LEG_RATE[side]]
             if self.phase[side] == SWING:
-                angle, angle_rate = obs[_OBS_HIP_ANGLE[side]], obs[_OBS_HIP_RATE[side]]
-                torque[side] = float(np.clip(c.swing_kp * (target - angle) - c.swing_kd * angle_rate,
+                other = _other(side)
+                leading = side == self.next_lander and self.phase[other] == SWING
+                angle_ref = target if leading else -angle[other]
+                torque[side] = float(np.clip(c.swing_kp * (angle_ref - angle[side]) - c.swing_kd * angle_rate[side],
                                              self.ctrl_low[0], self.ctrl_high[0]))
-                length_ref = c.touchdown_length if angle > c.extend_angle else c.swing_length
-                force[side] = c.swing_leg_kp * (length_ref - length) - c.swing_leg_kd * rate
+                extend = leading or angle[side] > c.extend_angle
+                length_ref = c.touchdown_length if extend else c.swing_length
+                force[side] = self._leg_force_for(length_ref, length[side], c.swing_leg_kp)
             else:
-                force[side] = c.stance_kp * (c.stance_length - length) - c.stance_kd * rate
-                if rate > 0.0:
+                force[side] = c.stance_kp * (c.stance_length - length[side])
+                if length_rate[side] > 0.0 and angle[side] < c.thrust_angle:
                     force[side] += c.thrust
         if stance:
             # The stance hip torque holds the trunk upright and cancels the swing torque's
@@ -134,6 +156,11 @@ class JogController:
             trunk = c.trunk_kp * obs[_OBS_TRUNK_ANGLE] + c.trunk_kd * obs[_OBS_TRUNK_RATE]
             swing_reaction = sum(torque[s] for s in SIDES if s not in stance)
             for side in stance:
-                pushing = obs[_OBS_LEG_RATE[side]] > 0.0
-                torque[side] = (trunk - swing_reaction) / len(stance) - (c.sweep_torque if pushing else 0.0)
+                torque[side] = (trunk - swing_reaction) / len(stance)
+            if self.time <= c.start_sweep_time and "R" in stance:
+                torque["R"] -= c.start_sweep
         return np.clip(np.array([torque["R"], torque["L"], force["R"], force["L"]]), self.ctrl_low, self.ctrl_high)
+
+
+def _other(side: str) -> str:
+    return "L" if side == "R" else "R"

@@ -32,6 +32,8 @@ from typing import Mapping
 
 import numpy as np
 
+from gait_envs._native import CONTACT_OUT
+
 MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "RF", "GLU", "HFL")
 SIDES = ("R", "L")
 SOL, TA, GAS, VAS, HAM, RF, GLU, HFL = range(len(MUSCLES))
@@ -95,6 +97,17 @@ class SensorReader:
         self.f_max = biped.params.f_max[self.order]
         self.l_opt = biped.params.l_opt[self.order]
         self.body_weight = biped.body_weight
+        # userdata rows (one per active contact site) of each foot, found once: MusculoBiped's
+        # contact_force searches them on every call.
+        model = biped.model
+        active = list(np.flatnonzero(model.site_user[:, 0] > 0))
+        self.contact_rows = [np.array([k for k, i in enumerate(active) if model.site(int(i)).name.startswith(f"contact_{s}")],
+                                      dtype=int) for s in SIDES]
+
+    def vertical_grf(self) -> np.ndarray:
+        """Vertical GRF of each foot [N] (from the last passive-force evaluation)."""
+        rows = self.biped.data.userdata.reshape(-1, CONTACT_OUT)
+        return np.array([rows[r, 1].sum() for r in self.contact_rows])
 
     def __call__(self) -> Sensors:
         b = self.biped
@@ -102,7 +115,7 @@ class SensorReader:
                        length=b.fiber_lengths[self.order] / self.l_opt,
                        knee_angle=np.array([b.inner_angle(f"knee_{s}") for s in SIDES]),
                        knee_velocity=np.array([b.joint_velocity(f"knee_{s}") for s in SIDES]),
-                       load=np.array([b.contact_force(s)[1] for s in SIDES]) / self.body_weight,
+                       load=self.vertical_grf() / self.body_weight,
                        lean=TRUNK_LEAN_SIGN * b.trunk_angle,
                        lean_rate=TRUNK_LEAN_SIGN * b.trunk_angular_velocity)
 
@@ -156,6 +169,15 @@ class ReflexController:
     def order_for(self, model) -> np.ndarray:
         """Index array ``idx`` with ``ctrl[idx] = excitations`` for a model's actuators."""
         return np.array([model.actuator(name).id for name in self.actuator_names])
+
+    def action(self, env) -> np.ndarray:
+        """The reflex excitations as an action of a ``MaxSpeed-v0``/``Walk-v0`` env, in
+        [-1, 1].  Create the controller with ``dt=env.unwrapped.dt``; the delays round to
+        whole control periods, so use a control period of a few ms (1 ms in the study)."""
+        base = env.unwrapped
+        ctrl = base.data.ctrl.copy()
+        ctrl[self.order_for(base.model)] = self(base.biped)
+        return base.ctrl_to_action(ctrl)
 
     # ---------------------------------------------------------------------------------
     def __call__(self, source) -> np.ndarray:
@@ -281,7 +303,7 @@ def fell(biped) -> bool:
 
 
 def walk(model, *, duration: float, params: Mapping[str, float] | None = None, stop_on_fall: bool = True,
-         progress=None) -> dict[str, np.ndarray]:
+         record: bool = True, progress=None) -> dict[str, np.ndarray]:
     """Simulates reflex walking from ``walking_posture`` for ``duration`` seconds.
 
     The controller runs every ``CONTROL_DT``; its excitations are held in between.
@@ -290,7 +312,7 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
     model's actuator order), ``grf`` (R/L, x/z, N), ``metabolic`` (W/kg),
     ``activation`` (``actuator_names`` order), ``moment`` (muscle generalised
     forces); ``fell`` and ``duration`` (time walked).  ``progress(t)`` is called
-    every simulated second.
+    every simulated second.  ``record=False`` keeps only ``t``, ``qpos`` (fast, for searches).
     """
     import mujoco
 
@@ -306,7 +328,7 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
         raise ValueError(f"model timestep {model.opt.timestep} s does not divide the control period {CONTROL_DT} s")
     data.qpos[:], data.qvel[:], data.act[:] = walking_posture(model, controller.p)
     order = controller.order_for(model)
-    names = controller.actuator_names
+    activation_order = [biped.muscle_names.index(n) for n in controller.actuator_names]
     periods = int(round(duration / CONTROL_DT))
     per_second = int(round(1.0 / CONTROL_DT))
     rec = {k: [] for k in ("t", "qpos", "qvel", "act", "ctrl", "grf", "metabolic", "activation", "moment")}
@@ -316,13 +338,14 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
         data.ctrl[order] = controller(biped)
         rec["t"].append(data.time)
         rec["qpos"].append(data.qpos.copy())
-        rec["qvel"].append(data.qvel.copy())
-        rec["act"].append(data.act.copy())
-        rec["ctrl"].append(data.ctrl.copy())
-        rec["grf"].append([biped.contact_force(s) for s in SIDES])
-        rec["metabolic"].append(biped.metabolic_rate())
-        rec["activation"].append([biped.activation(n) for n in names])
-        rec["moment"].append(data.qfrc_actuator.copy())
+        if record:
+            rec["qvel"].append(data.qvel.copy())
+            rec["act"].append(data.act.copy())
+            rec["ctrl"].append(data.ctrl.copy())
+            rec["grf"].append([biped.contact_force(s) for s in SIDES])
+            rec["metabolic"].append(biped.metabolic_rate())
+            rec["activation"].append(biped.activations[activation_order])
+            rec["moment"].append(data.qfrc_actuator.copy())
         mujoco.mj_step(model, data, nstep=substeps)
         if progress is not None and (k + 1) % per_second == 0:
             progress(data.time)
@@ -332,9 +355,25 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
                 break
     rec["t"].append(data.time)
     rec["qpos"].append(data.qpos.copy())
-    rec["qvel"].append(data.qvel.copy())
-    rec["act"].append(data.act.copy())
+    if record:
+        rec["qvel"].append(data.qvel.copy())
+        rec["act"].append(data.act.copy())
     out = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     out["fell"] = np.array(has_fallen)
     out["duration"] = np.array(data.time)
     return out
+
+
+def walking_state(model, *, settle: float = 4.0, params: Mapping[str, float] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(qpos, qvel, act) of the reflex walk at the first right heel strike after ``settle``
+    seconds: an initial state of walking for ``MaxSpeed-v0``/``Walk-v0``
+    (``reset(options={"initial_state": ...})``).  Raises ``RuntimeError`` if the walk falls first."""
+    traj = walk(model, duration=settle + 2.0, params=params)
+    t, fz = traj["t"][:-1], traj["grf"][:, 0, 1]
+    loaded = fz > load_params(params)["stance_load_threshold"] * model.body_subtreemass[0] * -model.opt.gravity[2]
+    strikes = np.flatnonzero(loaded[1:] & ~loaded[:-1] & (t[1:] >= settle)) + 1
+    if bool(traj["fell"]) or len(strikes) == 0:
+        raise RuntimeError(f"the reflex walk fell or took no step after {settle} s (walked {float(traj['duration']):.2f} s)")
+    k = strikes[0]
+    return traj["qpos"][k].copy(), traj["qvel"][k].copy(), traj["act"][k].copy()

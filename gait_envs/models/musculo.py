@@ -192,26 +192,12 @@ def static_penetration(model: mujoco.MjModel, points: int) -> float:
     return float(np.roots([k2, 0.0, k1, -load]).real.max())
 
 
-def standing_state(model: mujoco.MjModel, activation: float = 0.05, trunk_angle: float = 0.0,
-                   x: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(qpos, qvel, act) standing still: joints straight, feet flat at their static
-    penetration, every muscle at activation ``activation`` and its equilibrium fibre length."""
+def equilibrium_act(model: mujoco.MjModel, qpos: np.ndarray, activation: float) -> np.ndarray:
+    """act with every muscle at ``activation`` and the fibre length that balances its
+    tendon (zero fibre velocity) in posture ``qpos``."""
     if not 0.01 <= activation <= 1:
         raise ValueError(f"activation must lie in [0.01, 1], got {activation!r}")
-    qpos = model.qpos0.copy()
     data = mujoco.MjData(model)
-    points = int(np.sum(model.site_user[:, 0] > 0))
-    qadr = {n: model.joint(n).qposadr[0] for n in JOINTS}
-    for n in JOINTS[3:]:
-        qpos[qadr[n]] = 0.0
-    qpos[qadr["theta_t"]] = trunk_angle
-    qpos[qadr["x"]] = x
-    data.qpos[:] = qpos
-    qpos[qadr["y"]] = 0.0
-    data.qpos[:] = qpos
-    mujoco.mj_kinematics(model, data)
-    sole = min(data.site_xpos[model.site(f"contact_{s}0").id, 2] for s in SIDES)
-    qpos[qadr["y"]] = -sole - static_penetration(model, max(points, 1))
     data.qpos[:] = qpos
     mujoco.mj_fwdPosition(model, data)
     p = hill.parameters(model)
@@ -221,4 +207,28 @@ def standing_state(model: mujoco.MjModel, activation: float = 0.05, trunk_angle:
         adr = model.actuator_actadr[i]
         act[adr] = hill.equilibrium_fiber_length(p.gain[k], p.bias[k], l_mt[k], activation)
         act[adr + 1] = activation
-    return qpos, np.zeros(model.nv), act
+    return act
+
+
+def standing_state(model: mujoco.MjModel, activation: float = 0.05, trunk_angle: float = 0.0, x: float = 0.0,
+                   leg_angles: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(qpos, qvel, act) at rest: leg joints at ``leg_angles`` (hip, knee, ankle for R then L;
+    default all zero: straight legs, feet flat), the lowest contact point at the static
+    penetration, muscles at ``activation`` and equilibrium fibre lengths."""
+    qadr = {n: model.joint(n).qposadr[0] for n in JOINTS}
+    leg_angles = np.zeros(6) if leg_angles is None else np.asarray(leg_angles, dtype=float)
+    if leg_angles.shape != (6,) or not np.all(np.isfinite(leg_angles)):
+        raise ValueError(f"leg_angles must be 6 finite angles [rad], got {leg_angles!r}")
+    qpos = model.qpos0.copy()
+    for n, angle in zip(JOINTS[3:], leg_angles):
+        qpos[qadr[n]] = angle
+    qpos[qadr["theta_t"]] = trunk_angle
+    qpos[qadr["x"]] = x
+    qpos[qadr["y"]] = 0.0
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    points = [model.site(f"contact_{s}{i}").id for s in SIDES for i in range(CONTACT_POINTS)]
+    active = [i for i in points if model.site_user[i, 0] > 0] or points
+    qpos[qadr["y"]] = -data.site_xpos[active, 2].min() - static_penetration(model, len(active))
+    return qpos, np.zeros(model.nv), equilibrium_act(model, qpos, activation)

@@ -2,8 +2,11 @@
 
 ``python -m gait_envs.studies.reflex_tune --budget N [--out DIR] [--eval-time S] [--apply]``
 
-A (mu, lambda) evolution strategy with a shrinking step on the relative change of
-each tuned parameter (a simple CMA-like search without covariance adaptation).
+An elitist (1+lambda) evolution strategy from the values in the parameter file:
+each generation perturbs the best candidate so far with Gaussian steps (one
+scale per parameter, see ``TUNED``) times a global factor that grows after a
+generation that improved and shrinks after one that did not (a 1/5-rule-like
+adaptation; a simple CMA-like search without covariance adaptation).
 Each candidate walks ``--eval-time`` seconds from the GH start posture; the score
 rewards time walked before a fall, then closeness of the mean speed to 1.3 m/s.
 Every evaluation is appended to ``DIR/search.json`` (atomic), so an interrupted
@@ -25,20 +28,22 @@ from gait_envs.io import read_json, write_json
 
 MODEL_FILE = "musculo_biped.xml"
 TARGET_SPEED = 1.3  # m/s, GH's start speed and the thesis' 1.306 m/s
-# Parameters searched, with the relative step (fraction of the value) each starts with.
+# Parameters searched, with the initial search step of each (in the parameter's unit).
 TUNED = {
-    "G_SOL": 0.15, "G_GAS": 0.15, "G_VAS": 0.15, "S0_VAS": 0.3, "G_TA": 0.15, "k_p": 0.2, "k_d": 0.3,
-    "theta_ref": 0.3, "delta_S": 0.3, "G_HFL": 0.3, "l_off_HFL": 0.08, "k_lean": 0.3, "G_HAM": 0.2,
-    "G_GLU": 0.2, "G_HAM_HFL": 0.2, "init_speed": 0.1, "init_swing_hip": 0.2,
+    "G_SOL": 0.15, "G_GAS": 0.15, "G_VAS": 0.15, "S0_VAS": 0.03, "G_TA": 0.15, "G_SOL_TA": 0.1,
+    "k_phi": 0.5, "k_p": 0.4, "k_d": 0.08, "theta_ref": 0.03, "S0_BAL": 0.02, "delta_S": 0.06,
+    "G_HFL": 0.1, "l_off_HFL": 0.04, "k_lean": 0.3, "G_HAM": 0.1, "G_GLU": 0.08, "G_HAM_HFL": 0.6,
+    "init_speed": 0.1, "init_swing_hip": 0.1,
 }
-POPULATION = 8
-PARENTS = 3
-STEP_DECAY = 0.97  # per generation
+SIGNED = {"theta_ref"}  # may go negative; every other tuned value is kept >= 0
+POPULATION = 6
+INITIAL_SCALE = 0.3  # global step factor of the first generation
+GROW, SHRINK = 1.3, 0.8  # step factor change after a generation that did / did not improve
 
 
 def score(model, params: dict, eval_time: float) -> dict:
     """Walks ``eval_time`` s; score = time walked + (10 - 10 |v - target|) if it did not fall."""
-    traj = walk(model, duration=eval_time, params=params)
+    traj = walk(model, duration=eval_time, params=params, record=False)
     walked = float(traj["duration"])
     x = traj["qpos"][:, model.joint("x").qposadr[0]]
     speed = float((x[-1] - x[0]) / max(walked, 1e-9))
@@ -60,9 +65,12 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int) -> dict:
     names = list(TUNED)
     step0 = np.array([TUNED[n] for n in names])
 
-    def record(rel: np.ndarray) -> dict:
-        params = dict(base) | {n: base[n] * (1.0 + r) for n, r in zip(names, rel)}
-        result = score(model, params, eval_time) | {"rel": rel.tolist()}
+    def candidate(delta) -> dict[str, float]:
+        return {n: base[n] + d if n in SIGNED else max(base[n] + d, 0.0) for n, d in zip(names, delta)}
+
+    def record(delta: np.ndarray) -> dict:
+        params = dict(base) | candidate(delta)
+        result = score(model, params, eval_time) | {"delta": delta.tolist()}
         log["evaluations"].append(result)
         write_json(log_path, log)
         print(f"reflex-tune {len(log['evaluations'])}/{budget}: score {result['score']:.2f} walked "
@@ -71,16 +79,17 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int) -> dict:
 
     if not log["evaluations"]:
         record(np.zeros(len(names)))
+    log.setdefault("scale", INITIAL_SCALE)
     while len(log["evaluations"]) < budget:
         evals = log["evaluations"]
-        generation = len(evals) // POPULATION
-        ranked = sorted(evals, key=lambda e: -e["score"])[:PARENTS]
-        centre = np.mean([e["rel"] for e in ranked], axis=0)
-        sigma = step0 * STEP_DECAY ** generation
-        for _ in range(min(POPULATION, budget - len(evals))):
-            record(np.clip(centre + sigma * rng.standard_normal(len(names)), -0.9, 3.0))
+        parent = max(evals, key=lambda e: e["score"])
+        children = [record(np.asarray(parent["delta"]) + log["scale"] * step0 * rng.standard_normal(len(names)))
+                    for _ in range(min(POPULATION, budget - len(evals)))]
+        improved = max(c["score"] for c in children) > parent["score"]
+        log["scale"] *= GROW if improved else SHRINK
+        write_json(log_path, log)
     best = max(log["evaluations"], key=lambda e: e["score"])
-    best_params = {n: base[n] * (1.0 + r) for n, r in zip(names, best["rel"])}
+    best_params = candidate(best["delta"])
     log["best"] = best | {"params": best_params}
     write_json(log_path, log)
     return log["best"]
@@ -115,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--eval-time must be positive, got {args.eval_time}")
     args.out.mkdir(parents=True, exist_ok=True)
     best = search(budget=args.budget, out=args.out, eval_time=args.eval_time, seed=args.seed)
-    print(json.dumps({k: v for k, v in best.items() if k != "rel"}, indent=2))
+    print(json.dumps({k: v for k, v in best.items() if k != "delta"}, indent=2))
     if args.apply:
         apply(best["params"], f"reflex_tune budget {args.budget}, {args.eval_time} s walks, score {best['score']:.2f}")
     return 0

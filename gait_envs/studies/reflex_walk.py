@@ -53,8 +53,7 @@ def stance_starts(t: np.ndarray, fz: np.ndarray, body_weight: float) -> np.ndarr
     return np.array([i for i in rises if loaded[i:i + need].all() and i + need <= len(loaded)], dtype=int)
 
 
-def analyse(traj: dict[str, np.ndarray], *, body_weight: float, body_mass: float, x_index: int,
-            settle: float) -> dict:
+def analyse(traj: dict[str, np.ndarray], *, body_weight: float, x_index: int, settle: float) -> dict:
     """Gait measures over the complete left strides that start after ``settle`` seconds."""
     t = traj["t"][:-1]
     strikes = stance_starts(t, traj["grf"][:, 1, 1], body_weight)
@@ -75,7 +74,7 @@ def analyse(traj: dict[str, np.ndarray], *, body_weight: float, body_mass: float
         "stride_frequency": float(1.0 / durations.mean()),
         "peak_grf_bw": float(np.mean(peaks)),
         "peak_grf_bw_sd": float(np.std(peaks)),
-        "metabolic_rate": float(traj["metabolic"][a:b].mean() / body_mass),
+        "metabolic_rate": float(traj["metabolic"][a:b].mean()),  # W/kg
     }
 
 
@@ -138,12 +137,11 @@ def run(args: argparse.Namespace) -> dict:
     overrides = json.loads(Path(args.params).read_text()) if args.params else {}
     params = load_params(overrides)
     model = load_model(MODEL_FILE)
-    body_mass = float(model.body_subtreemass[0])
-    body_weight = body_mass * -float(model.opt.gravity[2])
+    body_weight = float(model.body_subtreemass[0]) * -float(model.opt.gravity[2])
     traj = walk(model, duration=duration, params=params,
                 progress=lambda t: print(f"reflex-walk: {t:.0f}/{duration:.0f} s", file=sys.stderr, flush=True))
     walked = float(traj["duration"])
-    metrics = analyse(traj, body_weight=body_weight, body_mass=body_mass, x_index=model.joint("x").qposadr[0],
+    metrics = analyse(traj, body_weight=body_weight, x_index=model.joint("x").qposadr[0],
                       settle=min(5.0, 0.3 * walked))
     write_solution(out / "solution.npz", t=traj["t"], qpos=traj["qpos"], qvel=traj["qvel"], act=traj["act"],
                    ctrl=traj["ctrl"], timestep=model.opt.timestep, model=MODEL_FILE, grf=traj["grf"],

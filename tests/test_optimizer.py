@@ -1,0 +1,271 @@
+"""Multiple-shooting optimiser on problems with known optima, and its building blocks."""
+from __future__ import annotations
+
+import casadi as ca
+import mujoco
+import numpy as np
+import pytest
+
+from gait_envs.io import read_solution, write_solution
+from optimizers import (AverageSpeed, ControlEffort, Displacement, FinalTime, Guess, MultipleShooting,
+                        ShootingProblem, SolverOptions, StateLayout, SymmetryMapping, resample, solution_arrays,
+                        solve)
+from optimizers.checkpoint import CHECKPOINT
+
+MASS = 2.0  # kg
+FORCE = 3.0  # N, motor bound
+POINT_MASS = f"""
+<mujoco><option timestep="0.01" integrator="RK4" gravity="0 0 0"/>
+  <worldbody><body><joint name="x" type="slide" axis="1 0 0"/>
+    <inertial pos="0 0 0" mass="{MASS}" diaginertia="1 1 1"/></body></worldbody>
+  <actuator><motor name="F" joint="x" ctrlrange="-{FORCE} {FORCE}"/></actuator>
+</mujoco>"""
+# Two unit masses on parallel rails, a mirror-symmetric pair ("R" and "L").
+TWO_MASSES = """
+<mujoco><option timestep="0.01" integrator="RK4" gravity="0 0 0"/>
+  <worldbody>
+    <body><joint name="x_R" type="slide" axis="1 0 0"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>
+    <body><joint name="x_L" type="slide" axis="1 0 0"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>
+  </worldbody>
+  <actuator><motor name="F_R" joint="x_R" ctrlrange="-10 10"/><motor name="F_L" joint="x_L" ctrlrange="-10 10"/></actuator>
+</mujoco>"""
+QUIET = SolverOptions(tolerance=1e-10, constraint_tolerance=1e-10, progress=False, checkpoint_every=0)
+
+
+def point_mass_problem(distance: float = 1.5, n_nodes: int = 21) -> ShootingProblem:
+    p = ShootingProblem(mujoco.MjModel.from_xml_string(POINT_MASS), n_nodes=n_nodes, substeps=4,
+                        final_time_bounds=(0.1, 10.0))
+    p.bound_state("qpos.x", -1.0, 3.0)
+    p.bound_state("qvel.x", -5.0, 5.0)
+    for node, x in ((0, 0.0), (-1, distance)):
+        p.fix_state("qpos.x", x, nodes=node)
+        p.fix_state("qvel.x", 0.0, nodes=node)
+    p.add_objective(FinalTime())
+    return p
+
+
+def line_guess(p: ShootingProblem, distance: float, final_time: float) -> Guess:
+    t = np.linspace(0.0, final_time, p.n_nodes)
+    speed = np.full(p.n_nodes, distance / final_time)
+    speed[[0, -1]] = 0.0
+    return Guess(final_time, np.column_stack([distance * t / final_time, speed]), np.zeros((p.n_nodes - 1, 1)))
+
+
+def test_minimum_time_point_mass_is_bang_bang():
+    """Rest-to-rest in minimum time under |F| <= F_max: t* = 2 sqrt(D m / F_max), full
+    force forward for the first half, full braking for the second (exact with an even
+    number of intervals: RK4 integrates constant acceleration exactly)."""
+    distance = 1.5
+    p = point_mass_problem(distance)
+    shooting = MultipleShooting(p)
+    result = solve(shooting, line_guess(p, distance, 3.0), QUIET)
+    assert result.success, result.status
+    assert result.objective == pytest.approx(2.0 * np.sqrt(distance * MASS / FORCE), rel=1e-7)
+    _, _, u = shooting.unpack(shooting.unscale(result.w))
+    np.testing.assert_allclose(u[:10, 0], FORCE, atol=1e-5)
+    np.testing.assert_allclose(u[10:, 0], -FORCE, atol=1e-5)
+    assert result.max_defect < 1e-8
+
+
+def test_solution_replays_with_plain_mj_step(tmp_path):
+    """solution.npz: every interval re-simulated with mj_step at its timestep from its
+    start node lands on the next node within the continuity tolerance."""
+    p = point_mass_problem(1.0, n_nodes=11)
+    shooting = MultipleShooting(p)
+    result = solve(shooting, line_guess(p, 1.0, 2.0), QUIET)
+    write_solution(tmp_path / "solution.npz", **solution_arrays(shooting, result.w))
+    sol = read_solution(tmp_path / "solution.npz")
+    model = mujoco.MjModel.from_xml_string(POINT_MASS)
+    data = mujoco.MjData(model)
+    worst = 0.0
+    for j in range(len(sol["t"]) - 1):
+        data.qpos[:], data.qvel[:], data.ctrl[:] = sol["qpos"][j], sol["qvel"][j], sol["ctrl"][j]
+        model.opt.timestep = sol["timestep"][j]
+        mujoco.mj_step(model, data, nstep=int(round((sol["t"][j + 1] - sol["t"][j]) / sol["timestep"][j])))
+        worst = max(worst, abs(data.qpos[0] - sol["qpos"][j + 1, 0]), abs(data.qvel[0] - sol["qvel"][j + 1, 0]))
+    assert worst < QUIET.constraint_tolerance * 10
+
+
+def two_mass_problem(mapping_negates_velocity: bool, final_time: float = 1.0) -> ShootingProblem:
+    """Half-period problem: R starts at 0 and L at 1; after t_f each takes the other's
+    place (mirror symmetry), with minimum control effort."""
+    p = ShootingProblem(mujoco.MjModel.from_xml_string(TWO_MASSES), n_nodes=11, substeps=2,
+                        final_time_bounds=(final_time, final_time))
+    for side in ("R", "L"):
+        p.bound_state(f"qpos.x_{side}", -2.0, 3.0)
+        p.bound_state(f"qvel.x_{side}", -5.0, 5.0)
+    p.fix_state("qpos.x_R", 0.0, nodes=0)
+    p.fix_state("qpos.x_L", 1.0, nodes=0)
+    negate = ("qvel.x_R", "qvel.x_L") if mapping_negates_velocity else ()
+    p.add_periodicity(SymmetryMapping.from_pairs(p.layout, [("x_R", "x_L")], negate=negate))
+    p.add_objective(ControlEffort())
+    return p
+
+
+def discrete_rest_to_rest_effort(distance: float, final_time: float, intervals: int, f_max: float) -> float:
+    """Minimum of sum_i dt (u_i / f_max)^2 moving a unit mass by ``distance`` from rest to rest
+    with zero-order-hold forces (linear least squares)."""
+    dt = final_time / intervals
+    t = dt * np.arange(intervals)
+    a = np.vstack([dt * (final_time - t - dt / 2), np.full(intervals, dt)])  # x(T), v(T) per unit force
+    u = np.linalg.lstsq(a, np.array([distance, 0.0]), rcond=None)[0]
+    return float(dt * np.sum((u / f_max) ** 2))
+
+
+@pytest.mark.parametrize("negate", [False, True])
+def test_periodicity_with_symmetry_mapping(negate):
+    """With s_n = mirror(s_1) swapping R and L, the endpoint speeds are free only through
+    the mapping: if it also negates speeds, both masses coast at 1/t_f (zero effort);
+    a plain swap forces v_R(0) = v_L(t_f) and v_L(0) = v_R(t_f), whose optimum is
+    rest to rest for both masses."""
+    p = two_mass_problem(negate)
+    shooting = MultipleShooting(p)
+    guess = Guess(1.0, np.tile([0.0, 1.0, 0.0, 0.0], (p.n_nodes, 1)), np.zeros((p.n_nodes - 1, 2)))
+    result = solve(shooting, guess, QUIET)
+    assert result.success, result.status
+    _, s, _ = shooting.unpack(shooting.unscale(result.w))
+    if negate:
+        assert result.objective == pytest.approx(0.0, abs=1e-8)
+        np.testing.assert_allclose(s[:, 2], 1.0, atol=1e-6)  # v_R = 1/t_f
+        np.testing.assert_allclose(s[:, 3], -1.0, atol=1e-6)
+    else:
+        expected = 2 * discrete_rest_to_rest_effort(1.0, 1.0, p.n_nodes - 1, 10.0)
+        assert result.objective == pytest.approx(expected, rel=1e-6)
+        np.testing.assert_allclose(s[[0, -1]][:, 2:], 0.0, atol=1e-6)
+    np.testing.assert_allclose(s[-1, :2], [1.0, 0.0], atol=1e-7)  # R and L swapped places
+
+
+def test_symmetry_mapping_swaps_and_is_an_involution(slip_model):
+    layout = StateLayout(slip_model)
+    mirror = SymmetryMapping.from_pairs(layout, [("theta_R", "theta_L"), ("l_R", "l_L")])
+    s = np.arange(layout.nx, dtype=float)
+    m = mirror(s)
+    for a, b in (("qpos.theta_R", "qpos.theta_L"), ("qvel.l_R", "qvel.l_L")):
+        assert m[layout.state(a)] == s[layout.state(b)] and m[layout.state(b)] == s[layout.state(a)]
+    assert m[layout.state("qpos.x")] == s[layout.state("qpos.x")]
+    np.testing.assert_array_equal(mirror(m), s)
+    np.testing.assert_array_equal(mirror.matrix() @ s, m)
+    with pytest.raises(ValueError, match="names no pair"):
+        SymmetryMapping.from_pairs(layout, [("theta_R", "knee_L")])
+
+
+def slip_stance_problem(slip_model, n_nodes: int = 4, substeps: int = 10) -> tuple[ShootingProblem, Guess]:
+    """A short SLIP-biped problem whose nodes are a forward simulation in double stance."""
+    p = ShootingProblem(slip_model, n_nodes=n_nodes, substeps=substeps, final_time_bounds=(0.01, 1.0))
+    for name in p.layout.state_names:
+        if name.startswith("qvel."):
+            p.bound_state(name, -20.0, 20.0)
+    p.bound_state("qpos.x", -1.0, 2.0)
+    p.bound_state("qpos.y", 0.7, 1.3)
+    p.add_objective(FinalTime())
+    data = mujoco.MjData(slip_model)
+    data.qpos[slip_model.joint("y").qposadr[0]] = 0.985
+    data.qvel[slip_model.joint("x").dofadr[0]] = 1.5  # sliding feet: friction and damping active
+    state = np.concatenate([data.qpos, data.qvel])
+    controls = np.tile([20.0, -15.0, 150.0, 120.0], (n_nodes - 1, 1))
+    final_time = 0.02 * (n_nodes - 1)
+    shooting = MultipleShooting(p)
+    states = [state]
+    for j in range(n_nodes - 1):
+        z = shooting.pack(final_time, np.tile(states[-1], (n_nodes, 1)), controls)
+        states.append(shooting.simulate(z)[0])
+    shooting.close()
+    return p, Guess(final_time, np.array(states), controls)
+
+
+def test_sparse_fd_jacobian_matches_central_differences(slip_model):
+    """The batched forward-difference Jacobian (one column of all intervals at once,
+    t_f through a model copy) equals dense central differences of the defects."""
+    p, guess = slip_stance_problem(slip_model)
+    shooting = MultipleShooting(p)
+    w = shooting.check_guess(guess)
+    assert np.max(np.abs(shooting.defects(w))) < 1e-12  # nodes are a forward simulation
+    jac = shooting.jacobian_matrix(w).toarray()
+    h = 1e-6
+    dense = np.column_stack([(shooting.defects(w + h * e) - shooting.defects(w - h * e)) / (2 * h)
+                             for e in np.eye(shooting.n_var)])
+    scale = np.maximum(1.0, np.abs(dense))
+    assert np.max(np.abs(jac - dense) / scale) < 1e-4
+    outside = np.ones_like(dense, dtype=bool)
+    outside[shooting.jacobian_rows, shooting.jacobian_cols] = False
+    assert np.all(np.abs(dense[outside]) < 1e-9)  # the declared sparsity holds every nonzero
+
+
+def test_rollout_intervals_equal_mj_step(slip_model):
+    """Interval ends from mujoco.rollout equal plain mj_step at dt = t_f/((n-1) substeps)."""
+    p, guess = slip_stance_problem(slip_model, n_nodes=3, substeps=8)
+    data = mujoco.MjData(slip_model)
+    nq = slip_model.nq
+    slip_model.opt.timestep = guess.final_time / (2 * 8)
+    data.qpos[:], data.qvel[:] = guess.states[0, :nq], guess.states[0, nq:]
+    data.ctrl[:] = guess.controls[0]
+    mujoco.mj_step(slip_model, data, nstep=8)
+    np.testing.assert_allclose(np.concatenate([data.qpos, data.qvel]), guess.states[1], atol=1e-12)
+
+
+def test_objective_terms_evaluate_their_definitions():
+    p = point_mass_problem(1.5, n_nodes=5)
+    shooting = MultipleShooting(p)
+    rng = np.random.default_rng(3)
+    states = np.column_stack([np.linspace(0, 1.5, 5), rng.uniform(0, 2, 5)])
+    controls = rng.uniform(-3, 3, (4, 1))
+    w = shooting.scale(shooting.pack(2.5, states, controls))
+    sym = ca.MX.sym("w", shooting.n_var)
+    v = shooting.variables(sym)
+    value = lambda term: float(ca.Function("f", [sym], [term.expression(v)])(w))  # noqa: E731
+    assert value(FinalTime()) == pytest.approx(2.5)
+    assert value(AverageSpeed("qvel.x")) == pytest.approx(-states[:, 1].mean())
+    assert value(Displacement("qpos.x")) == pytest.approx(-1.5 / 2.5)
+    assert value(ControlEffort()) == pytest.approx(2.5 / 4 * np.sum((controls / FORCE) ** 2))
+
+
+def test_resample_keeps_states_and_control_impulse():
+    t = np.linspace(0.0, 1.0, 11)
+    states = np.column_stack([t**2, 2 * t])
+    controls = np.arange(10.0)[:, None]
+    g = resample(t, states, controls, n_nodes=6, final_time=0.8)
+    nodes = np.linspace(0, 0.8, 6)
+    np.testing.assert_allclose(g.states[:, 1], 2 * nodes)
+    assert g.final_time == pytest.approx(0.8)
+    assert np.sum(g.controls[:, 0] * np.diff(nodes)) == pytest.approx(np.sum(controls[:8, 0] * 0.1))
+
+
+def test_checkpoint_and_resume(tmp_path, capsys):
+    p = point_mass_problem(1.5)
+    shooting = MultipleShooting(p)
+    options = SolverOptions(max_iterations=4, tolerance=1e-10, constraint_tolerance=1e-10, checkpoint_every=2)
+    first = solve(shooting, line_guess(p, 1.5, 3.0), options, out_dir=tmp_path)
+    assert not first.success and "Maximum_Iterations" in first.status
+    assert (tmp_path / CHECKPOINT).is_file()
+    assert "iter     4" in capsys.readouterr().out  # one progress line per iteration
+    resumed = solve(shooting, line_guess(p, 1.5, 3.0), QUIET, out_dir=tmp_path, resume=True)
+    assert resumed.success
+    assert resumed.history[0][0] == first.iterations  # the count continues
+    assert resumed.objective == pytest.approx(2.0 * np.sqrt(1.5 * MASS / FORCE), rel=1e-7)
+
+
+def test_bad_settings_raise_before_solving():
+    model = mujoco.MjModel.from_xml_string(POINT_MASS)
+    with pytest.raises(ValueError, match="n_nodes"):
+        ShootingProblem(model, n_nodes=1, substeps=4, final_time_bounds=(0.1, 1))
+    with pytest.raises(ValueError, match="substeps"):
+        ShootingProblem(model, n_nodes=3, substeps=0, final_time_bounds=(0.1, 1))
+    with pytest.raises(ValueError, match="final_time_bounds"):
+        ShootingProblem(model, n_nodes=3, substeps=1, final_time_bounds=(-1, 1))
+    p = point_mass_problem()
+    with pytest.raises(ValueError, match="qpos.x"):
+        p.bound_state("qpos.x", 2.0, 1.0)
+    with pytest.raises(ValueError, match="unknown state"):
+        p.bound_state("qpos.y", 0, 1)
+    unbounded = ShootingProblem(model, n_nodes=3, substeps=1, final_time_bounds=(0.1, 1))
+    with pytest.raises(ValueError, match="qvel.x"):
+        MultipleShooting(unbounded)
+    shooting = MultipleShooting(p)
+    bad = line_guess(p, 1.5, 3.0)
+    bad.controls[3, 0] = 5.0  # beyond the 3 N bound
+    with pytest.raises(ValueError, match="control F in interval 3"):
+        solve(shooting, bad, QUIET)
+    with pytest.raises(ValueError, match="max_iterations"):
+        SolverOptions(max_iterations=-1)
+    with pytest.raises(ValueError, match="constraint_tolerance"):
+        SolverOptions(constraint_tolerance=0.0)
