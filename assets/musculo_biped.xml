@@ -48,7 +48,8 @@
 <mujoco model="musculo_biped">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="0.0005" integrator="RK4" gravity="0 0 -9.81">
-    <flag contact="disable" energy="enable"/>
+    <!-- RK4 at 0.5 ms: see docs/model-notes.md (Integrator and timestep) -->
+    <flag contact="disable" autoreset="disable"/>
   </option>
   <size nuser_site="7" nuser_jnt="3" nuser_actuator="1" nuserdata="66"/>
 

@@ -118,6 +118,7 @@ class _DefectJacobian(ca.Callback):
     def __init__(self, name, shooting: MultipleShooting, opts):
         ca.Callback.__init__(self)
         self.shooting = shooting
+        self._last: tuple[bytes, ca.DM] | None = None
         self.construct(name, opts)
 
     def get_n_in(self):
@@ -133,8 +134,10 @@ class _DefectJacobian(ca.Callback):
         return self.shooting.jacobian_sparsity
 
     def eval(self, arg):
-        values = self.shooting.jacobian(np.asarray(arg[0]).ravel())
-        return [ca.DM(self.shooting.jacobian_sparsity, values)]
+        w = np.asarray(arg[0]).ravel()
+        if self._last is None or self._last[0] != w.tobytes():
+            self._last = (w.tobytes(), ca.DM(self.shooting.jacobian_sparsity, self.shooting.jacobian(w)))
+        return [self._last[1]]
 
 
 class _Monitor(ca.Callback):

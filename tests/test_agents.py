@@ -226,3 +226,17 @@ def test_musculo_envs_train_and_evaluate_with_their_config(env_id, tmp_path):
     assert np.isfinite(result["summary"]["mean_speed"]) and "mean_reward_terms" in result["summary"]
     sol = read_solution(tmp_path / "run" / "solution.npz")
     assert sol["act"].shape[1] > 0  # muscle states travel with the trajectory
+
+
+def test_video_of_the_first_episode(trained, tmp_path):
+    import os
+
+    if not os.environ.get("MUJOCO_GL"):
+        pytest.skip("headless rendering needs MUJOCO_GL=egl or osmesa")
+    try:
+        mujoco.Renderer(load_model(SLIP_BIPED), 64, 64).close()
+    except Exception as exc:  # no GL context on this machine
+        pytest.skip(f"rendering unavailable: {exc}")
+    _, out, _ = trained
+    evaluate.evaluate(out, episodes=1, out=tmp_path, video=tmp_path / "ep.mp4")
+    assert (tmp_path / "ep.mp4").stat().st_size > 1000

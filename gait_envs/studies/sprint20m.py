@@ -37,7 +37,7 @@ HIP_HEIGHT = (0.7, 1.3)  # m, Appendix A bounds on y
 SPEED_BOUNDS = {"x": (-3.0, 15.0), "y": (-5.0, 5.0), "l_R": (-10.0, 10.0), "l_L": (-10.0, 10.0),
                 "theta_t": (-20.0, 20.0), "theta_R": (-40.0, 40.0), "theta_L": (-40.0, 40.0)}  # m/s, rad/s
 CONTACT_THRESHOLD = 0.01  # body weights: vertical GRF above this marks a foot contact
-QUICK = {"distance": 5.0, "nodes_per_second": 20.0, "substeps": 12, "max_iterations": 150}
+QUICK = {"distance": 3.0, "nodes_per_second": 20.0, "substeps": 50, "max_iterations": 100}  # 1 ms RK4 at the jog
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,60 @@
+"""The time-optimal sprint study (thesis Ch. 3): problem construction and its quick variant."""
+from __future__ import annotations
+
+import argparse
+
+import casadi as ca
+import mujoco
+import numpy as np
+import pytest
+
+from gait_envs.models import SLIP_BIPED, load_model
+from gait_envs.studies import sprint20m
+from optimizers import MultipleShooting
+
+
+def test_trunk_com_expression_matches_mujoco(slip_model, rng):
+    """The boundary-condition expression x - z_t sin(theta_t) is MuJoCo's trunk COM x."""
+    data = mujoco.MjData(slip_model)
+    com = sprint20m.trunk_com_x(slip_model)
+    s = ca.MX.sym("s", slip_model.nq + slip_model.nv)
+    f = ca.Function("com", [s], [com(s)])
+    for _ in range(5):
+        data.qpos[:] = rng.uniform(-1.0, 1.0, slip_model.nq)
+        mujoco.mj_kinematics(slip_model, data)
+        value = float(f(np.concatenate([data.qpos, data.qvel])))
+        assert value == pytest.approx(data.xipos[slip_model.body("trunk").id][0], abs=1e-12)
+
+
+def test_sprint_problem_bounds_follow_appendix_a(slip_model):
+    p = sprint20m.sprint_problem(slip_model, n_nodes=5, distance=20.0, substeps=2, final_time_max=8.0)
+    shooting = MultipleShooting(p)
+    lo, hi = shooting.unpack(shooting.lower), shooting.unpack(shooting.upper)
+    ix, iy, il = (p.layout.state(n) for n in ("qpos.x", "qpos.y", "qpos.l_R"))
+    assert (lo[1][2, ix], hi[1][2, ix]) == (-0.5, 21.0)
+    assert (lo[1][2, iy], hi[1][2, iy]) == (0.7, 1.3)
+    assert (lo[1][0, il], hi[1][0, il]) == (1.0, 1.0)  # initial leg length fixed
+    nq = slip_model.nq
+    assert np.all(lo[1][0, nq:] == 0) and np.all(hi[1][0, nq:] == 0)  # starts at rest
+    np.testing.assert_array_equal(hi[2][0], [140, 140, 400, 400])
+    w = shooting.scaled_lower, shooting.scaled_upper
+    assert np.all(w[0][1:] >= -0.5) and np.all(w[1][1:] <= 0.5) and (w[0][0], w[1][0]) == (0.0, 1.0)
+    with pytest.raises(ValueError, match="distance"):
+        sprint20m.sprint_problem(slip_model, n_nodes=5, distance=-1.0, substeps=2, final_time_max=8.0)
+
+
+def test_quick_sprint_beats_the_jog(tmp_path):
+    """Quick variant (5 m, 20 Hz nodes): feasible to 1e-6 and at least 15 % faster than
+    the PD jog it starts from."""
+    jog = pytest.importorskip("gait_envs.controllers.jog")
+    if not hasattr(jog, "run_jog"):
+        pytest.skip("gait_envs.controllers.jog.run_jog is not available yet")
+    parser = argparse.ArgumentParser()
+    sprint20m.add_arguments(parser)
+    args = parser.parse_args(["--threads", "2"])
+    args.out, args.quick, args.video = tmp_path, True, None
+    summary = sprint20m.run(args)
+    assert summary["max_continuity_violation"] <= 1e-6
+    assert summary["max_continuity_violation_mj_step"] <= 1e-6
+    assert summary["finish_time"] <= 0.85 * summary["jog_finish_time"]
+    assert (tmp_path / "solution.npz").is_file() and (tmp_path / "fig3_3_hip_velocity.png").is_file()
