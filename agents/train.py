@@ -8,7 +8,8 @@ Trains a stable-baselines3 agent on a gait_envs environment with the settings of
 - ``learning_curve.json``: periodic deterministic evaluations (env steps, wall time, metrics);
 - ``checkpoints/``: the latest checkpoint (policy, normaliser, SAC replay buffer), named by
   ``latest.json``, which ``--resume`` continues from;
-- ``tb/``: TensorBoard logs, only when ``tensorboard`` is importable.
+- ``sb3/from_<steps>/``: SB3's training statistics per (re)start, ``progress.csv`` and,
+  only when ``tensorboard`` is importable, TensorBoard event files.
 
 Every file is written atomically; bad arguments raise before anything is created.
 """
@@ -28,6 +29,7 @@ import numpy as np
 import stable_baselines3
 import torch
 from stable_baselines3 import PPO, SAC
+from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -172,18 +174,20 @@ def train(*, env_id: str, algo: str, timesteps: int, seed: int, out: Path, n_env
     norm_path = ckpt.with_name(ckpt.name + "_vecnormalize.pkl") if ckpt else None
     venv = make_vec_env(cfg, n_envs=n_envs, seed=seed, gamma=algo_cfg.gamma, subproc=subproc,
                         vecnormalize_path=norm_path if norm_path and norm_path.exists() else None)
-    tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
     cls = ALGO_CLASSES[algo]
     if ckpt:
-        model = cls.load(str(ckpt.with_name(ckpt.name + ".zip")), env=venv, device="cpu", tensorboard_log=tb)
+        model = cls.load(str(ckpt.with_name(ckpt.name + ".zip")), env=venv, device="cpu")
         buffer = ckpt.with_name(ckpt.name + "_replay_buffer.pkl")
         if algo == "sac" and buffer.exists():
             model.load_replay_buffer(str(buffer))
         curve = read_json(out / "learning_curve.json")["evaluations"][: latest["evaluations"]]
         wall_before = float(latest["wall_time_s"])
     else:
-        model = cls("MlpPolicy", venv, seed=seed, device="cpu", tensorboard_log=tb, verbose=0, **algo_cfg.kwargs(n_envs))
+        model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **algo_cfg.kwargs(n_envs))
         curve, wall_before = [], 0.0
+    # SB3's own statistics (losses, episode returns) go to the run folder, not to a fresh /tmp folder
+    formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
+    model.set_logger(sb3_logger.configure(str(out / "sb3" / f"from_{model.num_timesteps:010d}"), formats))
 
     probe = venv.get_attr("unwrapped", [0])[0]
     run_info = {"env_id": cfg.env_id, "algo": algo, "seed": seed, "n_envs": n_envs, "timesteps": timesteps,

@@ -30,12 +30,21 @@ def tiny_config() -> config.EnvConfig:
     )
 
 
+_TRAINED: dict[str, tuple] = {}
+
+
+def _trained(algo: str, tmp_path_factory) -> tuple:
+    """(algo, folder, run info) of a tiny run, trained once per module."""
+    if algo not in _TRAINED:
+        out = tmp_path_factory.mktemp(algo) / "run"
+        info = train.train(env_id=ENV, algo=algo, timesteps=TINY_STEPS[algo], seed=3, out=out, config=tiny_config())
+        _TRAINED[algo] = (algo, out, info)
+    return _TRAINED[algo]
+
+
 @pytest.fixture(scope="module", params=["ppo", "sac"])
 def trained(request, tmp_path_factory):
-    algo = request.param
-    out = tmp_path_factory.mktemp(algo) / "run"
-    info = train.train(env_id=ENV, algo=algo, timesteps=TINY_STEPS[algo], seed=3, out=out, config=tiny_config())
-    return algo, out, info
+    return _trained(request.param, tmp_path_factory)
 
 
 def test_train_writes_model_curve_and_checkpoint(trained):
@@ -48,6 +57,7 @@ def test_train_writes_model_curve_and_checkpoint(trained):
     latest = read_json(out / "checkpoints" / "latest.json")
     assert (out / "checkpoints" / f"{latest['name']}.zip").is_file()
     assert not list(out.rglob(".*tmp*")), "temp files left behind"
+    assert list((out / "sb3").glob("from_*/progress.csv"))
 
 
 def test_evaluation_is_physical_and_reproducible(trained, tmp_path):
@@ -228,7 +238,7 @@ def test_musculo_envs_train_and_evaluate_with_their_config(env_id, tmp_path):
     assert sol["act"].shape[1] > 0  # muscle states travel with the trajectory
 
 
-def test_video_of_the_first_episode(trained, tmp_path):
+def test_video_of_the_first_episode(tmp_path_factory, tmp_path):
     import os
 
     if not os.environ.get("MUJOCO_GL"):
@@ -237,6 +247,6 @@ def test_video_of_the_first_episode(trained, tmp_path):
         mujoco.Renderer(load_model(SLIP_BIPED), 64, 64).close()
     except Exception as exc:  # no GL context on this machine
         pytest.skip(f"rendering unavailable: {exc}")
-    _, out, _ = trained
+    _, out, _ = _trained("ppo", tmp_path_factory)
     evaluate.evaluate(out, episodes=1, out=tmp_path, video=tmp_path / "ep.mp4")
     assert (tmp_path / "ep.mp4").stat().st_size > 1000

@@ -206,8 +206,11 @@ def test_gait_measures_of_a_synthetic_walk():
 @pytest.fixture(scope="module")
 def musculo_model():
     from gait_envs.models import load_model
+    from gait_envs.studies.reflex_walk import TIMESTEP
 
-    return load_model("musculo_biped.xml")
+    model = load_model("musculo_biped.xml")
+    model.opt.timestep = TIMESTEP  # the study's step (resolves the stance-foot friction)
+    return model
 
 
 @pytest.fixture(scope="module")
@@ -251,7 +254,7 @@ def test_walk_obeys_sol_force_feedback_in_stance(musculo_model):
         force.append(biped.muscle_force("SOL_R") / biped.max_isometric_force("SOL_R"))
         stance.append(bool(ctrl.stance[0]))
         data.ctrl[ctrl.order_for(musculo_model)] = u
-        mujoco.mj_step(musculo_model, data, nstep=2)
+        mujoco.mj_step(musculo_model, data, nstep=round(CONTROL_DT / musculo_model.opt.timestep))
     lag = round(ctrl.p["delay_long"] / CONTROL_DT)
     k = np.array([i for i in range(lag, 400) if stance[i]])
     assert len(k) > 100
@@ -278,3 +281,27 @@ def test_controller_drives_the_walk_env(musculo_model):
     assert not info["fell"] and truncated
     assert info["average_speed"] > 0.8
     env.close()
+
+
+def test_reflex_walk_study_quick(tmp_path):
+    import argparse
+    import json
+
+    from gait_envs.io import read_solution
+    from gait_envs.studies import reflex_walk
+
+    args = argparse.Namespace(out=tmp_path, quick=True, video=None, duration=None, params=None)
+    summary = reflex_walk.run(args)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    metrics = ("speed", "stride_length", "stride_frequency", "peak_grf_bw", "metabolic_rate")
+    assert all(key in on_disk and key in on_disk["reference"] for key in metrics)
+    assert on_disk["fell"] is False and on_disk["duration"] == pytest.approx(3.0, abs=1e-6)
+    assert summary["speed"] > 0.8
+    # Walking physics: stride length = speed / stride frequency over the same strides; a heel-strike peak near 1 BW.
+    assert summary["stride_length"] == pytest.approx(summary["speed"] / summary["stride_frequency"], rel=0.05)
+    assert 0.9 < summary["peak_grf_bw"] < 3.0
+    assert summary["metabolic_rate"] > 1.2  # above the basal rate [W/kg]
+    sol = read_solution(tmp_path / "solution.npz")
+    assert sol["qpos"].shape[0] == sol["ctrl"].shape[0] + 1
+    assert sol["timestep"][0] == pytest.approx(reflex_walk.TIMESTEP)
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["activations.png", "gait_cycle.png"]

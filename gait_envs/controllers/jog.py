@@ -17,8 +17,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from gait_envs.models import load_model
-from gait_envs.models.slip import SIDES
+from gait_envs.models import SLIP_BIPED
+from gait_envs.models.slip import SIDES, SlipBiped
 
 # Sprint20m-v0 observation indices (see SprintEnv's docstring).
 _OBS_LEG_LENGTH = {"R": 1, "L": 2}
@@ -41,23 +41,23 @@ class JogConfig:
     trunk_kp: float = 300.0  # N m/rad, trunk angle -> stance hip torque
     trunk_kd: float = 40.0  # N m s/rad, trunk angular rate -> stance hip torque
     # (ii) swing-leg placement (Raibert): land half a stance ahead of the hip, less a speed correction
-    swing_kp: float = 150.0  # N m/rad, swing hip angle error -> hip torque
-    swing_kd: float = 12.0  # N m s/rad
-    target_speed: float = 4.3  # m/s, the speed the foot placement servoes to
-    speed_gain: float = 0.06  # m of foot-placement shift per m/s of speed shortfall
-    max_placement_offset: float = 0.12  # m, cap on that shift (it sets the acceleration)
+    swing_kp: float = 182.0  # N m/rad, swing hip angle error -> hip torque
+    swing_kd: float = 16.2  # N m s/rad
+    target_speed: float = 4.25  # m/s, the speed the foot placement servoes to
+    speed_gain: float = 0.257  # m of foot-placement shift per m/s of speed shortfall
+    max_placement_offset: float = 0.188  # m, cap on that shift (it sets the acceleration)
     stance_time_guess: float = 0.2  # s, stance duration assumed before one is measured
     max_touchdown_angle: float = 0.6  # rad, cap on the touchdown hip angle
     # (iii) stance-leg sweep and thrust, swing-leg retraction
-    start_sweep: float = 30.0  # N m, stance-hip extension torque of the first stance (falls forward from rest)
-    start_sweep_time: float = 0.15  # s, how long the first stance sweeps
-    stance_kp: float = 1700.0  # N/m, virtual stance-leg stiffness added to the leg spring
-    stance_length: float = 1.0  # m, rest length of that virtual spring
-    thrust: float = 120.0  # N, extra stance-leg force for the push-off
-    thrust_angle: float = 0.6  # rad, the push-off starts once the extending stance leg is behind this hip angle
+    start_sweep: float = 18.5  # N m, stance-hip extension torque of the first stance (falls forward from rest)
+    start_sweep_time: float = 0.22  # s, how long the first stance sweeps
+    stance_kp: float = 2150.0  # N/m, virtual stance-leg stiffness added to the leg spring
+    stance_length: float = 0.954  # m, rest length of that virtual spring
+    thrust: float = 237.0  # N, extra stance-leg force for the push-off
+    thrust_angle: float = 0.051  # rad, the push-off starts once the extending stance leg is behind this hip angle
     swing_length: float = 0.8  # m, retracted swing-leg length (foot clearance)
-    touchdown_length: float = 1.0  # m, swing-leg length for the landing
-    extend_angle: float = 0.15  # rad, hip flexion past which the swing leg re-extends
+    touchdown_length: float = 0.979  # m, swing-leg length for the landing
+    extend_angle: float = 0.196  # rad, hip flexion past which the swing leg re-extends
     swing_leg_kp: float = 800.0  # N/m, swing-leg length feedback on top of the spring feedforward
     # phase detection
     contact_threshold: float = 0.02  # body weights, vertical GRF that marks a contact
@@ -81,6 +81,8 @@ class JogController:
     """
 
     def __init__(self, model: mujoco.MjModel, config: JogConfig, control_dt: float):
+        if not (np.isfinite(control_dt) and control_dt > 0):
+            raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
         self.config = config
         self.control_dt = float(control_dt)
         self.ctrl_low = model.actuator_ctrlrange[:, 0].copy()
@@ -150,6 +152,8 @@ class JogController:
                 force[side] = c.stance_kp * (c.stance_length - length[side])
                 if length_rate[side] > 0.0 and angle[side] < c.thrust_angle:
                     force[side] += c.thrust
+                # A stance leg pushes, never pulls: spring plus actuator stay compressive.
+                force[side] = max(force[side], self.leg_stiffness * (length[side] - self.leg_rest_length))
         if stance:
             # The stance hip torque holds the trunk upright and cancels the swing torque's
             # reaction on the trunk; in double stance the legs share it.
@@ -164,3 +168,98 @@ class JogController:
 
 def _other(side: str) -> str:
     return "L" if side == "R" else "R"
+
+
+@dataclass
+class JogResult:
+    """A PD jog as node arrays, one node per control period (MuJoCo qpos/qvel order)."""
+
+    t: np.ndarray  # s, node times, shape (N,)
+    qpos: np.ndarray  # (N, nq)
+    qvel: np.ndarray  # (N, nv)
+    ctrl: np.ndarray  # N m, N: controls held over each interval, shape (N-1, nu)
+    grf: np.ndarray  # N: ground reaction forces on the feet at the nodes, x_R, z_R, x_L, z_L, shape (N, 4)
+    timestep: float  # s, integrator step of every interval
+    finish_time: float | None  # s, trunk COM crossing the finish (interpolated), None if never
+    fell: bool
+    body_weight: float  # N
+    config: JogConfig = field(default_factory=JogConfig)
+    model_file: str = SLIP_BIPED
+
+    def solution(self) -> dict[str, np.ndarray]:
+        """The ``solution.npz`` fields (``gait_envs.io.write_solution`` keywords), grf included."""
+        n = len(self.t)
+        return {"t": self.t, "qpos": self.qpos, "qvel": self.qvel, "act": np.zeros((n, 0)), "ctrl": self.ctrl,
+                "timestep": np.full(n - 1, self.timestep), "model": self.model_file, "grf": self.grf}
+
+
+def run_jog(distance: float = 20.0, config: JogConfig = JogConfig(), time_limit: float = 15.0) -> JogResult:
+    """Runs the PD jog from rest over ``distance`` metres as a ``Sprint20m-v0`` episode.
+
+    Deterministic (no reset noise).  Stops at the finish, a fall or ``time_limit`` seconds;
+    ``JogResult.finish_time`` is None unless the finish was reached.
+    """
+    env = gym.make("Sprint20m-v0", distance=distance, time_limit=time_limit)
+    try:
+        sim = env.unwrapped
+        obs, _ = env.reset(seed=0)
+        controller = JogController(sim.model, config, sim.dt)
+        biped = sim.biped
+        qpos, qvel, ctrl, grf, t = [sim.data.qpos.copy()], [sim.data.qvel.copy()], [], [], [0.0]
+        grf.append(np.concatenate([biped.contact_force(s) for s in SIDES]))
+        info = {"fell": False, "finish_time": None}
+        done = False
+        while not done:
+            action = sim.ctrl_to_action(controller(obs))
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            ctrl.append(sim.data.ctrl.copy())
+            t.append(float(sim.data.time))
+            qpos.append(sim.data.qpos.copy())
+            qvel.append(sim.data.qvel.copy())
+            grf.append(np.concatenate([biped.contact_force(s) for s in SIDES]))
+        return JogResult(t=np.array(t), qpos=np.array(qpos), qvel=np.array(qvel), ctrl=np.array(ctrl),
+                         grf=np.array(grf), timestep=float(sim.model.opt.timestep),
+                         finish_time=info["finish_time"], fell=bool(info["fell"]),
+                         body_weight=biped.body_weight, config=config)
+    finally:
+        env.close()
+
+
+def resimulate(model: mujoco.MjModel, solution: dict, substeps: int = 1) -> dict[str, np.ndarray]:
+    """Replays each interval of a solution with plain ``mj_step`` from its saved start node,
+    holding the interval's control (re-anchoring at every node keeps a sub-stepped replay on the
+    saved trajectory: the jog is chaotic, 1e-8 grows to a fall within seconds), and records time, qpos, qvel and the foot GRFs (x_R, z_R, x_L, z_L [N]) at every
+    integrator step (the last sample is the final node).
+
+    ``substeps`` > 1 integrates (and samples) at timestep / substeps.  GRF integrals need it:
+    the friction of a sliding foot at touchdown changes within one 0.5 ms step, so samples at
+    the step ends misstate the impulse RK4 applied (20 % over a jog at 0.5 ms; 5e-5 at 0.1 ms)."""
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    data = mujoco.MjData(model)
+    biped = SlipBiped(model, data)
+    t_nodes, ctrl, timestep = solution["t"], solution["ctrl"], solution["timestep"]
+    ts, qs, vs, grf = [], [], [], []
+
+    def record():
+        mujoco.mj_forward(model, data)
+        ts.append(data.time)
+        qs.append(data.qpos.copy())
+        vs.append(data.qvel.copy())
+        grf.append(np.concatenate([biped.contact_force(s) for s in SIDES]))
+
+    model_timestep = model.opt.timestep
+    try:
+        for j in range(len(t_nodes) - 1):
+            data.qpos[:], data.qvel[:] = solution["qpos"][j], solution["qvel"][j]
+            data.time = float(t_nodes[j])
+            model.opt.timestep = float(timestep[j]) / substeps
+            data.ctrl[:] = ctrl[j]
+            for _ in range(int(round((t_nodes[j + 1] - t_nodes[j]) / model.opt.timestep))):
+                record()
+                mujoco.mj_step(model, data)
+        record()
+    finally:
+        model.opt.timestep = model_timestep
+    return {"t": np.array(ts), "qpos": np.array(qs), "qvel": np.array(vs), "grf": np.array(grf)}

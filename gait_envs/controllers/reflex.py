@@ -311,7 +311,9 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
     ``act`` (plus the final state), and per interval ``ctrl`` (excitations in the
     model's actuator order), ``grf`` (R/L, x/z, N), ``metabolic`` (W/kg),
     ``activation`` (``actuator_names`` order), ``moment`` (muscle generalised
-    forces); ``fell`` and ``duration`` (time walked).  ``progress(t)`` is called
+    forces), ``com_velocity`` (whole-body COM (x, z) at the nodes, m/s); ``fell``
+    and ``duration`` (time walked).  ``grf`` samples the contact law at the
+    nodes; ``impulse_grf`` gives the interval-mean total GRF from the momentum change.  ``progress(t)`` is called
     every simulated second.  ``record=False`` keeps only ``t``, ``qpos`` (fast, for searches).
     """
     import mujoco
@@ -331,7 +333,8 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
     activation_order = [biped.muscle_names.index(n) for n in controller.actuator_names]
     periods = int(round(duration / CONTROL_DT))
     per_second = int(round(1.0 / CONTROL_DT))
-    rec = {k: [] for k in ("t", "qpos", "qvel", "act", "ctrl", "grf", "metabolic", "activation", "moment")}
+    rec = {k: [] for k in ("t", "qpos", "qvel", "act", "ctrl", "grf", "metabolic", "activation", "moment",
+                           "com_velocity")}
     has_fallen = False
     for k in range(periods):
         mujoco.mj_forward(model, data)  # derived quantities (GRF, muscle forces) of this state
@@ -346,6 +349,8 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
             rec["metabolic"].append(biped.metabolic_rate())
             rec["activation"].append(biped.activations[activation_order])
             rec["moment"].append(data.qfrc_actuator.copy())
+            mujoco.mj_subtreeVel(model, data)
+            rec["com_velocity"].append(data.subtree_linvel[0][[0, 2]].copy())
         mujoco.mj_step(model, data, nstep=substeps)
         if progress is not None and (k + 1) % per_second == 0:
             progress(data.time)
@@ -358,10 +363,22 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
     if record:
         rec["qvel"].append(data.qvel.copy())
         rec["act"].append(data.act.copy())
+        mujoco.mj_forward(model, data)
+        mujoco.mj_subtreeVel(model, data)
+        rec["com_velocity"].append(data.subtree_linvel[0][[0, 2]].copy())
     out = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     out["fell"] = np.array(has_fallen)
     out["duration"] = np.array(data.time)
     return out
+
+
+def impulse_grf(traj: Mapping[str, np.ndarray], *, body_mass: float, gravity: float) -> np.ndarray:
+    """Total ground reaction force (x, z) [N] averaged over each control interval, from the
+    whole body's momentum change: M dv_com/dt + (0, M g).  Only the floor pushes the body
+    from outside, so this is the force the integrator actually applied, whatever the
+    contact law's value at the nodes (see docs/model-notes.md, Reflex controller)."""
+    dv = np.diff(traj["com_velocity"], axis=0) / np.diff(traj["t"])[:, None]
+    return body_mass * (dv + np.array([0.0, gravity]))
 
 
 def walking_state(model, *, settle: float = 4.0, params: Mapping[str, float] | None = None

@@ -8,7 +8,8 @@ scale per parameter, see ``TUNED``) times a global factor that grows after a
 generation that improved and shrinks after one that did not (a 1/5-rule-like
 adaptation; a simple CMA-like search without covariance adaptation).
 Each candidate walks ``--eval-time`` seconds from the GH start posture; the score
-rewards time walked before a fall, then closeness of the mean speed to 1.3 m/s.
+is the distance walked before a fall or the end, less a penalty for a mean speed
+above ``MAX_SPEED`` (so it rewards staying up, then walking faster, up to 1.5 m/s).
 Every evaluation is appended to ``DIR/search.json`` (atomic), so an interrupted
 search resumes where it stopped.  ``--apply`` writes the best candidate into
 ``gait_envs/data/reflex_params.json``, marking each changed value "tuned-here".
@@ -25,29 +26,29 @@ import numpy as np
 
 from gait_envs.controllers.reflex import PARAMS_FILE, load_params, walk
 from gait_envs.io import read_json, write_json
+from gait_envs.studies.reflex_walk import TIMESTEP
 
-MODEL_FILE = "musculo_biped.xml"
-TARGET_SPEED = 1.3  # m/s, GH's start speed and the thesis' 1.306 m/s
+MODEL_FILE = "musculo_biped.xml"  # walked at reflex_walk.TIMESTEP
+MAX_SPEED = 1.5  # m/s, top of the study's 1.1-1.5 m/s walking band
 # Parameters searched, with the initial search step of each (in the parameter's unit).
 TUNED = {
-    "G_SOL": 0.15, "G_GAS": 0.15, "G_VAS": 0.15, "S0_VAS": 0.03, "G_TA": 0.15, "G_SOL_TA": 0.1,
-    "k_phi": 0.5, "k_p": 0.4, "k_d": 0.08, "theta_ref": 0.03, "S0_BAL": 0.02, "delta_S": 0.06,
-    "G_HFL": 0.1, "l_off_HFL": 0.04, "k_lean": 0.3, "G_HAM": 0.1, "G_GLU": 0.08, "G_HAM_HFL": 0.6,
-    "init_speed": 0.1, "init_swing_hip": 0.1,
+    "G_SOL": 0.15, "G_GAS": 0.15, "G_VAS": 0.15, "S0_VAS": 0.03, "G_TA": 0.15, "l_off_TA": 0.03,
+    "k_p": 0.4, "k_d": 0.08, "theta_ref": 0.02, "delta_S": 0.06, "G_HFL": 0.1, "l_off_HFL": 0.04,
+    "k_lean": 0.3, "G_HAM": 0.1, "G_GLU": 0.08, "G_HAM_HFL": 0.6, "init_speed": 0.1,
 }
 SIGNED = {"theta_ref"}  # may go negative; every other tuned value is kept >= 0
 POPULATION = 6
-INITIAL_SCALE = 0.3  # global step factor of the first generation
+INITIAL_SCALE = 0.5  # global step factor of the first generation
 GROW, SHRINK = 1.3, 0.8  # step factor change after a generation that did / did not improve
 
 
 def score(model, params: dict, eval_time: float) -> dict:
-    """Walks ``eval_time`` s; score = time walked + (10 - 10 |v - target|) if it did not fall."""
+    """Walks ``eval_time`` s; score = distance [m] - 2 (v - MAX_SPEED)^+ x time walked [s]."""
     traj = walk(model, duration=eval_time, params=params, record=False)
     walked = float(traj["duration"])
     x = traj["qpos"][:, model.joint("x").qposadr[0]]
     speed = float((x[-1] - x[0]) / max(walked, 1e-9))
-    value = walked + (0.0 if bool(traj["fell"]) else 10.0 - 10.0 * abs(speed - TARGET_SPEED))
+    value = float(x[-1] - x[0]) - 2.0 * max(speed - MAX_SPEED, 0.0) * walked
     return {"score": value, "walked": walked, "speed": speed, "fell": bool(traj["fell"])}
 
 
@@ -56,6 +57,7 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int) -> dict:
     from gait_envs.models import load_model
 
     model = load_model(MODEL_FILE)
+    model.opt.timestep = TIMESTEP
     base = load_params()
     log_path = out / "search.json"
     log = read_json(log_path) if log_path.exists() else {"eval_time": eval_time, "evaluations": []}
@@ -114,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m gait_envs.studies.reflex_tune", description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=int, required=True, help="total number of walks (resumes)")
     parser.add_argument("--out", type=Path, default=Path("out") / "reflex-tune")
-    parser.add_argument("--eval-time", type=float, default=10.0, help="seconds each candidate walks")
+    parser.add_argument("--eval-time", type=float, default=20.0, help="seconds each candidate walks")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--apply", action="store_true", help="write the best candidate into reflex_params.json")
     args = parser.parse_args(argv)

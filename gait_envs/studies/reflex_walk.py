@@ -16,12 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from gait_envs.controllers.reflex import MUSCLES, SIDES, ReflexController, load_params, walk
+from gait_envs.controllers.reflex import MUSCLES, ReflexController, impulse_grf, load_params, walk
 from gait_envs.io import write_json, write_solution
 
 MODEL_FILE = "musculo_biped.xml"
 DURATION = 20.0  # s, the walk the study asks for
 QUICK_DURATION = 3.0  # s, CI variant
+GRAVITY = 9.81  # m/s^2, the model's |opt.gravity|
+# Integrator step of the walk [s]: the model file's 0.5 ms does not resolve the stance foot's
+# friction (tanh(50 v) at ~1 BW); 0.25 ms does to a few percent (docs/model-notes.md, Reflex controller).
+TIMESTEP = 0.00025
 HEEL_STRIKE_LOAD = 0.05  # body weights: a foot starts a stance when its vertical GRF exceeds this
 MIN_STANCE = 0.1  # s: loads shorter than this (bounces) are not stances
 
@@ -78,6 +82,15 @@ def analyse(traj: dict[str, np.ndarray], *, body_weight: float, x_index: int, se
     }
 
 
+def left_foot_grf(traj: dict, *, body_mass: float, gravity: float) -> np.ndarray:
+    """Left-foot GRF (x, z) [N] per interval: the momentum-based total split by the sampled
+    vertical load shares (exact in single stance)."""
+    total = impulse_grf(traj, body_mass=body_mass, gravity=gravity)
+    fz = np.maximum(traj["grf"][:, :, 1], 0.0)
+    share = np.divide(fz[:, 1], fz.sum(axis=1), out=np.zeros(len(fz)), where=fz.sum(axis=1) > 1e-6)
+    return total * share[:, None]
+
+
 def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float, out: Path) -> list[Path]:
     """Figs. 4-2 (angles, moments, GRFs) and 4-3 (activations) of the left leg over one cycle."""
     import matplotlib
@@ -98,8 +111,9 @@ def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float,
         axes[row, 1].set_ylabel(f"{name.split('_')[0]} moment (N m/kg)")
     axes[0, 2].plot(gait, deg(traj["qpos"][i:j, model.joint("theta_t").qposadr[0]]))
     axes[0, 2].set_ylabel("trunk angle (deg)")
-    axes[1, 2].plot(gait, traj["grf"][i:j, 1, 0] / body_weight)
-    axes[1, 2].set_ylabel("GRF x (BW)")
+    left = left_foot_grf(traj, body_mass=body_weight / GRAVITY, gravity=GRAVITY)
+    axes[1, 2].plot(gait, left[i:j, 0] / body_weight)
+    axes[1, 2].set_ylabel("GRF x (BW), from momentum")
     axes[2, 2].plot(gait, traj["grf"][i:j, 1, 1] / body_weight)
     axes[2, 2].axhline(REFERENCE["peak_grf_bw"][0], color="gray", ls="--", lw=0.8)
     axes[2, 2].set_ylabel("GRF y (BW)")
@@ -128,6 +142,26 @@ def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float,
     return [kin, act]
 
 
+VIDEO_FPS = 30  # frames per second of --video
+
+
+def write_video(path: Path, model, qpos: np.ndarray, t: np.ndarray) -> Path:
+    """Renders the walk with the tracking camera to an MP4 (needs MUJOCO_GL=egl or osmesa headless)."""
+    import imageio
+    import mujoco
+
+    data = mujoco.MjData(model)
+    frames = np.searchsorted(t, np.arange(0.0, t[-1], 1.0 / VIDEO_FPS))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with mujoco.Renderer(model, 480, 640) as renderer, imageio.get_writer(path, fps=VIDEO_FPS) as writer:
+        for k in frames:
+            data.qpos[:] = qpos[k]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera="track")
+            writer.append_data(renderer.render())
+    return path
+
+
 def run(args: argparse.Namespace) -> dict:
     from gait_envs.models import load_model
 
@@ -137,6 +171,7 @@ def run(args: argparse.Namespace) -> dict:
     overrides = json.loads(Path(args.params).read_text()) if args.params else {}
     params = load_params(overrides)
     model = load_model(MODEL_FILE)
+    model.opt.timestep = TIMESTEP
     body_weight = float(model.body_subtreemass[0]) * -float(model.opt.gravity[2])
     traj = walk(model, duration=duration, params=params,
                 progress=lambda t: print(f"reflex-walk: {t:.0f}/{duration:.0f} s", file=sys.stderr, flush=True))
@@ -151,6 +186,8 @@ def run(args: argparse.Namespace) -> dict:
     if len(strikes) >= 2:
         figures = [str(p) for p in plot_cycle(traj, (strikes[-2], strikes[-1]), model=model,
                                               body_weight=body_weight, out=out)]
+    applied = impulse_grf(traj, body_mass=body_weight / GRAVITY, gravity=GRAVITY)
+    sampled = traj["grf"].sum(axis=1)
     summary = {
         "study": "reflex-walk",
         "speed": metrics["speed"],
@@ -161,11 +198,17 @@ def run(args: argparse.Namespace) -> dict:
         "duration": walked,
         "fell": bool(traj["fell"]),
         "strides_analysed": metrics["strides"],
+        # Mean |contact law at the nodes - force the integrator applied| over the walk [BW]: the
+        # stance-foot friction is not resolved at the 0.5 ms step (docs/model-notes.md).
+        "grf_sampling_error_bw": {"x": float(np.mean(np.abs(sampled[:, 0] - applied[:, 0])) / body_weight),
+                                  "z": float(np.mean(np.abs(sampled[:, 1] - applied[:, 1])) / body_weight)},
         "reference": REFERENCE,
         "units": {"speed": "m/s", "stride_length": "m", "stride_frequency": "Hz", "peak_grf_bw": "body weights",
                   "metabolic_rate": "W/kg", "duration": "s"},
         "params": params,
         "figures": figures,
     }
+    if args.video is not None:
+        summary["video"] = str(write_video(Path(args.video), model, traj["qpos"], traj["t"]))
     write_json(out / "summary.json", summary)
     return summary

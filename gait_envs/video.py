@@ -1,0 +1,58 @@
+"""MP4 of a trajectory through MuJoCo's offscreen renderer and imageio-ffmpeg.
+
+Headless machines need an offscreen GL: ``MUJOCO_GL=egl`` (libegl1) or
+``MUJOCO_GL=osmesa`` (libosmesa6), set before ``mujoco`` is first imported.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+
+
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Indices of the samples nearest to a uniform ``fps`` clock over ``t``."""
+    t = np.asarray(t, dtype=float)
+    clock = np.arange(t[0], t[-1] + 0.5 / fps, 1.0 / fps)
+    return np.clip(np.searchsorted(t, clock - 1e-9), 0, len(t) - 1)
+
+
+def write_video(path: Path, model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarray, *, fps: float = 40.0,
+                width: int = 640, height: int = 360, camera: str | int = "track") -> Path:
+    """Renders ``qpos`` (MuJoCo order, at times ``t`` [s]) at ``fps`` frames per second
+    from ``camera`` and writes an H.264 MP4 atomically.  Raises ``RuntimeError`` with a hint
+    when no offscreen GL context can be made."""
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    if len(t) != len(qpos):
+        raise ValueError(f"t and qpos must have the same length, got {len(t)} and {len(qpos)}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    try:
+        renderer = mujoco.Renderer(model, height=height, width=width)
+    except Exception as err:  # no GL context: say how to get one
+        raise RuntimeError(f"cannot render offscreen ({err}); on a headless machine set MUJOCO_GL=egl "
+                           "(libegl1) or MUJOCO_GL=osmesa (libosmesa6) before importing mujoco") from err
+    data = mujoco.MjData(model)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".mp4")
+    os.close(fd)
+    try:
+        with renderer, imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
+                                          macro_block_size=8, ffmpeg_log_level="error") as writer:
+            for i in frame_indices(t, fps):
+                data.qpos[:] = qpos[i]
+                mujoco.mj_forward(model, data)
+                renderer.update_scene(data, camera=camera)
+                writer.append_data(renderer.render())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -1,0 +1,139 @@
+"""The PD jog (§3.2.5): an alternating gait from rest that covers 20 m near the thesis' 6.64 s,
+and the ``gait-reproduce jog`` study's files."""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+
+import mujoco
+import numpy as np
+import pytest
+
+from gait_envs import plotting
+from gait_envs.cli import main
+from gait_envs.controllers.jog import JogConfig, resimulate, run_jog
+from gait_envs.io import read_solution
+from gait_envs.models import load_model
+from gait_envs.studies.jog import REPLAY_SUBSTEPS
+
+THESIS_FINISH_TIME = 6.64  # s, §3.3
+SUMMARY_KEYS = {"finish_time", "steps", "mean_contact_time", "top_speed", "thesis", "contacts", "config"}
+
+
+@pytest.fixture(scope="module")
+def jog20():
+    """The 20 m jog and its integrator-step replay."""
+    result = run_jog(distance=20.0)
+    return result, resimulate(load_model(result.model_file), result.solution(), substeps=REPLAY_SUBSTEPS)
+
+
+@pytest.fixture(scope="module")
+def quick_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("jog")
+    assert main(["jog", "--quick", "--out", str(out)]) == 0
+    return out
+
+
+def test_jog_finishes_20m_near_the_thesis_time(jog20):
+    result, _ = jog20
+    assert not result.fell
+    assert result.finish_time is not None
+    assert abs(result.finish_time / THESIS_FINISH_TIME - 1.0) < 0.2
+
+
+def test_feet_alternate_and_every_contact_is_a_step(jog20):
+    result, fine = jog20
+    contacts = plotting.foot_contacts(fine["t"], fine["grf"], result.body_weight)
+    sides = "".join(c.side for c in contacts)
+    assert len(sides) >= 15
+    assert sides == ("RL" * len(sides))[: len(sides)], sides
+    # Running, not walking: once under way (2 s), a flight phase separates consecutive contacts.
+    flights = [b.start - a.end for a, b in zip(contacts, contacts[1:]) if a.start > 2.0]
+    assert len(flights) >= 10 and min(flights) > 0.0
+
+
+def test_trunk_is_held_upright(jog20):
+    """Part (i) of the controller: the stance hip servoes theta_t to 0."""
+    result, fine = jog20
+    model = load_model(result.model_file)
+    trunk = fine["qpos"][:, model.joint("theta_t").qposadr[0]]
+    assert np.max(np.abs(trunk)) < np.radians(30.0)
+    assert np.max(np.abs(trunk[fine["t"] > 2.0])) < np.radians(15.0)
+
+
+def test_horizontal_impulse_equals_the_momentum_gained(jog20):
+    """Impulse-momentum: the summed horizontal GRF impulse is the system's forward momentum
+    at the end (it starts at rest); gravity and leg/hip forces are vertical or internal."""
+    result, fine = jog20
+    model = load_model(result.model_file)
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = fine["qpos"][-1], fine["qvel"][-1]
+    mujoco.mj_forward(model, data)
+    mujoco.mj_subtreeVel(model, data)
+    momentum = model.body_subtreemass[0] * data.subtree_linvel[0, 0]
+    impulse = np.trapezoid(fine["grf"][:, 0] + fine["grf"][:, 2], fine["t"])
+    assert impulse == pytest.approx(momentum, rel=2e-3)
+
+
+def test_solution_replays_with_plain_mujoco(quick_study):
+    """mj_step from the saved start, each interval's ctrl held, lands on the saved nodes."""
+    sol = read_solution(quick_study / "solution.npz")
+    model = load_model(str(sol["model"]))
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = sol["qpos"][0], sol["qvel"][0]
+    worst = 0.0
+    for j in range(len(sol["t"]) - 1):
+        model.opt.timestep = sol["timestep"][j]
+        data.ctrl[:] = sol["ctrl"][j]
+        mujoco.mj_step(model, data, nstep=int(round((sol["t"][j + 1] - sol["t"][j]) / sol["timestep"][j])))
+        worst = max(worst, np.max(np.abs(data.qpos - sol["qpos"][j + 1])), np.max(np.abs(data.qvel - sol["qvel"][j + 1])))
+    assert worst < 1e-9
+
+
+def test_quick_study_writes_consistent_files(quick_study):
+    summary = json.loads((quick_study / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["thesis"]["finish_time"] == THESIS_FINISH_TIME
+    assert summary["config"] == asdict(JogConfig())
+    sol = read_solution(quick_study / "solution.npz")
+    assert np.allclose(np.diff(sol["t"]), 0.025)
+    assert sol["ctrl"].shape == (len(sol["t"]) - 1, 4)
+    assert sol["act"].shape == (len(sol["t"]), 0)
+    assert sol["grf"].shape == (len(sol["t"]), 4)
+    # Steps counted from the saved 40 Hz GRFs agree with the summary's (from the replay).
+    # A 50 ms floor drops only the unloading of the swing foot at t = 0 (one node).
+    weight = float(-load_model(str(sol["model"])).opt.gravity[2]) * 11.98
+    node_contacts = plotting.foot_contacts(sol["t"], sol["grf"], weight, min_duration=0.05)
+    assert len(node_contacts) == summary["steps"] == len(summary["contacts"])
+    assert summary["mean_contact_time"] == pytest.approx(
+        np.mean([c["duration"] for c in summary["contacts"] if c["complete"]]))
+    for name in summary["figures"]:
+        assert (quick_study / name).stat().st_size > 5000
+
+
+def test_config_rejects_bad_values(tmp_path):
+    with pytest.raises(ValueError, match="trunk_kp"):
+        JogConfig(trunk_kp=float("nan"))
+    with pytest.raises(ValueError, match="swing_length"):
+        JogConfig(swing_length=-0.8)
+    bad = tmp_path / "config.json"
+    bad.write_text(json.dumps({"trunk_gain": 1.0}))
+    with pytest.raises(ValueError, match="trunk_gain"):
+        main(["jog", "--quick", "--out", str(tmp_path), "--config", str(bad)])
+
+
+def test_video_is_written(tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    from gait_envs.video import write_video
+
+    model = load_model("slip_biped.xml")
+    try:
+        mujoco.Renderer(model, height=48, width=64).close()
+    except Exception as err:  # no offscreen GL on this machine
+        pytest.skip(f"no offscreen rendering: {err}")
+    t = np.arange(5) * 0.025
+    qpos = np.repeat(model.qpos0[None], 5, axis=0)
+    qpos[:, 0] = np.linspace(0.0, 0.1, 5)
+    path = write_video(tmp_path / "jog.mp4", model, t, qpos, fps=40.0, width=64, height=48)
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(path))
+    assert frames == 5 and seconds == pytest.approx(5 / 40.0, abs=0.03)
