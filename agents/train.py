@@ -151,10 +151,15 @@ def _check_args(env_id: str, algo: str, timesteps: int, seed: int, n_envs: int) 
 
 def train(*, env_id: str, algo: str, timesteps: int, seed: int, out: Path, n_envs: int = 1,
           resume: bool = False, subproc: bool = False, config: EnvConfig | None = None) -> dict:
-    """Trains (or resumes) to ``timesteps`` total env steps; returns the final ``run.json``."""
-    cfg = _check_args(env_id, algo, timesteps, seed, n_envs) if config is None else config
+    """Trains (or resumes) to ``timesteps`` total env steps; returns the final ``run.json``.
+
+    ``config`` replaces ``agents.config.config_for(env_id)`` (e.g. tests' tiny rollouts).
+    """
+    cfg = _check_args(env_id, algo, timesteps, seed, n_envs)
     if config is not None:
-        _check_args(config.env_id, algo, timesteps, seed, n_envs)
+        if config.env_id != env_id:
+            raise ValueError(f"config is for {config.env_id!r}, not {env_id!r}")
+        cfg = config
     out = Path(out)
     latest = None
     if resume:

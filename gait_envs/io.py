@@ -20,10 +20,21 @@ from typing import Any
 import numpy as np
 
 
-def _atomic_write(path: Path, write) -> Path:
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Calls ``write(binary_file)`` on a temporary file beside ``path``, then renames it into place.
+
+    Readers see the old file or the complete new one, never a partial write.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would make results unreadable to others
     try:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
@@ -54,7 +65,7 @@ def _jsonable(obj: Any):
 def write_json(path: Path, data: dict) -> Path:
     """Writes ``data`` as indented JSON atomically (numpy values converted, NaN -> null)."""
     text = json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n"
-    return _atomic_write(path, lambda fh: fh.write(text.encode()))
+    return atomic_write(path, lambda fh: fh.write(text.encode()))
 
 
 def read_json(path: Path) -> dict:
@@ -63,7 +74,7 @@ def read_json(path: Path) -> dict:
 
 def write_npz(path: Path, **arrays) -> Path:
     """Writes arrays to an .npz atomically."""
-    return _atomic_write(path, lambda fh: np.savez(fh, **arrays))
+    return atomic_write(path, lambda fh: np.savez(fh, **arrays))
 
 
 def write_solution(path: Path, *, t, qpos, qvel, ctrl, timestep, act=None, model: str = "", **extra) -> Path:

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from gait_envs.io import _atomic_write
+from gait_envs.io import atomic_write
 
 SIDES = ("R", "L")
 SIDE_COLOR = {"R": "black", "L": "0.55"}  # thesis figures: right black, left grey
@@ -147,7 +147,7 @@ def contact_pattern(ax: Axes, contacts: list[Contact], *, row: float = 0.0, colo
 
 def save_figure(fig: Figure, path: Path, dpi: int = 120) -> Path:
     """Writes a figure as PNG atomically."""
-    return _atomic_write(Path(path), lambda fh: fig.savefig(fh, format="png", dpi=dpi))
+    return atomic_write(Path(path), lambda fh: fig.savefig(fh, format="png", dpi=dpi))
 
 
 def new_figure(width: float = 7.0, height: float = 3.0) -> tuple[Figure, Axes]:
