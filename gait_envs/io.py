@@ -11,6 +11,7 @@ RL evaluation, in MuJoCo's own ordering so plain ``mujoco`` can replay it:
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
@@ -26,26 +27,34 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: Path, write) -> Path:
-    """Calls ``write(binary_file)`` on a temporary file beside ``path``, then renames it into place.
+@contextlib.contextmanager
+def atomic_path(path: Path, suffix: str = ".tmp"):
+    """Yields a temporary path beside ``path``; renames it into place if the block succeeds.
 
-    Readers see the old file or the complete new one, never a partial write.
+    Readers see the old file or the complete new one, never a partial write; on an
+    error the temporary file is removed.  For writers that need a file name (ffmpeg).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix)
+    os.close(fd)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would make results unreadable to others
     try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
+        yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Calls ``write(binary_file)`` on a temporary file, then renames it to ``path``."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    return Path(path)
 
 
 def _jsonable(obj: Any):

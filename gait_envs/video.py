@@ -5,13 +5,13 @@ Headless machines need an offscreen GL: ``MUJOCO_GL=egl`` (libegl1) or
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
+
+from gait_envs.io import atomic_path
 
 
 def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
@@ -40,19 +40,12 @@ def write_video(path: Path, model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarr
         raise RuntimeError(f"cannot render offscreen ({err}); on a headless machine set MUJOCO_GL=egl "
                            "(libegl1) or MUJOCO_GL=osmesa (libosmesa6) before importing mujoco") from err
     data = mujoco.MjData(model)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".mp4")
-    os.close(fd)
-    try:
-        with renderer, imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
-                                          macro_block_size=8, ffmpeg_log_level="error") as writer:
-            for i in frame_indices(t, fps):
-                data.qpos[:] = qpos[i]
-                mujoco.mj_forward(model, data)
-                renderer.update_scene(data, camera=camera)
-                writer.append_data(renderer.render())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path, suffix=".mp4") as tmp, renderer, imageio.get_writer(
+        tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=8, ffmpeg_log_level="error"
+    ) as writer:
+        for i in frame_indices(t, fps):
+            data.qpos[:] = qpos[i]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=camera)
+            writer.append_data(renderer.render())
     return path
