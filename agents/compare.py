@@ -6,7 +6,7 @@ Sprint20m-v0.  Each folder is read as its producer left it (jog and optimum:
 RL: ``eval.json`` + ``solution.npz`` of ``gait-eval`` and ``learning_curve.json``
 of ``gait-train``).  Top speed, steps, contact times and GRF impulses are
 recomputed from every ``solution.npz`` by ``agents.metrics`` (one definition for
-all four); a missing folder or file becomes a row with a note, not an error.
+all four, at the integrator step); a missing folder or file becomes a row with a note, not an error.
 
 Writes ``compare.md``, ``compare.json``, ``compare.png`` (speed and distance
 over time) and ``learning_curve.png`` (RL finish time and distance vs env steps,
@@ -69,8 +69,9 @@ def load_source(name: str, folder: Path | None) -> dict:
             row["notes"].append(f"no episode of {s['episodes']} finished; mean distance "
                                 f"{s['mean_forward_distance']:.2f} m")
     else:
+        finished = report.get("finished", report.get("finish_time") is not None)
         row.update(finish_time=report.get("finish_time"), wall_time_s=report.get("wall_time"),
-                   thesis_finish_time=THESIS_FINISH[name])
+                   finish_fraction=float(bool(finished)), thesis_finish_time=THESIS_FINISH[name])
         if report.get("iterations") is not None:
             row["iterations"] = report["iterations"]
     solution = _read(folder / "solution.npz", read_solution)
@@ -112,8 +113,9 @@ def markdown_table(rows: list[dict]) -> str:
         lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
     notes = [f"- **{r['label']}**: {n}" for r in rows for n in r["notes"]]
     text = ["# Sprint20m-v0: PD jog vs optimal control vs PPO vs SAC", "", *lines, ""]
-    text += ["Gait metrics are recomputed from each `solution.npz` at the 1 ms integrator step "
-             "(`agents.metrics`); finish time is the producer's own report. "
+    text += ["Gait metrics are recomputed from each `solution.npz` at its integrator step "
+             "(`agents.metrics`); finish time is the producer's own report (RL: median over evaluation "
+             "episodes; the jog and the optimum are single deterministic runs). "
              f"Thesis: jog {THESIS_FINISH['jog']} s, optimum {THESIS_FINISH['optimum']} s.", ""]
     if notes:
         text += ["Notes:", *notes, ""]

@@ -53,7 +53,9 @@ class SACConfig:
     gamma: float = 0.99
     train_freq: int = 1
     gradient_steps: int = 1
-    net_arch: tuple[int, ...] = (256, 256)
+    # rl-zoo: (256, 256), ~16x the multiply-adds per update; on this shared CPU that ran
+    # < 50 k steps in 35 min.  (64, 64) is PPO's size, and the 20-D sprint state is small.
+    net_arch: tuple[int, ...] = (64, 64)
 
     def kwargs(self, n_envs: int) -> dict[str, Any]:
         kw = dataclasses.asdict(self)
@@ -77,7 +79,7 @@ class EnvConfig:
     metric: str = "speed"
     eval_freq: int = 50_000  # env steps between evaluations during training
     eval_episodes: int = 5
-    checkpoint_freq: int = 100_000  # env steps between checkpoints
+    checkpoint_freq: int = 50_000  # env steps between checkpoints
     ppo: PPOConfig = field(default_factory=PPOConfig)
     sac: SACConfig = field(default_factory=SACConfig)
 

@@ -1,15 +1,19 @@
 """Gait metrics of a SLIP-biped trajectory in the common ``solution.npz`` format.
 
-Every interval is re-simulated from its start node at the integrator step
-(``mujoco.mj_step``, controls held), sampling the foot forces each step, so the
-jog, the optimum and RL rollouts are measured by one definition at 1 ms rather
-than at the 25 ms nodes (a sprint stance lasts ~65 ms).
+Every interval is re-simulated from its start node (``mujoco.mj_step``, controls
+held) at the integrator step divided by ``SUBSTEPS``, sampling the foot forces at
+each sub-step, so the jog, the optimum and RL rollouts are measured by one
+definition, far finer than the 25 ms nodes (a sprint stance lasts ~65 ms).  The
+sub-steps matter: at touchdown a sliding foot's friction collapses within ~2 ms,
+and forces sampled once per 0.5 ms step misstate the impulse RK4 applied (the
+PD-jog notes in docs/model-notes.md measured 24 % over 1 s; 0.1 ms samples agree
+with the momentum change to 5e-5).
 
-Definitions: a *stance* is a maximal run of samples with vertical GRF > 0 on one
-foot; ``steps`` counts stances (the two stances at rest included, as foot
-contacts); ``mean_contact_time`` averages the stances that start with a
-touchdown and end before the finish; impulses are integrals of the GRF
-(left Riemann sums over 1 ms samples) up to the finish, in body weight·seconds.
+Definitions (the PD jog's, docs/model-notes.md): a *stance* is a maximal run of
+samples with vertical GRF > ``CONTACT_THRESHOLD`` body weights on one foot,
+lasting at least ``MIN_CONTACT``; ``steps`` counts stances (one under way at the
+start included); ``mean_contact_time`` averages the stances that end before the finish; impulses are integrals of the GRF
+(left Riemann sums over the integrator-step samples) up to the finish, in body weight·seconds.
 """
 from __future__ import annotations
 
@@ -20,6 +24,10 @@ import numpy as np
 
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.models.slip import SIDES, SlipBiped
+
+SUBSTEPS = 5  # re-simulation steps per stored integrator step (0.1 ms at the model's 0.5 ms)
+CONTACT_THRESHOLD = 0.01  # body weights of vertical GRF: above the ~1e-4 N residue of the smoothed law
+MIN_CONTACT = 0.010  # s; shorter spells (a foot unloading at the start, chatter) are not steps
 
 
 @dataclass(frozen=True)
@@ -36,8 +44,10 @@ class Stance:
         return self.end - self.start
 
 
-def resample(solution: dict[str, np.ndarray], model: mujoco.MjModel | None = None) -> dict[str, np.ndarray]:
-    """Per-integrator-step samples of time, hip forward velocity, trunk COM x and GRFs [N].
+def resample(solution: dict[str, np.ndarray], model: mujoco.MjModel | None = None,
+             substeps: int = SUBSTEPS) -> dict[str, np.ndarray]:
+    """Samples of time, hip forward velocity, trunk COM x and GRFs [N] every
+    ``timestep / substeps``.
 
     Each interval starts from its saved node (so an optimiser's small defects do
     not accumulate); ctrl is applied as stored, without ctrlrange clamping.
@@ -65,10 +75,10 @@ def resample(solution: dict[str, np.ndarray], model: mujoco.MjModel | None = Non
         if model.na:
             data.act[:] = act[k]
         data.ctrl[:] = ctrl[k]
-        model.opt.timestep = steps[k]
-        n_sub = max(int(round((t[k + 1] - t[k]) / steps[k])), 1)
-        for j in range(n_sub):
-            sample(t[k] + j * steps[k])
+        h = steps[k] / substeps
+        model.opt.timestep = h
+        for j in range(max(int(round((t[k + 1] - t[k]) / h)), 1)):
+            sample(t[k] + j * h)
             mujoco.mj_step(model, data)
     else:
         if len(t) and np.all(np.isfinite(qpos[-1])) and np.all(np.isfinite(qvel[-1])):
@@ -99,9 +109,11 @@ def stances(samples: dict[str, np.ndarray], until: float | None = None) -> list[
     dt = np.diff(t, append=t[-1]) if len(t) else t
     out = []
     for i, side in enumerate(SIDES):
-        on = grf[:, i, 1] > 0.0
+        on = grf[:, i, 1] > CONTACT_THRESHOLD * weight
         edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
         for a, b in zip(edges[::2], edges[1::2]):
+            if t[b - 1] + dt[b - 1] - t[a] < MIN_CONTACT - 1e-12:
+                continue
             out.append(Stance(
                 side=side, start=float(t[a]), end=float(t[b - 1] + dt[b - 1]), touchdown=bool(a > 0),
                 horizontal_impulse=float(np.sum(grf[a:b, i, 0] * dt[a:b]) / weight),
@@ -110,9 +122,11 @@ def stances(samples: dict[str, np.ndarray], until: float | None = None) -> list[
     return sorted(out, key=lambda s: s.start)
 
 
-def gait_metrics(solution: dict[str, np.ndarray], distance: float = 20.0) -> dict:
+def gait_metrics(solution: dict[str, np.ndarray], distance: float = 20.0, substeps: int = SUBSTEPS) -> dict:
     """Finish time, top speed, steps, contact times and GRF impulses of a trajectory."""
-    s = resample(solution)
+    if not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+    s = resample(solution, substeps=substeps)
     finish = crossing_time(s["t"], s["trunk_com_x"], distance)
     until = finish if finish is not None else (float(s["t"][-1]) if len(s["t"]) else 0.0)
     phases = stances(s, until)
@@ -121,7 +135,7 @@ def gait_metrics(solution: dict[str, np.ndarray], distance: float = 20.0) -> dic
     fx = s["grf"][inside, :, 0].sum(axis=1)
     fz = s["grf"][inside, :, 1].sum(axis=1)
     weight = float(s["body_weight"])
-    complete = [p.duration for p in phases if p.touchdown and p.end < until]
+    complete = [p.duration for p in phases if p.end < until]
     return {
         "finish_time": finish,
         "duration": until,

@@ -3,7 +3,8 @@
 CasADi's ``nlpsol("ipopt")`` gets the objective and the linear/boundary constraints as
 CasADi expressions (exact derivatives) and the continuity defects as a
 ``casadi.Callback`` whose Jacobian is the transcription's sparse finite difference.
-The Hessian is IPOPT's limited-memory quasi-Newton approximation.  Each iteration
+The Hessian is a block-wise damped BFGS per shooting interval (``optimizers.hessian``) or
+IPOPT's limited-memory quasi-Newton approximation.  Each iteration
 prints one progress line; every ``checkpoint_every`` iterations the iterate goes to
 ``out_dir/checkpoint.npz``; a failed solve keeps the best iterate seen.
 """
@@ -19,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from optimizers.checkpoint import BEST, CHECKPOINT, Checkpoint
+from optimizers.hessian import BlockBFGS
 from optimizers.shooting import Guess, MultipleShooting
 
 
@@ -31,30 +33,41 @@ class SolverOptions:
     constraint_tolerance: float = 1e-6  # constr_viol_tol: max |defect| [m, rad, m/s, rad/s] (thesis 1e-6)
     acceptable_tolerance: float = 1e-2  # acceptable_tol, with the same constraint tolerance
     acceptable_iterations: int = 15  # acceptable_iter
-    hessian_memory: int = 20  # limited_memory_max_history
+    hessian: str = "block-bfgs"  # "block-bfgs" (optimizers.hessian) or IPOPT's "limited-memory"
+    hessian_memory: int = 20  # limited_memory_max_history (limited-memory only)
     mu_strategy: str = "adaptive"
+    mu_init: float = 0.1  # initial barrier parameter (small: the guess is a good, feasible point)
+    bound_push: float = 1e-2  # bound_push and bound_frac: how far IPOPT moves the guess off its bounds
+    bound_frac: float = 1e-2
+    objective_scaling: float = 1.0  # obj_scaling_factor (< 1: feasibility weighs more in the filter)
+    infeasibility_limit: float = 1e4  # theta_max_fact: the filter rejects steps above this x max(1, initial violation)
+    second_order_corrections: int = 4  # max_soc: each one costs a rollout of all intervals
     max_wall_time: float = 1e20  # s
     checkpoint_every: int = 10  # iterations between checkpoints (0: none)
     print_level: int = 0  # IPOPT's own output (0: only the progress lines below)
     progress: bool = True  # one line per iteration
 
     def __post_init__(self):
-        for name in ("max_iterations", "acceptable_iterations", "hessian_memory", "checkpoint_every", "print_level"):
+        for name in ("max_iterations", "acceptable_iterations", "hessian_memory", "checkpoint_every", "print_level",
+                     "second_order_corrections"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 0:
                 raise ValueError(f"SolverOptions.{name} must be a non-negative integer, got {value!r}")
-        for name in ("tolerance", "constraint_tolerance", "acceptable_tolerance", "max_wall_time"):
+        for name in ("tolerance", "constraint_tolerance", "acceptable_tolerance", "max_wall_time", "mu_init",
+                     "bound_push", "bound_frac", "objective_scaling", "infeasibility_limit"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"SolverOptions.{name} must be a positive number, got {value!r}")
         if self.mu_strategy not in ("adaptive", "monotone"):
             raise ValueError(f"SolverOptions.mu_strategy must be 'adaptive' or 'monotone', got {self.mu_strategy!r}")
+        if self.hessian not in ("block-bfgs", "limited-memory"):
+            raise ValueError(f"SolverOptions.hessian must be 'block-bfgs' or 'limited-memory', got {self.hessian!r}")
         if self.print_level > 12:
             raise ValueError(f"SolverOptions.print_level must be 0..12, got {self.print_level!r}")
 
     def ipopt(self) -> dict:
         return {
-            "hessian_approximation": "limited-memory",
+            "hessian_approximation": "exact" if self.hessian == "block-bfgs" else "limited-memory",
             "limited_memory_max_history": self.hessian_memory,
             "max_iter": self.max_iterations,
             "tol": self.tolerance,
@@ -63,6 +76,12 @@ class SolverOptions:
             "acceptable_constr_viol_tol": self.constraint_tolerance,
             "acceptable_iter": self.acceptable_iterations,
             "mu_strategy": self.mu_strategy,
+            "mu_init": self.mu_init,
+            "bound_push": self.bound_push,
+            "bound_frac": min(self.bound_frac, 0.5),
+            "obj_scaling_factor": self.objective_scaling,
+            "theta_max_fact": self.infeasibility_limit,
+            "max_soc": self.second_order_corrections,
             "max_wall_time": float(self.max_wall_time),
             "print_level": self.print_level,
             "sb": "yes",
@@ -80,6 +99,7 @@ class SolveResult:
     max_violation: float  # max violation of all constraints and bounds
     wall_time: float  # s, this run
     history: list  # (iteration, objective, violation) per iteration
+    last_w: np.ndarray | None = None  # IPOPT's own last iterate (w is the best one when it failed)
 
 
 class _Defects(ca.Callback):
@@ -105,6 +125,13 @@ class _Defects(ca.Callback):
 
     def eval(self, arg):
         return [ca.DM(self.shooting.defects(np.asarray(arg[0]).ravel()))]
+
+    def has_jac_sparsity(self, oind, iind):
+        return True
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        # Without it CasADi takes the defect Jacobian as dense, and IPOPT factors a dense KKT matrix.
+        return self.shooting.jacobian_sparsity
 
     def has_jacobian(self):
         return True
@@ -228,13 +255,18 @@ def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = Sol
             print(f"no checkpoint at {path}: starting from the initial guess", flush=True)
     monitor = _Monitor(n_var=shooting.n_var, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx, options=options,
                        out_dir=out_dir, first_iteration=first_iteration)
-    nlp = {"x": w, "f": shooting.objective(w), "g": g}
-    solver = ca.nlpsol("shooting", "ipopt", nlp, {
+    objective = shooting.objective(w)
+    nlp = {"x": w, "f": objective, "g": g}
+    solver_options = {
         "ipopt": {**options.ipopt(), **warm},
         "print_time": False,
         "iteration_callback": monitor,
         "iteration_callback_ignore_errors": False,
-    })
+    }
+    if options.hessian == "block-bfgs":
+        hessian = BlockBFGS(shooting, w, objective, extra, n_con=len(lbg))
+        solver_options["hess_lag"] = hessian
+    solver = ca.nlpsol("shooting", "ipopt", nlp, solver_options)
     args = {"x0": w0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
     if lam_x0 is not None:
         args.update(lam_x0=lam_x0, lam_g0=lam_g0)
@@ -260,7 +292,7 @@ def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = Sol
               flush=True)
     return SolveResult(w=final.w, status=status, success=success, iterations=monitor.iteration,
                        objective=final.objective, max_defect=max_defect, max_violation=final.violation,
-                       wall_time=wall, history=monitor.history)
+                       wall_time=wall, history=monitor.history, last_w=w_final)
 
 
 def default_threads() -> int:

@@ -131,8 +131,8 @@ def test_gait_metrics_obey_impulse_momentum(trained, tmp_path):
     mass, weight = model.body_subtreemass[0], float(samples["body_weight"])
     dp = (momentum[1] - momentum[0]) * mass / weight  # BW s
     duration = sol["t"][-1] - sol["t"][0]
-    assert gait["net_horizontal_impulse"] == pytest.approx(dp[0], abs=0.01)
-    assert gait["vertical_impulse"] - duration == pytest.approx(dp[2], abs=0.01)
+    assert gait["net_horizontal_impulse"] == pytest.approx(dp[0], abs=2e-3)
+    assert gait["vertical_impulse"] - duration == pytest.approx(dp[2], abs=2e-3)
 
 
 def test_standing_feet_carry_body_weight():

@@ -269,3 +269,56 @@ def test_bad_settings_raise_before_solving():
         SolverOptions(max_iterations=-1)
     with pytest.raises(ValueError, match="constraint_tolerance"):
         SolverOptions(constraint_tolerance=0.0)
+
+
+def test_ipopt_sees_the_sparse_defect_jacobian(slip_model):
+    """CasADi's Jacobian of the defect callback has the declared sparsity, not a dense
+    block (a dense one made IPOPT factor a dense KKT matrix: 860k instead of 16k nonzeros
+    on a 59-node sprint)."""
+    from optimizers.ipopt import _Defects
+
+    p, _ = slip_stance_problem(slip_model, n_nodes=6)
+    shooting = MultipleShooting(p)
+    w = ca.MX.sym("w", shooting.n_var)
+    jac = ca.jacobian(_Defects(shooting)(w), w)
+    assert jac.sparsity() == shooting.jacobian_sparsity
+
+
+def test_block_bfgs_satisfies_the_secant_equation(slip_model):
+    """Each interval's block gets a BFGS update: H_new s = y whenever s^T y is large enough
+    that no damping applies; a block whose curvature is zero (linear dynamics) stays zero."""
+    from optimizers.hessian import BlockBFGS
+
+    p, guess = slip_stance_problem(slip_model, n_nodes=4)
+    shooting = MultipleShooting(p)
+    w = ca.MX.sym("w", shooting.n_var)
+    hess = BlockBFGS(shooting, w, shooting.objective(w), ca.MX(0, 1), n_con=shooting.n_defect)
+    rng = np.random.default_rng(0)
+    a = np.stack([np.eye(hess.g) + 0.1 * rng.standard_normal((hess.g, hess.g)) for _ in range(shooting.m)])
+    a = a @ a.transpose(0, 2, 1)  # SPD curvature per block
+    hess.blocks[:] = np.eye(hess.g)
+    s = rng.standard_normal((shooting.m, hess.g))
+    y = np.einsum("jab,jb->ja", a, s)
+    hess._bfgs(s, y)
+    np.testing.assert_allclose(np.einsum("jab,jb->ja", hess.blocks, s), y, rtol=1e-10, atol=1e-10)
+    zero = BlockBFGS(shooting, w, shooting.objective(w), ca.MX(0, 1), n_con=shooting.n_defect)
+    zero._bfgs(s, np.zeros_like(s))
+    assert np.all(zero.blocks == 0.0)
+
+
+def test_projection_restores_continuity_quadratically(slip_model):
+    """A perturbed forward simulation projects back onto the defects (t_f held) to 1e-9
+    within a few Newton steps."""
+    from optimizers.feasibility import project
+
+    p, guess = slip_stance_problem(slip_model, n_nodes=6)
+    shooting = MultipleShooting(p)
+    w = shooting.check_guess(guess)
+    rng = np.random.default_rng(1)
+    noisy = np.clip(w + 1e-3 * rng.uniform(-1, 1, w.shape), shooting.scaled_lower, shooting.scaled_upper)
+    noisy[0] = w[0]
+    assert np.max(np.abs(shooting.defects(noisy))) > 1e-3
+    result = project(shooting, noisy, tolerance=1e-9, verbose=False)
+    assert result.converged and result.iterations <= 5
+    assert np.max(np.abs(shooting.defects(result.w))) <= 1e-9
+    assert result.w[0] == w[0]  # t_f held

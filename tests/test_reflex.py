@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gait_envs.controllers.reflex import (GAS, GLU, HAM, HFL, MUSCLES, RF, SOL, TA, VAS, ReflexController,
+from gait_envs.controllers.reflex import (GLU, HAM, HFL, MUSCLES, RF, SOL, TA, VAS, ReflexController,
                                           Sensors, load_params)
 
-DT = 0.001  # s, controller period = model timestep
+DT = 0.001  # s, controller period of the synthetic streams
 N = len(MUSCLES)
 
 
@@ -305,3 +305,24 @@ def test_reflex_walk_study_quick(tmp_path):
     assert sol["qpos"].shape[0] == sol["ctrl"].shape[0] + 1
     assert sol["timestep"][0] == pytest.approx(reflex_walk.TIMESTEP)
     assert sorted(p.name for p in tmp_path.glob("*.png")) == ["activations.png", "gait_cycle.png"]
+
+
+def test_walking_state_is_a_right_heel_strike_that_maxspeed_accepts(musculo_model):
+    import gymnasium as gym
+    import mujoco
+
+    import gait_envs  # noqa: F401  registers the envs
+    from gait_envs.controllers.reflex import walking_state
+    from gait_envs.models.musculo import MusculoBiped
+
+    qpos, qvel, act = walking_state(musculo_model, settle=1.0)
+    data = mujoco.MjData(musculo_model)
+    data.qpos[:], data.qvel[:], data.act[:] = qpos, qvel, act
+    mujoco.mj_forward(musculo_model, data)
+    biped = MusculoBiped(musculo_model, data)
+    assert qvel[musculo_model.joint("x").dofadr[0]] > 0.8  # walking forward [m/s]
+    assert 0.1 < biped.contact_force("R")[1] / biped.body_weight < 0.5  # right foot just loaded
+    env = gym.make("MaxSpeed-v0")
+    obs, _ = env.reset(options={"initial_state": (qpos, qvel, act)})
+    assert obs[0] == pytest.approx(qpos[musculo_model.joint("y").qposadr[0]])
+    env.close()

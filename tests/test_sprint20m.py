@@ -43,12 +43,29 @@ def test_sprint_problem_bounds_follow_appendix_a(slip_model):
         sprint20m.sprint_problem(slip_model, n_nodes=5, distance=-1.0, substeps=2, final_time_max=8.0)
 
 
+def test_jog_guess_is_the_jog_at_its_own_nodes():
+    """At 40 Hz the guess is the jog's 25 ms nodes and controls, so it has no defect at the
+    MJCF's 0.5 ms RK4 (50 substeps per interval)."""
+    from gait_envs.controllers.jog import run_jog
+
+    jog = run_jog(distance=0.5)
+    guess = sprint20m.jog_guess(jog, 40.0)
+    model = load_model(SLIP_BIPED)
+    n = len(guess.states)
+    assert n == len(jog.t)
+    substeps = sprint20m.substeps_for(guess.final_time, n, model.opt.timestep)
+    assert substeps == 50
+    p = sprint20m.sprint_problem(model, n_nodes=n, distance=0.5, substeps=substeps, final_time_max=guess.final_time)
+    shooting = MultipleShooting(p)
+    assert np.max(np.abs(shooting.defects(shooting.check_guess(guess)))) < 1e-9
+    with pytest.raises(ValueError, match="nodes_per_second"):
+        sprint20m.jog_guess(jog, 0.0)
+
+
 def test_quick_sprint_beats_the_jog(tmp_path):
-    """Quick variant (5 m, 20 Hz nodes): feasible to 1e-6 and at least 15 % faster than
-    the PD jog it starts from."""
-    jog = pytest.importorskip("gait_envs.controllers.jog")
-    if not hasattr(jog, "run_jog"):
-        pytest.skip("gait_envs.controllers.jog.run_jog is not available yet")
+    """Quick variant (1 m from rest, 40 Hz nodes, two stages of 15 IPOPT iterations, each
+    projected onto the constraints): feasible to 1e-6 in the optimiser's rollouts and in a
+    plain mj_step replay, and under half the PD jog's time (measured: 0.64 s vs 1.44 s)."""
     parser = argparse.ArgumentParser()
     sprint20m.add_arguments(parser)
     args = parser.parse_args(["--threads", "2"])
@@ -56,5 +73,8 @@ def test_quick_sprint_beats_the_jog(tmp_path):
     summary = sprint20m.run(args)
     assert summary["max_continuity_violation"] <= 1e-6
     assert summary["max_continuity_violation_mj_step"] <= 1e-6
-    assert summary["finish_time"] <= 0.85 * summary["jog_finish_time"]
-    assert (tmp_path / "solution.npz").is_file() and (tmp_path / "fig3_3_hip_velocity.png").is_file()
+    assert all(stage["projected"] for stage in summary["stages"])
+    assert summary["finish_time"] <= 0.5 * summary["jog_finish_time"]
+    timesteps = np.load(tmp_path / "solution.npz")["timestep"]
+    assert np.all(timesteps <= load_model(SLIP_BIPED).opt.timestep + 1e-12)  # RK4 never above 0.5 ms
+    assert (tmp_path / "solution.npz").is_file() and (tmp_path / "fig3-3_hip_velocity.png").is_file()

@@ -100,9 +100,9 @@ class SensorReader:
         # userdata rows (one per active contact site) of each foot, found once: MusculoBiped's
         # contact_force searches them on every call.
         model = biped.model
-        active = list(np.flatnonzero(model.site_user[:, 0] > 0))
-        self.contact_rows = [np.array([k for k, i in enumerate(active) if model.site(int(i)).name.startswith(f"contact_{s}")],
-                                      dtype=int) for s in SIDES]
+        active = [model.site(int(i)).name for i in np.flatnonzero(model.site_user[:, 0] > 0)]
+        self.contact_rows = [np.array([k for k, name in enumerate(active) if name.startswith(f"contact_{s}")], dtype=int)
+                             for s in SIDES]
 
     def vertical_grf(self) -> np.ndarray:
         """Vertical GRF of each foot [N] (from the last passive-force evaluation)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -91,6 +92,17 @@ def left_foot_grf(traj: dict, *, body_mass: float, gravity: float) -> np.ndarray
     return total * share[:, None]
 
 
+def save_figure(fig, path: Path) -> Path:
+    """Saves and closes a figure atomically (temp file + rename)."""
+    import matplotlib.pyplot as plt
+
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, dpi=110, format=path.suffix.lstrip("."))
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
 def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float, out: Path) -> list[Path]:
     """Figs. 4-2 (angles, moments, GRFs) and 4-3 (activations) of the left leg over one cycle."""
     import matplotlib
@@ -107,7 +119,7 @@ def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float,
         q, d = model.joint(name).qposadr[0], model.joint(name).dofadr[0]
         axes[row, 0].plot(gait, deg(traj["qpos"][i:j, q]))
         axes[row, 0].set_ylabel(f"{name.split('_')[0]} angle (deg)")
-        axes[row, 1].plot(gait, traj["moment"][i:j, d] / body_weight * 9.81)
+        axes[row, 1].plot(gait, traj["moment"][i:j, d] / (body_weight / GRAVITY))
         axes[row, 1].set_ylabel(f"{name.split('_')[0]} moment (N m/kg)")
     axes[0, 2].plot(gait, deg(traj["qpos"][i:j, model.joint("theta_t").qposadr[0]]))
     axes[0, 2].set_ylabel("trunk angle (deg)")
@@ -121,9 +133,7 @@ def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float,
         ax.set_xlabel("% gait cycle (left heel strike)")
     fig.suptitle("Reflex walking: left leg over one gait cycle (cf. thesis Fig. 4-2)")
     fig.tight_layout()
-    kin = out / "gait_cycle.png"
-    fig.savefig(kin, dpi=110)
-    plt.close(fig)
+    kin = save_figure(fig, out / "gait_cycle.png")
 
     names = ReflexController.actuator_names
     fig, axes = plt.subplots(4, 2, figsize=(9, 8), sharex=True, sharey=True)
@@ -136,9 +146,7 @@ def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float,
         ax.set_xlabel("% gait cycle")
     fig.suptitle("Muscle activations, left leg (cf. thesis Fig. 4-3)")
     fig.tight_layout()
-    act = out / "activations.png"
-    fig.savefig(act, dpi=110)
-    plt.close(fig)
+    act = save_figure(fig, out / "activations.png")
     return [kin, act]
 
 
@@ -194,6 +202,7 @@ def run(args: argparse.Namespace) -> dict:
         "stride_length": metrics["stride_length"],
         "stride_frequency": metrics["stride_frequency"],
         "peak_grf_bw": metrics["peak_grf_bw"],
+        "peak_grf_bw_sd": metrics.get("peak_grf_bw_sd", float("nan")),
         "metabolic_rate": metrics["metabolic_rate"],
         "duration": walked,
         "fell": bool(traj["fell"]),

@@ -1,15 +1,18 @@
 """Time-optimal sprint of the SLIP biped from rest over 20 m (thesis Ch. 3, eqs. 3.14-3.28).
 
-Minimise t_f subject to the model's dynamics (multiple shooting, 40 Hz nodes), the
-actuator bounds (x ``--bounds-scale``), Appendix A's coordinate bounds, zero initial
-velocities and leg lengths 1.0 m, and the trunk COM at x = 0 at the start and at
-x = ``--distance`` at t_f.  The initial guess is the PD jog resampled at the nodes.
-Writes summary.json, solution.npz (the sprint), jog.npz and figures mirroring
-Figs. 3-2..3-8 to ``--out``.
+Minimise t_f subject to the model's dynamics (multiple shooting, 40 Hz nodes on the PD
+jog's clock), the actuator bounds (x ``--bounds-scale``), Appendix A's coordinate bounds,
+zero initial velocities and leg lengths 1.0 m, and the trunk COM at x = 0 at the start
+and at x >= ``--distance`` at t_f.  The initial guess is the PD jog at its own control
+nodes (so it starts dynamically consistent).  The solve runs in stages: each stage
+bounds t_f by 1.02 x the previous stage's t_f and takes just enough RK4 substeps per
+interval for dt <= the MJCF's 0.5 ms there.  Writes summary.json, solution.npz (the
+sprint), jog.npz and figures mirroring Figs. 3-2..3-8 to ``--out``.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -18,10 +21,12 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from gait_envs.io import read_solution, write_json, write_solution
+from gait_envs import plotting
+from gait_envs.controllers.jog import JogConfig, JogResult, resimulate, run_jog
+from gait_envs.io import write_json, write_solution
 from gait_envs.models import SLIP_BIPED, load_model
-from gait_envs.models.slip import SIDES, SlipBiped
 from optimizers import FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, resample, solve
+from optimizers.feasibility import project
 from optimizers.ipopt import default_threads
 from optimizers.shooting import solution_arrays
 
@@ -29,26 +34,34 @@ THESIS = {  # Ch. 3 results (§3.3, §3.4)
     "finish_time": 2.79, "jog_finish_time": 6.64, "top_speed": 8.5, "steps": 21, "mean_contact_time": 0.065,
     "initial_trunk_lean_deg": 90.0, "min_trunk_lean_deg": 35.0, "min_trunk_lean_time": 1.97,
     "net_horizontal_impulse_bw_s": 1.011, "fourth_step_propulsive_impulse_bw_s": 0.167,
-    "finish_time_bounds_plus_10pct": 2.65, "finish_time_bounds_minus_10pct": 2.93,
+    "finish_time_bounds_plus_10pct": 2.65, "finish_time_bounds_minus_10pct": 2.93, "finish_time_15m": 2.23,
 }
 X_MARGIN = (0.5, 1.0)  # m, x in [-0.5, distance + 1] (Appendix A: [-0.5, 21] for 20 m)
 HIP_HEIGHT = (0.7, 1.3)  # m, Appendix A bounds on y
 # Generalised-speed bounds: for scaling only (the thesis set them wide enough never to be active).
 SPEED_BOUNDS = {"x": (-3.0, 15.0), "y": (-5.0, 5.0), "l_R": (-10.0, 10.0), "l_L": (-10.0, 10.0),
                 "theta_t": (-20.0, 20.0), "theta_R": (-40.0, 40.0), "theta_L": (-40.0, 40.0)}  # m/s, rad/s
-CONTACT_THRESHOLD = 0.01  # body weights: vertical GRF above this marks a foot contact
-QUICK = {"distance": 3.0, "nodes_per_second": 20.0, "substeps": 50, "max_iterations": 100}  # 1 ms RK4 at the jog
+PROJECTION_TOLERANCE = 1e-9  # max violation after a stage's Newton projection [m, rad, m/s, rad/s]
+STALL = 1e-3  # a stage that shortens t_f by less than this fraction ends the solve
+REPLAY_SUBSTEPS = 5  # sub-steps per integrator step in the GRF replay (see controllers.jog.resimulate)
+QUICK = {"distance": 1.0, "max_iterations": 30, "stage_iterations": 15}
+# IPOPT settings for a guess that is feasible and sits on control bounds (model-notes, Time-optimal sprint).
+SOLVER = SolverOptions(bound_push=1e-6, bound_frac=1e-6, mu_init=1e-3, second_order_corrections=0)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--distance", type=float, default=20.0, help="sprint distance [m] (20)")
+    parser.add_argument("--distance", type=float, default=20.0, help="sprint distance [m] (20; --quick: 1)")
     parser.add_argument("--bounds-scale", type=float, default=1.0, help="actuator bounds factor (thesis: 0.9, 1.1)")
-    parser.add_argument("--nodes-per-second", type=float, default=40.0, help="node rate of the jog resampling [Hz]")
-    parser.add_argument("--substeps", type=int, default=25, help="RK4 steps per shooting interval")
-    parser.add_argument("--max-iterations", type=int, default=3000)
-    parser.add_argument("--max-wall-time", type=float, default=1e20, help="IPOPT wall-time limit [s]")
+    parser.add_argument("--nodes-per-second", type=float, default=40.0,
+                        help="node rate on the jog's clock [Hz]; a divisor of the jog's 40 Hz control keeps "
+                             "the guess exact")
+    parser.add_argument("--max-iterations", type=int, default=3000, help="IPOPT iterations over all stages")
+    parser.add_argument("--stage-iterations", type=int, default=20,
+                        help="IPOPT iterations per stage, between Newton projections (0: one stage)")
+    parser.add_argument("--max-wall-time", type=float, default=np.inf,
+                        help="no new stage after this many seconds of solving [s]")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
-    parser.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
+    parser.add_argument("--resume", action="store_true", help="continue from --out's last stage checkpoint")
     parser.add_argument("--multistart", type=int, default=0, help="re-optimisations from the perturbed optimum")
     parser.add_argument("--noise", type=float, default=0.01, help="multi-start noise amplitude (scaled units)")
 
@@ -64,7 +77,9 @@ def trunk_com_x(model: mujoco.MjModel):
 
 def sprint_problem(model: mujoco.MjModel, *, n_nodes: int, distance: float, substeps: int,
                    final_time_max: float) -> ShootingProblem:
-    """Eqs. 3.23-3.28 on the SLIP biped (controls already scaled in ``model``)."""
+    """Eqs. 3.23-3.28 on the SLIP biped (controls already scaled in ``model``).  The finish
+    is x_COM(t_f) >= distance: minimising t_f makes it active, and the jog guess (whose
+    last node is just past the line) satisfies it."""
     if not (np.isfinite(distance) and distance > 0):
         raise ValueError(f"distance must be a positive number of metres, got {distance!r}")
     p = ShootingProblem(model, n_nodes=n_nodes, substeps=substeps, final_time_bounds=(0.05 * final_time_max,
@@ -74,114 +89,166 @@ def sprint_problem(model: mujoco.MjModel, *, n_nodes: int, distance: float, subs
     for joint, bounds in SPEED_BOUNDS.items():
         p.bound_state(f"qvel.{joint}", *bounds)
         p.fix_state(f"qvel.{joint}", 0.0, nodes=0)
-    for side in SIDES:
+    for side in ("R", "L"):
         p.fix_state(f"qpos.l_{side}", 1.0, nodes=0)
     com = trunk_com_x(model)
     p.add_node_constraint("trunk COM x at start", com, node=0, lower=0.0)
-    p.add_node_constraint("trunk COM x at finish", com, node=-1, lower=distance)
+    p.add_node_constraint("trunk COM x at finish", com, node=-1, lower=distance, upper=np.inf)
     p.add_objective(FinalTime())
     return p
 
 
-def jog_trajectory(distance: float) -> dict:
-    """The PD jog (initial guess, §3.2.5) as solution arrays plus its finish time."""
-    from gait_envs.controllers.jog import JogConfig, run_jog
-
-    result = run_jog(distance=distance, config=JogConfig())
-    sol = dict(result.solution())
-    sol["finish_time"] = float(result.finish_time)
-    return sol
+def substeps_for(final_time: float, n_nodes: int, max_timestep: float) -> int:
+    """Fewest RK4 steps per interval that keep dt <= ``max_timestep`` up to ``final_time``."""
+    return max(1, int(np.ceil(final_time / ((n_nodes - 1) * max_timestep) - 1e-9)))
 
 
-def guess_from(trajectory: dict, n_nodes: int, layout) -> Guess:
-    """The trajectory resampled at ``n_nodes`` nodes up to its finish time."""
-    states = np.hstack([trajectory["qpos"], trajectory["qvel"], trajectory["act"]])
-    g = resample(trajectory["t"], states, trajectory["ctrl"], n_nodes=n_nodes,
-                 final_time=trajectory["finish_time"])
-    return g
+def jog_guess(jog: JogResult, nodes_per_second: float) -> Guess:
+    """The jog at nodes every 1/``nodes_per_second`` s of its clock, up to its last node
+    (the first control step past the finish).  At 40 Hz these are the jog's own 25 ms
+    nodes and controls, so the guess has no continuity defect at 0.5 ms RK4."""
+    if not (np.isfinite(nodes_per_second) and nodes_per_second > 0):
+        raise ValueError(f"nodes_per_second must be positive, got {nodes_per_second!r}")
+    intervals = int(np.floor(jog.t[-1] * nodes_per_second + 1e-6))
+    if intervals < 1:
+        raise ValueError(f"{nodes_per_second!r} nodes per second leave no interval in a {jog.t[-1]:.3f} s jog")
+    states = np.hstack([jog.qpos, jog.qvel])
+    return resample(jog.t, states, jog.ctrl, n_nodes=intervals + 1,
+                    final_time=min(intervals / nodes_per_second, jog.t[-1]))
+
+
+# --- solve in stages --------------------------------------------------------------------
+def _stage_dir(out: Path, k: int) -> Path:
+    return out / f"stage{k}"
+
+
+def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, options: SolverOptions,
+                    stage_iterations: int, threads: int, out: Path, resume: bool, max_wall_time: float = np.inf):
+    """IPOPT bursts, each followed by a Newton projection onto the constraints.
+
+    A stage bounds t_f by its feasible start's t_f, takes the fewest substeps for
+    dt <= the MJCF's timestep there, projects its start (the substeps changed), runs IPOPT
+    for ``stage_iterations`` (0: the whole budget) and projects IPOPT's last iterate with t_f
+    held (``optimizers.feasibility``).  A failed projection halves the next try's
+    iterations.  Stops when IPOPT converges, t_f improves by < 0.1 %, or the iteration or
+    wall-time budget is spent.  Each stage writes ``stageK/end.npz`` (its feasible result)
+    and ``stageK/stage.json``; ``resume`` continues from the last one.
+    Returns (shooting, w, stages, last IPOPT result) of the best stage."""
+    n_nodes = len(guess.states)
+    max_dt = float(model.opt.timestep)
+    stages: list[dict] = []
+    k, done, start = 0, 0, time.perf_counter()
+    if resume:
+        finished = sorted(int(p.name[5:]) for p in out.glob("stage*") if (p / "end.npz").is_file())
+        if finished:
+            k = finished[-1] + 1
+            stages = [json.loads((_stage_dir(out, j) / "stage.json").read_text()) for j in finished]
+            with np.load(_stage_dir(out, finished[-1]) / "end.npz") as z:
+                guess = Guess(float(z["final_time"]), z["states"], z["controls"])
+            done = sum(st["iterations"] for st in stages)
+            print(f"resuming after stage {finished[-1]}: t_f {guess.final_time:.4f} s, {done} iterations done",
+                  flush=True)
+    iterations = stage_iterations or options.max_iterations
+    while True:
+        substeps = substeps_for(guess.final_time, n_nodes, max_dt)
+        problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=substeps,
+                                 final_time_max=guess.final_time)
+        shooting = MultipleShooting(problem, threads=threads)
+        guess.controls = np.clip(guess.controls, problem.control_lower, problem.control_upper)
+        first = project(shooting, shooting.check_guess(guess), tolerance=PROJECTION_TOLERANCE, verbose=False)
+        if not first.converged:
+            raise RuntimeError(f"stage {k}: its start does not project onto the constraints "
+                               f"(max defect {first.max_defect:.2e}); substeps {substeps}")
+        limit = min(iterations, options.max_iterations - done)
+        stage_out = _stage_dir(out, k)
+        stage_out.mkdir(parents=True, exist_ok=True)
+        print(f"stage {k}: t_f {guess.final_time:.4f} s, {substeps} substeps "
+              f"(dt {guess.final_time / ((n_nodes - 1) * substeps) * 1e3:.3f} ms), {limit} IPOPT iterations",
+              flush=True)
+        tf_start, st0, u0 = shooting.unpack(shooting.unscale(first.w))
+        result = solve(shooting, Guess(tf_start, st0, u0), replace(options, max_iterations=max(limit, 1)),
+                       out_dir=stage_out)
+        end = project(shooting, result.last_w, tolerance=PROJECTION_TOLERANCE)
+        if not end.converged and result.w is not result.last_w:
+            end = project(shooting, result.w, tolerance=PROJECTION_TOLERANCE)
+        projected = end.converged
+        if not projected:
+            end = first
+        tf, states, controls = shooting.unpack(shooting.unscale(end.w))
+        done += result.iterations
+        info = {"stage": k, "start_final_time": tf_start, "substeps": substeps, "iterations": result.iterations,
+                "ipopt_final_time": result.objective, "ipopt_max_defect": result.max_defect,
+                "status": result.status, "success": result.success, "projected": projected,
+                "final_time": tf, "max_defect": end.max_defect, "wall_time": result.wall_time}
+        np.savez(stage_out / "end.npz", final_time=tf, states=states, controls=controls)
+        write_json(stage_out / "stage.json", info)
+        stages.append(info)
+        print(f"stage {k} done: {result.status}, projected {projected}, t_f {tf_start:.4f} -> {tf:.4f} s, "
+              f"{done} iterations, {time.perf_counter() - start:.0f} s", flush=True)
+        converged = result.success and projected
+        stalled = projected and tf > (1 - STALL) * tf_start
+        out_of_budget = done >= options.max_iterations or time.perf_counter() - start >= max_wall_time
+        if converged or stalled or out_of_budget:
+            return shooting, end.w, stages, result
+        iterations = iterations if projected else max(2, iterations // 2)
+        shooting.close()
+        guess = Guess(tf, states, controls)
+        k += 1
 
 
 # --- analysis --------------------------------------------------------------------------
-def resimulate(model: mujoco.MjModel, sol: dict) -> dict:
-    """Steps every interval of a solution with plain mj_step from its start node, recording
-    time, qpos, qvel and the GRFs at every integrator step; also the defect per node."""
+def replay_defects(model: mujoco.MjModel, sol: dict) -> np.ndarray:
+    """Max |state - node| at each interval's end when stepped with plain mj_step from its
+    start node: an independent check of the rollout-based defects."""
     data = mujoco.MjData(model)
-    biped = SlipBiped(model, data)
-    ts, qs, vs, grf = [], [], [], []
-    defects = []
-    for j in range(len(sol["t"]) - 1):
-        data.qpos[:], data.qvel[:] = sol["qpos"][j], sol["qvel"][j]
-        if model.na:
-            data.act[:] = sol["act"][j]
-        data.time = sol["t"][j]
-        data.ctrl[:] = sol["ctrl"][j]
-        model.opt.timestep = float(sol["timestep"][j])
-        steps = int(round((sol["t"][j + 1] - sol["t"][j]) / sol["timestep"][j]))
-        for _ in range(steps):
-            mujoco.mj_forward(model, data)
-            ts.append(data.time)
-            qs.append(data.qpos.copy())
-            vs.append(data.qvel.copy())
-            grf.append(np.concatenate([biped.contact_force(s) for s in SIDES]))
-            mujoco.mj_step(model, data)
-        end = np.concatenate([data.qpos, data.qvel, data.act])
-        node = np.concatenate([sol["qpos"][j + 1], sol["qvel"][j + 1], sol["act"][j + 1]])
-        defects.append(np.max(np.abs(end - node)))
-    return {"t": np.array(ts), "qpos": np.array(qs), "qvel": np.array(vs), "grf": np.array(grf),
-            "defects": np.array(defects), "weight": biped.body_weight}
+    out = np.empty(len(sol["t"]) - 1)
+    saved = model.opt.timestep
+    try:
+        for j in range(len(out)):
+            data.qpos[:], data.qvel[:], data.time = sol["qpos"][j], sol["qvel"][j], sol["t"][j]
+            data.ctrl[:] = sol["ctrl"][j]
+            model.opt.timestep = float(sol["timestep"][j])
+            for _ in range(int(round((sol["t"][j + 1] - sol["t"][j]) / sol["timestep"][j]))):
+                mujoco.mj_step(model, data)
+            out[j] = np.max(np.abs(np.concatenate([data.qpos - sol["qpos"][j + 1], data.qvel - sol["qvel"][j + 1]])))
+    finally:
+        model.opt.timestep = saved
+    return out
 
 
-def contact_phases(t: np.ndarray, fz: np.ndarray, weight: float) -> list[tuple[int, int]]:
-    """(first, last) sample indices of each contact phase of one foot."""
-    on = fz > CONTACT_THRESHOLD * weight
-    edges = np.diff(on.astype(int))
-    starts = list(np.flatnonzero(edges == 1) + 1)
-    ends = list(np.flatnonzero(edges == -1))
-    if on[0]:
-        starts.insert(0, 0)
-    if on[-1]:
-        ends.append(len(on) - 1)
-    return list(zip(starts, ends))
-
-
-def gait_metrics(model: mujoco.MjModel, sol: dict, sim: dict, distance: float) -> dict:
-    """The §3.3 measures of a trajectory (sim = ``resimulate``'s output)."""
-    t, q, v, grf, bw = sim["t"], sim["qpos"], sim["qvel"], sim["grf"], sim["weight"]
-    dt = np.diff(np.append(t, t[-1] + (t[-1] - t[-2])))
-    idx = {n: int(model.joint(n).qposadr[0]) for n in ("x", "theta_t", "theta_R")}
-    contacts = []
-    for k, side in enumerate(SIDES):
-        for a, b in contact_phases(t, grf[:, 2 * k + 1], bw):
-            fx = grf[a:b + 1, 2 * k]
-            contacts.append({"side": side, "start": float(t[a]), "end": float(t[b] + dt[b]),
-                             "duration": float(t[b] + dt[b] - t[a]),
-                             "net_impulse_bw_s": float(np.sum(fx * dt[a:b + 1]) / bw),
-                             "propulsive_impulse_bw_s": float(np.sum(np.maximum(fx, 0) * dt[a:b + 1]) / bw)})
-    contacts.sort(key=lambda c: c["start"])
-    lean = -np.degrees(q[:, idx["theta_t"]])
+def gait_metrics(model: mujoco.MjModel, fine: dict, body_weight: float) -> tuple[dict, list]:
+    """The §3.3 measures of a trajectory from its sub-stepped replay ``fine``
+    (``controllers.jog.resimulate``); returns (metrics, foot contacts)."""
+    t, q, v = fine["t"], fine["qpos"], fine["qvel"]
+    contacts = plotting.foot_contacts(t, fine["grf"], body_weight)
+    complete = [c for c in contacts if c.complete]
+    ix, it = model.joint("x").dofadr[0], model.joint("theta_t").qposadr[0]
+    lean = -np.degrees(q[:, it])
     # Minimum lean away from the start and the finishing dive: over the middle of the race.
     inner = (t > 0.2 * t[-1]) & (t < 0.95 * t[-1])
     i_min = int(np.flatnonzero(inner)[np.argmin(lean[inner])]) if inner.any() else int(np.argmin(lean))
-    net = float(np.sum((grf[:, 0] + grf[:, 2]) * dt) / bw)
-    return {
-        "finish_time": float(sol["t"][-1]),
-        "top_speed": float(np.max(v[:, idx["x"]])),
+    metrics = {
+        "finish_time": float(t[-1]),
+        "top_speed": float(np.max(v[:, ix])),
+        "time_to_top_speed": float(t[int(np.argmax(v[:, ix]))]),
         "steps": len(contacts),
-        "mean_contact_time": float(np.mean([c["duration"] for c in contacts])) if contacts else float("nan"),
+        "mean_contact_time": float(np.mean([c.duration for c in complete])) if complete else float("nan"),
         "initial_trunk_lean_deg": float(lean[0]),
         "min_trunk_lean_deg": float(lean[i_min]),
         "min_trunk_lean_time": float(t[i_min]),
-        "net_horizontal_impulse_bw_s": net,
-        "fourth_step_propulsive_impulse_bw_s": contacts[3]["propulsive_impulse_bw_s"] if len(contacts) > 3
-        else float("nan"),
-        "contacts": contacts,
+        "net_horizontal_impulse_bw_s": float(sum(c.net_impulse for c in contacts)),
+        "fourth_step_propulsive_impulse_bw_s": contacts[3].propulsive_impulse if len(contacts) > 3 else float("nan"),
+        "alternating": all(a.side != b.side for a, b in zip(contacts, contacts[1:])),
+        "contacts": [{"side": c.side, "start": c.start, "end": c.end, "duration": c.duration,
+                      "net_impulse_bw_s": c.net_impulse, "propulsive_impulse_bw_s": c.propulsive_impulse,
+                      "complete": c.complete} for c in contacts],
     }
+    return metrics, contacts
 
 
 # --- study -----------------------------------------------------------------------------
 def _settings(args) -> dict:
-    s = {"distance": args.distance, "nodes_per_second": args.nodes_per_second, "substeps": args.substeps,
-         "max_iterations": args.max_iterations}
+    s = {"distance": args.distance, "max_iterations": args.max_iterations, "stage_iterations": args.stage_iterations}
     if args.quick:
         s.update(QUICK)
     return s
@@ -196,62 +263,71 @@ def run(args) -> dict:
         raise ValueError(f"--bounds-scale must be a positive number, got {args.bounds_scale!r}")
     if not (np.isfinite(s["distance"]) and s["distance"] > 0):
         raise ValueError(f"--distance must be a positive number of metres, got {s['distance']!r}")
-    if not (np.isfinite(s["nodes_per_second"]) and s["nodes_per_second"] > 0):
-        raise ValueError(f"--nodes-per-second must be positive, got {s['nodes_per_second']!r}")
+    if s["stage_iterations"] < 0 or s["max_iterations"] < 1:
+        raise ValueError(f"--stage-iterations must be >= 0 and --max-iterations >= 1, got {s['stage_iterations']!r}"
+                         f" and {s['max_iterations']!r}")
 
-    jog = jog_trajectory(s["distance"])
-    write_solution(out / "jog.npz", **{k: jog[k] for k in ("t", "qpos", "qvel", "act", "ctrl", "timestep")},
-                   model=SLIP_BIPED)
-    jog_time = jog["finish_time"]
-    n_nodes = max(2, int(round(s["nodes_per_second"] * jog_time)))
-    print(f"jog: {s['distance']:g} m in {jog_time:.3f} s; {n_nodes} nodes", flush=True)
+    jog = run_jog(distance=s["distance"], config=JogConfig())
+    if jog.finish_time is None:
+        raise RuntimeError(f"the PD jog did not finish {s['distance']:g} m; no initial guess")
+    jog_solution = jog.solution()
+    write_solution(out / "jog.npz", **jog_solution)
+    guess = jog_guess(jog, args.nodes_per_second)
+    n_nodes = len(guess.states)
+    jog_wall = time.perf_counter() - start
+    print(f"jog: {s['distance']:g} m in {jog.finish_time:.3f} s ({jog_wall:.1f} s wall); {n_nodes} nodes, "
+          f"guess t_f {guess.final_time:.3f} s", flush=True)
 
     model = load_model(SLIP_BIPED)
     model.actuator_ctrlrange[:] *= args.bounds_scale
-    problem = sprint_problem(model, n_nodes=n_nodes, distance=s["distance"], substeps=s["substeps"],
-                             final_time_max=1.25 * jog_time)
-    guess = guess_from(jog, n_nodes, problem.layout)
-    guess.controls = np.clip(guess.controls, problem.control_lower, problem.control_upper)
-    shooting = MultipleShooting(problem, threads=args.threads)
-    options = SolverOptions(max_iterations=s["max_iterations"], max_wall_time=args.max_wall_time)
-    result = solve(shooting, guess, options, out_dir=out, resume=args.resume)
-    sol = solution_arrays(shooting, result.w)
-    write_solution(out / "solution.npz", **sol, model=SLIP_BIPED, substeps=np.array(problem.substeps))
+    options = replace(SOLVER, max_iterations=s["max_iterations"])
+    shooting, w, stages, result = solve_in_stages(model, guess, distance=s["distance"], options=options,
+                                                  stage_iterations=s["stage_iterations"], threads=args.threads,
+                                                  out=out, resume=args.resume, max_wall_time=args.max_wall_time)
+    sol = solution_arrays(shooting, w)
+    write_solution(out / "solution.npz", **sol, model=SLIP_BIPED, substeps=np.array(shooting.problem.substeps))
 
     multistart = []
     for k in range(args.multistart):
         rng = np.random.default_rng(k)
-        w = np.clip(result.w + rng.uniform(-args.noise, args.noise, size=result.w.shape),
-                    shooting.scaled_lower, shooting.scaled_upper)
-        tf, st, u = shooting.unpack(shooting.unscale(w))
-        r = solve(shooting, Guess(tf, st, u), replace(options, checkpoint_every=0), out_dir=None)
-        multistart.append({"seed": k, "finish_time": r.objective, "max_defect": r.max_defect, "status": r.status})
-        print(f"multi-start {k}: {r.status}, t_f = {r.objective:.4f} s, max defect {r.max_defect:.2e}", flush=True)
+        noisy = np.clip(w + rng.uniform(-args.noise, args.noise, size=w.shape),
+                        shooting.scaled_lower, shooting.scaled_upper)
+        tf, st, u = shooting.unpack(shooting.unscale(noisy))
+        r = solve(shooting, Guess(tf, st, u), replace(options, checkpoint_every=0,
+                                                      max_iterations=s["stage_iterations"] or options.max_iterations))
+        end = project(shooting, r.last_w, tolerance=PROJECTION_TOLERANCE, verbose=False)
+        tf_end = shooting.unpack(shooting.unscale(end.w))[0]
+        multistart.append({"seed": k, "noise": args.noise, "finish_time": tf_end if end.converged else None,
+                           "max_defect": end.max_defect, "status": r.status, "iterations": r.iterations})
+        print(f"multi-start {k}: {r.status}, projected {end.converged}, t_f = {tf_end:.4f} s", flush=True)
 
-    sim_model = load_model(SLIP_BIPED)
-    sim_model.actuator_ctrlrange[:] *= args.bounds_scale
-    sim = resimulate(sim_model, sol)
-    jog_sim = resimulate(load_model(SLIP_BIPED), read_solution(out / "jog.npz"))
-    metrics = gait_metrics(sim_model, sol, sim, s["distance"])
-    jog_metrics = gait_metrics(sim_model, {"t": np.array([0.0, jog_time])}, jog_sim, s["distance"])
-    speed_active = _active_speed_bounds(shooting, result.w)
+    fine = resimulate(model, sol, substeps=REPLAY_SUBSTEPS)
+    jog_fine = resimulate(model, jog_solution, substeps=REPLAY_SUBSTEPS)
+    metrics, contacts = gait_metrics(model, fine, jog.body_weight)
+    jog_metrics, jog_contacts = gait_metrics(model, jog_fine, jog.body_weight)
+    jog_metrics["finish_time"] = float(jog.finish_time)
     summary = {
         **{k: v for k, v in metrics.items() if k != "contacts"},
-        "max_continuity_violation": result.max_defect,
-        "max_continuity_violation_mj_step": float(np.max(sim["defects"])),
-        "iterations": result.iterations,
+        "max_continuity_violation": float(np.max(np.abs(shooting.defects(w)))),
+        "max_continuity_violation_mj_step": float(np.max(replay_defects(model, sol))),
+        "iterations": sum(st["iterations"] for st in stages),
         "status": result.status,
         "success": result.success,
+        "stages": stages,
         "wall_time": time.perf_counter() - start,
-        "solver_wall_time": result.wall_time,
-        "jog_finish_time": jog_time,
-        "jog": {k: v for k, v in jog_metrics.items() if k not in ("contacts", "finish_time")},
+        "jog_wall_time": jog_wall,
+        "solver_wall_time": float(sum(st["wall_time"] for st in stages)),
+        "jog_finish_time": float(jog.finish_time),
+        "guess_final_time": float(guess.final_time),
+        "jog": {k: v for k, v in jog_metrics.items() if k != "contacts"},
         "n_nodes": n_nodes,
-        "substeps": problem.substeps,
+        "nodes_per_second": args.nodes_per_second,
+        "substeps": shooting.problem.substeps,
+        "timestep": float(sol["timestep"][0]),
         "distance": s["distance"],
         "bounds_scale": args.bounds_scale,
         "threads": args.threads,
-        "active_speed_bounds": speed_active,
+        "active_speed_bounds": _active_speed_bounds(shooting, w),
         "multistart": multistart,
         "contacts": metrics["contacts"],
         "thesis": THESIS,
@@ -260,10 +336,15 @@ def run(args) -> dict:
     write_json(out / "summary.json", summary)
     from gait_envs.studies import sprint_figures
 
-    sprint_figures.write_all(out, model=sim_model, jog=jog_sim, sprint=sim,
-                             jog_metrics=jog_metrics, sprint_metrics=metrics)
+    summary["figures"] = [p.name for p in sprint_figures.write_all(
+        out, model=model, body_weight=jog.body_weight, jog=jog_fine, sprint=fine,
+        jog_contacts=jog_contacts, sprint_contacts=contacts)]
     if args.video is not None:
-        sprint_figures.video(args.video, sim_model, sol)
+        from gait_envs.video import write_video
+
+        write_video(args.video, model, sol["t"], sol["qpos"])
+        summary["video"] = str(args.video)
+    write_json(out / "summary.json", summary)
     shooting.close()
     return summary
 

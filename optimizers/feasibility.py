@@ -1,0 +1,73 @@
+"""Newton projection of an iterate onto the continuity and node constraints.
+
+IPOPT's iterates on the SLIP sprint improve t_f long before their continuity defects
+reach 1e-6 (the contact law is stiff, the Hessian a quasi-Newton one).  With t_f held,
+the minimum-norm Newton step dw = -A^T (A A^T)^-1 r on the violated constraints r
+(scaled variables, fixed and bound-pinned variables excluded) converges quadratically
+from such iterates, so an improved, feasible trajectory comes out of any stopped solve.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from optimizers.shooting import MultipleShooting
+
+REGULARISATION = 1e-12  # added to A A^T's diagonal (scaled units)
+
+
+@dataclass
+class Projection:
+    w: np.ndarray  # scaled variables
+    max_defect: float  # max |continuity defect| [physical units]
+    max_violation: float  # max violation of the node constraints
+    iterations: int
+    converged: bool
+
+
+def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 15,
+            verbose: bool = True) -> Projection:
+    """Newton iterations on the defects and node constraints with t_f fixed, until the
+    largest violation is below ``tolerance`` (physical units) or ``max_iterations``."""
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
+    sym = ca.MX.sym("w", shooting.n_var)
+    expr, lower, upper, _ = shooting.constraints(sym)
+    node_fun = ca.Function("nodes", [sym], [expr, ca.jacobian(expr, sym)])
+    lo, hi = shooting.scaled_lower, shooting.scaled_upper
+    movable = hi > lo
+    movable[0] = False  # t_f held
+    w = np.clip(np.asarray(w, dtype=float).copy(), lo, hi)
+    best = None
+    for iteration in range(max_iterations + 1):
+        d = shooting.defects(w)
+        e, je = node_fun(w)
+        e = np.asarray(e).ravel()
+        r_node = e - np.clip(e, lower, upper)
+        defect, node_violation = float(np.max(np.abs(d))), float(np.max(np.abs(r_node), initial=0.0))
+        if not np.isfinite(defect):
+            break
+        if best is None or max(defect, node_violation) < max(best.max_defect, best.max_violation):
+            best = Projection(w.copy(), defect, node_violation, iteration, False)
+        if verbose:
+            print(f"projection {iteration:2d}: max defect {defect:.3e}, node constraints {node_violation:.3e}",
+                  flush=True)
+        if max(defect, node_violation) <= tolerance:
+            best.converged = True
+            break
+        if iteration == max_iterations:
+            break
+        rows = np.flatnonzero((lower == upper) | (r_node != 0))
+        jac = sp.vstack([shooting.jacobian_matrix(w), sp.csc_matrix(je.sparse())[rows]]).tocsc()
+        residual = np.concatenate([d, r_node[rows]])
+        free = movable & ~(((w <= lo) | (w >= hi)))
+        step = np.zeros_like(w)
+        a = jac[:, free]
+        normal = (a @ a.T + REGULARISATION * sp.identity(a.shape[0])).tocsc()
+        step[free] = -a.T @ spla.spsolve(normal, residual)
+        w = np.clip(w + step, lo, hi)
+    return best
