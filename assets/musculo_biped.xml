@@ -47,8 +47,8 @@
 -->
 <mujoco model="musculo_biped">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="0.0005" integrator="RK4" gravity="0 0 -9.81">
-    <!-- RK4 at 0.5 ms: see docs/model-notes.md (Integrator and timestep) -->
+  <option timestep="0.00025" integrator="RK4" gravity="0 0 -9.81">
+    <!-- RK4 at 0.25 ms: 0.5 ms does not resolve the stance foot's friction (docs/model-notes.md) -->
     <flag contact="disable" autoreset="disable"/>
   </option>
   <size nuser_site="7" nuser_jnt="3" nuser_actuator="1" nuserdata="66"/>

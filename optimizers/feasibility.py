@@ -3,8 +3,8 @@
 IPOPT's iterates on the SLIP sprint improve t_f long before their continuity defects
 reach 1e-6 (the contact law is stiff, the Hessian a quasi-Newton one).  With t_f held,
 the minimum-norm Newton step dw = -A^T (A A^T)^-1 r on the violated constraints r
-(scaled variables, fixed and bound-pinned variables excluded) converges quadratically
-from such iterates, so an improved, feasible trajectory comes out of any stopped solve.
+(scaled variables, fixed and bound-pinned variables excluded; halved until the largest
+violation falls) converges quadratically from such iterates, so an improved, feasible trajectory comes out of any stopped solve.
 """
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ import scipy.sparse.linalg as spla
 from optimizers.shooting import MultipleShooting
 
 REGULARISATION = 1e-12  # added to A A^T's diagonal (scaled units)
+MAX_HALVINGS = 8  # step halvings before the projection gives up
 
 
 @dataclass
@@ -42,14 +43,20 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     movable = hi > lo
     movable[0] = False  # t_f held
     w = np.clip(np.asarray(w, dtype=float).copy(), lo, hi)
-    best = None
-    for iteration in range(max_iterations + 1):
-        d = shooting.defects(w)
-        e, je = node_fun(w)
+
+    def violations(v):
+        d = shooting.defects(v)
+        e, je = node_fun(v)
         e = np.asarray(e).ravel()
-        r_node = e - np.clip(e, lower, upper)
+        r = e - np.clip(e, lower, upper)
+        worst = max(float(np.max(np.abs(d))), float(np.max(np.abs(r), initial=0.0)))
+        return d, r, je, (worst if np.isfinite(worst) else np.inf)
+
+    best = None
+    d, r_node, je, worst = violations(w)
+    for iteration in range(max_iterations + 1):
         defect, node_violation = float(np.max(np.abs(d))), float(np.max(np.abs(r_node), initial=0.0))
-        if not np.isfinite(defect):
+        if not np.isfinite(worst):
             break
         if best is None or max(defect, node_violation) < max(best.max_defect, best.max_violation):
             best = Projection(w.copy(), defect, node_violation, iteration, False)
@@ -69,5 +76,15 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         a = jac[:, free]
         normal = (a @ a.T + REGULARISATION * sp.identity(a.shape[0])).tocsc()
         step[free] = -a.T @ spla.spsolve(normal, residual)
-        w = np.clip(w + step, lo, hi)
+        # Halve the Newton step until the largest violation falls (a stiff contact can make
+        # the full step overshoot into a diverging simulation).
+        for _ in range(MAX_HALVINGS):
+            trial = np.clip(w + step, lo, hi)
+            d_t, r_t, je_t, worst_t = violations(trial)
+            if worst_t < worst:
+                break
+            step *= 0.5
+        else:
+            break
+        w, d, r_node, je, worst = trial, d_t, r_t, je_t, worst_t
     return best

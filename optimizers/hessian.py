@@ -35,6 +35,8 @@ class BlockBFGS(ca.Callback):
         self.index = np.hstack([np.zeros((m, 1), dtype=np.int64), 1 + j * nx + np.arange(nx),
                                 s_end + j * nu + np.arange(nu)])  # (m, g) variables of each block
         self.blocks = np.zeros((m, self.g, self.g))  # 0 until the first update
+        # Variables fixed by their bounds never move: their rows of y would only add spurious curvature.
+        self._movable = (sh.scaled_upper > sh.scaled_lower)[self.index]
         self.n_con = n_con
         self.n_extra = n_con - sh.n_defect
         lam_f = ca.MX.sym("lam_f")
@@ -99,7 +101,7 @@ class BlockBFGS(ca.Callback):
         if self._previous is not None:
             _, w_old, jac_old = self._previous
             lam_d = lam[:sh.n_defect].reshape(sh.m, sh.nx)
-            y = np.einsum("jrc,jr->jc", jac - jac_old, lam_d)
+            y = np.einsum("jrc,jr->jc", jac - jac_old, lam_d) * self._movable
             floor = NOISE * np.linalg.norm(jac, axis=(1, 2)) * np.linalg.norm(lam_d, axis=1)
             y[np.linalg.norm(y, axis=1) <= floor] = 0.0
             s = w[self.index] - w_old[self.index]

@@ -1,4 +1,6 @@
 """MaxSpeed-v0 and Walk-v0: Gymnasium API, initial states, reward terms, bad input."""
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,11 +14,23 @@ from gait_envs.models.musculo import standing_state
 @pytest.mark.parametrize("env_id", ["MaxSpeed-v0", "Walk-v0"])
 def test_check_env(env_id):
     env = gym.make(env_id)
-    check_env(env.unwrapped, skip_render_check=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=0)
     assert obs.shape == (69,) and not info["fell"]
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert np.isfinite(reward) and reward == pytest.approx(sum(info["reward_terms"].values()))
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["MaxSpeed-v0", "Walk-v0"])
+def test_stable_baselines3_check_env_without_warnings(env_id):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_checker.check_env(env.unwrapped, warn=True)
     env.close()
 
 

@@ -193,7 +193,7 @@ def test_quiet_stance_bounded_and_smooth():
     grf, hip = rows[:, 0] / biped.body_weight, rows[:, 2]
     assert np.all(np.isfinite(rows))
     assert 0.8 < grf.min() and grf.max() < 1.25  # no bouncing
-    assert np.abs(np.diff(grf)).max() < 0.01  # per 0.5 ms step
+    assert np.abs(np.diff(grf)).max() < 0.01  # per model step
     assert hip[0] - hip.min() < 0.03
 
 
@@ -207,7 +207,8 @@ def test_drop_landing_bounded_and_smooth():
 
 
 def test_timestep_converges():
-    """RK4 at the model's 0.5 ms stays within 0.01 rad of RK4 at 0.125 ms over a landing."""
-    coarse, _ = simulate(load_model(MUSCULO_BIPED), 0.05, 0.2, 0.2)
-    fine, _ = simulate(load_model(MUSCULO_BIPED), 0.05, 0.2, 0.2, timestep=1.25e-4)
-    assert np.abs(coarse[-1, 3:] - fine[-1, 3:]).max() < 0.01
+    """RK4 at the model's timestep stays within 0.005 rad of RK4 at a quarter of it over a landing."""
+    model = load_model(MUSCULO_BIPED)
+    coarse, _ = simulate(model, 0.05, 0.2, 0.2)
+    fine, _ = simulate(load_model(MUSCULO_BIPED), 0.05, 0.2, 0.2, timestep=model.opt.timestep / 4)
+    assert np.abs(coarse[-1, 3:] - fine[-1, 3:]).max() < 0.005

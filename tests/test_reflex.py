@@ -206,11 +206,8 @@ def test_gait_measures_of_a_synthetic_walk():
 @pytest.fixture(scope="module")
 def musculo_model():
     from gait_envs.models import load_model
-    from gait_envs.studies.reflex_walk import TIMESTEP
 
-    model = load_model("musculo_biped.xml")
-    model.opt.timestep = TIMESTEP  # the study's step (resolves the stance-foot friction)
-    return model
+    return load_model("musculo_biped.xml")
 
 
 @pytest.fixture(scope="module")
@@ -303,7 +300,9 @@ def test_reflex_walk_study_quick(tmp_path):
     assert summary["metabolic_rate"] > 1.2  # above the basal rate [W/kg]
     sol = read_solution(tmp_path / "solution.npz")
     assert sol["qpos"].shape[0] == sol["ctrl"].shape[0] + 1
-    assert sol["timestep"][0] == pytest.approx(reflex_walk.TIMESTEP)
+    from gait_envs.models import load_model
+
+    assert sol["timestep"][0] == pytest.approx(load_model("musculo_biped.xml").opt.timestep)
     assert sorted(p.name for p in tmp_path.glob("*.png")) == ["activations.png", "gait_cycle.png"]
 
 

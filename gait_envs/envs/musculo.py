@@ -11,6 +11,8 @@ from gait_envs.models.musculo import JOINTS, MUSCULO_BIPED, SIDES, MusculoBiped,
 
 LEG_JOINTS = JOINTS[3:]
 OBS_SIZE = 2 + 6 + 9 + 3 * 16 + 4
+# Saturation limits of the observation (docstring table), so the space is bounded.
+OBS_LIMIT = np.array([3.0] + [np.pi] * 7 + [100.0] * 9 + [1.0] * 16 + [3.0] * 16 + [5.0] * 16 + [100.0] * 4)
 EFFORTS = ("activation", "mechanical", "metabolic")
 
 
@@ -39,7 +41,7 @@ class MusculoEnv(BipedEnv):
         self.min_hip_height = float(min_hip_height)
         self.max_trunk_angle = float(max_trunk_angle)
         self.initial_state: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        obs_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float64)
+        obs_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, dtype=np.float64)
         super().__init__(control_dt, obs_space, render_mode, width, height, camera_name="track")
         self.biped = MusculoBiped(self.model, self.data)
         self._leg_dofs = np.array([self.model.joint(n).dofadr[0] for n in LEG_JOINTS])
@@ -90,10 +92,11 @@ class MusculoEnv(BipedEnv):
         b, d = self.biped, self.data
         p = b.params
         grf = np.concatenate([b.contact_force(s) for s in SIDES]) / b.body_weight
-        return np.concatenate([
+        obs = np.concatenate([
             [b.hip_position[1], b.trunk_angle], d.qpos[self._leg_qpos], d.qvel,
             b.activations, b.fiber_lengths / p.l_opt, b.muscle_forces / p.f_max, grf,
         ])
+        return np.clip(obs, -OBS_LIMIT, OBS_LIMIT)
 
     # dynamics -------------------------------------------------------------------------
     def _advance(self, action) -> tuple[np.ndarray, float]:
@@ -140,18 +143,18 @@ _COMMON_DOC = """
     clipped; NaN/inf or a wrong shape raise ``ValueError``.
 
     ## Observation space
-    ``Box(-inf, inf, (69,), float64)``:
+    ``Box(-OBS_LIMIT, OBS_LIMIT, (69,), float64)``; values saturate at ±limit:
 
-    | Num | Observation | Unit |
-    |-----|-------------|------|
-    | 0 | hip height ``y`` | m |
-    | 1 | trunk angle ``theta_t`` (negative = forward lean) | rad |
-    | 2-7 | ``hip_R, knee_R, ankle_R, hip_L, knee_L, ankle_L`` (plantarflexion, knee flexion, hip extension negative) | rad |
-    | 8-16 | velocities of ``x, y, theta_t`` and the six leg joints | m/s, rad/s |
-    | 17-32 | muscle activations a (actuator order) | - |
-    | 33-48 | fibre lengths l_CE / l_opt | - |
-    | 49-64 | musculotendon forces F_MT / F_max | - |
-    | 65-68 | ground reaction forces on the feet: x_R, z_R, x_L, z_L | body weights |
+    | Num | Observation | Limit | Unit |
+    |-----|-------------|-------|------|
+    | 0 | hip height ``y`` | 3 | m |
+    | 1 | trunk angle ``theta_t`` (negative = forward lean) | π | rad |
+    | 2-7 | ``hip_R, knee_R, ankle_R, hip_L, knee_L, ankle_L`` (plantarflexion, knee flexion, hip extension negative) | π | rad |
+    | 8-16 | velocities of ``x, y, theta_t`` and the six leg joints | 100 | m/s, rad/s |
+    | 17-32 | muscle activations a (actuator order) | 1 | - |
+    | 33-48 | fibre lengths l_CE / l_opt | 3 | - |
+    | 49-64 | musculotendon forces F_MT / F_max | 5 | - |
+    | 65-68 | ground reaction forces on the feet: x_R, z_R, x_L, z_L | 100 | body weights |
 
     ## Starting state
     ``reset(options={"initial_state": (qpos, qvel, act)})`` starts from a given state

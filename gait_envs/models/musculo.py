@@ -152,10 +152,16 @@ class MusculoBiped:
 
     # --- contact -----------------------------------------------------------------------
     def _slots(self, side: str) -> list[int]:
+        """userdata rows of the side's active contact points, recomputed only when the
+        model's contact laws (site_user[:, 0], e.g. via set_contact_points) change."""
         if side not in SIDES:
             raise ValueError(f"side must be one of {SIDES}, got {side!r}")
-        active = list(np.flatnonzero(self.model.site_user[:, 0] > 0))
-        return [active.index(i) for i in self._points[side] if i in active]
+        key = self.model.site_user[:, 0].tobytes()
+        if key != getattr(self, "_slot_key", None):
+            active = list(np.flatnonzero(self.model.site_user[:, 0] > 0))
+            self._slot_cache = {s: [active.index(i) for i in self._points[s] if i in active] for s in SIDES}
+            self._slot_key = key
+        return self._slot_cache[side]
 
     def contact_force(self, side: str) -> np.ndarray:
         """Ground reaction force on the foot, summed over its points (x forward, z up) [N]."""

@@ -26,9 +26,8 @@ import numpy as np
 
 from gait_envs.controllers.reflex import PARAMS_FILE, load_params, walk
 from gait_envs.io import read_json, write_json
-from gait_envs.studies.reflex_walk import TIMESTEP
 
-MODEL_FILE = "musculo_biped.xml"  # walked at reflex_walk.TIMESTEP
+MODEL_FILE = "musculo_biped.xml"
 MAX_SPEED = 1.5  # m/s, top of the study's 1.1-1.5 m/s walking band
 # Parameters searched, with the initial search step of each (in the parameter's unit).
 TUNED = {
@@ -57,7 +56,6 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int) -> dict:
     from gait_envs.models import load_model
 
     model = load_model(MODEL_FILE)
-    model.opt.timestep = TIMESTEP
     base = load_params()
     log_path = out / "search.json"
     log = read_json(log_path) if log_path.exists() else {"eval_time": eval_time, "evaluations": []}

@@ -24,9 +24,6 @@ MODEL_FILE = "musculo_biped.xml"
 DURATION = 20.0  # s, the walk the study asks for
 QUICK_DURATION = 3.0  # s, CI variant
 GRAVITY = 9.81  # m/s^2, the model's |opt.gravity|
-# Integrator step of the walk [s]: the model file's 0.5 ms does not resolve the stance foot's
-# friction (tanh(50 v) at ~1 BW); 0.25 ms does to a few percent (docs/model-notes.md, Reflex controller).
-TIMESTEP = 0.00025
 HEEL_STRIKE_LOAD = 0.05  # body weights: a foot starts a stance when its vertical GRF exceeds this
 MIN_STANCE = 0.1  # s: loads shorter than this (bounces) are not stances
 
@@ -179,7 +176,6 @@ def run(args: argparse.Namespace) -> dict:
     overrides = json.loads(Path(args.params).read_text()) if args.params else {}
     params = load_params(overrides)
     model = load_model(MODEL_FILE)
-    model.opt.timestep = TIMESTEP
     body_weight = float(model.body_subtreemass[0]) * -float(model.opt.gravity[2])
     traj = walk(model, duration=duration, params=params,
                 progress=lambda t: print(f"reflex-walk: {t:.0f}/{duration:.0f} s", file=sys.stderr, flush=True))

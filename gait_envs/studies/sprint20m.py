@@ -43,6 +43,7 @@ SPEED_BOUNDS = {"x": (-3.0, 15.0), "y": (-5.0, 5.0), "l_R": (-10.0, 10.0), "l_L"
                 "theta_t": (-20.0, 20.0), "theta_R": (-40.0, 40.0), "theta_L": (-40.0, 40.0)}  # m/s, rad/s
 PROJECTION_TOLERANCE = 1e-9  # max violation after a stage's Newton projection [m, rad, m/s, rad/s]
 STALL = 1e-3  # a stage that shortens t_f by less than this fraction ends the solve
+MIN_STAGE_ITERATIONS = 2  # a stage this short whose end does not project ends the solve
 REPLAY_SUBSTEPS = 5  # sub-steps per integrator step in the GRF replay (see controllers.jog.resimulate)
 QUICK = {"distance": 1.0, "max_iterations": 30, "stage_iterations": 15}
 # IPOPT settings for a guess that is feasible and sits on control bounds (model-notes, Time-optimal sprint).
@@ -169,8 +170,6 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         result = solve(shooting, Guess(tf_start, st0, u0), replace(options, max_iterations=max(limit, 1)),
                        out_dir=stage_out)
         end = project(shooting, result.last_w, tolerance=PROJECTION_TOLERANCE)
-        if not end.converged and result.w is not result.last_w:
-            end = project(shooting, result.w, tolerance=PROJECTION_TOLERANCE)
         projected = end.converged
         if not projected:
             end = first
@@ -186,11 +185,11 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         print(f"stage {k} done: {result.status}, projected {projected}, t_f {tf_start:.4f} -> {tf:.4f} s, "
               f"{done} iterations, {time.perf_counter() - start:.0f} s", flush=True)
         converged = result.success and projected
-        stalled = projected and tf > (1 - STALL) * tf_start
+        stalled = projected and tf > (1 - STALL) * tf_start or not projected and iterations <= MIN_STAGE_ITERATIONS
         out_of_budget = done >= options.max_iterations or time.perf_counter() - start >= max_wall_time
         if converged or stalled or out_of_budget:
             return shooting, end.w, stages, result
-        iterations = iterations if projected else max(2, iterations // 2)
+        iterations = iterations if projected else max(MIN_STAGE_ITERATIONS, iterations // 2)
         shooting.close()
         guess = Guess(tf, states, controls)
         k += 1
