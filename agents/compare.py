@@ -113,7 +113,7 @@ def markdown_table(rows: list[dict]) -> str:
         lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
     notes = [f"- **{r['label']}**: {n}" for r in rows for n in r["notes"]]
     text = ["# Sprint20m-v0: PD jog vs optimal control vs PPO vs SAC", "", *lines, ""]
-    text += ["Gait metrics are recomputed from each `solution.npz` at its integrator step "
+    text += ["Gait metrics are recomputed from each `solution.npz` at a fifth of its integrator step "
              "(`agents.metrics`); finish time is the producer's own report (RL: median over evaluation "
              "episodes; the jog and the optimum are single deterministic runs). "
              f"Thesis: jog {THESIS_FINISH['jog']} s, optimum {THESIS_FINISH['optimum']} s.", ""]

@@ -23,7 +23,7 @@ class PPOConfig:
 
     learning_rate: float = 3e-4
     rollout_steps: int = 2048  # env steps per rollout, all env copies together
-    batch_size: int = 256  # rl-zoo: 64; 256 cuts PPO wall time by a quarter (benchmarks/rl_throughput.py)
+    batch_size: int = 256  # rl-zoo: 64; 256 cuts PPO wall time by 25-40 % (benchmarks/rl_throughput.py)
     n_epochs: int = 10
     gamma: float = 0.99  # 0.99 per 25 ms step: a ~2.5 s horizon, about one 20 m sprint
     gae_lambda: float = 0.95

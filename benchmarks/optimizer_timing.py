@@ -2,8 +2,10 @@
 
 Prints the time of one bare rollout of all intervals (the defects), of one sparse FD
 Jacobian and their ratio (ideal: 1 + nx + nu = 19 batched rollouts' worth of work,
-less with threads), then the time per IPOPT iteration and in total for a few
-iterations of a time-optimal problem.  Baseline and measurement run in this process.
+less with threads), the nonzeros of the constraint Jacobian IPOPT receives (it must be
+the sparse pattern, not dense), then the time per IPOPT iteration for a few iterations
+of a time-optimal problem with each Hessian approximation (limited-memory is the
+baseline).  Baseline and measurements run in this process.
 
     python benchmarks/optimizer_timing.py [--nodes 41] [--substeps 25] [--iterations 10] [--threads 2]
 """
@@ -69,12 +71,29 @@ def main() -> None:
     print(f"sparse FD Jacobian:            {t_jac * 1e3:8.2f} ms")
     print(f"Jacobian / rollout ratio:      {t_jac / t_rollout:8.2f} (batched groups: {1 + shooting.nx + shooting.nu})")
 
-    start = time.perf_counter()
-    result = solve(shooting, guess, SolverOptions(max_iterations=args.iterations, progress=False, checkpoint_every=0))
-    total = time.perf_counter() - start
-    iters = max(result.iterations, 1)
-    print(f"IPOPT: {result.iterations} iterations, {total:.2f} s total, {total / iters * 1e3:.1f} ms per iteration "
-          f"({total / iters / t_jac:.2f} Jacobians' worth), status {result.status}")
+    import casadi as ca
+
+    from optimizers.ipopt import _Defects
+
+    sym = ca.MX.sym("w", shooting.n_var)
+    defects = _Defects(shooting)
+    nnz = ca.jacobian(defects(sym), sym).nnz()
+    print(f"defect Jacobian nonzeros seen by IPOPT: {nnz} (declared {shooting.jacobian_sparsity.nnz()}, "
+          f"dense {shooting.n_defect * shooting.n_var})")
+
+    per_iteration = {}
+    for hessian in ("limited-memory", "block-bfgs"):
+        start = time.perf_counter()
+        result = solve(shooting, guess, SolverOptions(max_iterations=args.iterations, progress=False,
+                                                      checkpoint_every=0, hessian=hessian))
+        total = time.perf_counter() - start
+        iters = max(result.iterations, 1)
+        per_iteration[hessian] = total / iters
+        print(f"IPOPT {hessian:14s}: {result.iterations} iterations, {total:.2f} s total, "
+              f"{total / iters * 1e3:.1f} ms per iteration ({total / iters / t_jac:.2f} Jacobians' worth), "
+              f"status {result.status}")
+    print(f"block-bfgs / limited-memory time per iteration: "
+          f"{per_iteration['block-bfgs'] / per_iteration['limited-memory']:.2f}")
     shooting.close()
 
 

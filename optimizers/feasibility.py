@@ -57,6 +57,8 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     for iteration in range(max_iterations + 1):
         defect, node_violation = float(np.max(np.abs(d))), float(np.max(np.abs(r_node), initial=0.0))
         if not np.isfinite(worst):
+            if best is None:
+                best = Projection(w.copy(), np.inf, np.inf, iteration, False)  # a diverging simulation
             break
         if best is None or max(defect, node_violation) < max(best.max_defect, best.max_violation):
             best = Projection(w.copy(), defect, node_violation, iteration, False)

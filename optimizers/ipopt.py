@@ -6,7 +6,8 @@ CasADi expressions (exact derivatives) and the continuity defects as a
 The Hessian is a block-wise damped BFGS per shooting interval (``optimizers.hessian``) or
 IPOPT's limited-memory quasi-Newton approximation.  Each iteration
 prints one progress line; every ``checkpoint_every`` iterations the iterate goes to
-``out_dir/checkpoint.npz``; a failed solve keeps the best iterate seen.
+``out_dir/checkpoint.npz``; at the end it holds IPOPT's last iterate (``resume`` goes on
+from there) and ``best_iterate.npz`` the best one seen, which a failed solve returns.
 """
 from __future__ import annotations
 
@@ -280,10 +281,11 @@ def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = Sol
     final = Checkpoint(w=w_final, lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(),
                        iteration=monitor.iteration, objective=float(sol["f"]),
                        violation=monitor.violation(w_final, np.asarray(sol["g"]).ravel()))
+    last = final
     if not success and monitor.best is not None and monitor._better(monitor.best, final):
         final = monitor.best
     if out_dir is not None:
-        final.save(out_dir / CHECKPOINT)
+        last.save(out_dir / CHECKPOINT)  # --resume continues where IPOPT stopped
         final.save(out_dir / BEST)
     max_defect = float(np.max(np.abs(shooting.defects(final.w))))
     if not success:

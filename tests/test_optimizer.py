@@ -280,7 +280,8 @@ def test_ipopt_sees_the_sparse_defect_jacobian(slip_model):
     p, _ = slip_stance_problem(slip_model, n_nodes=6)
     shooting = MultipleShooting(p)
     w = ca.MX.sym("w", shooting.n_var)
-    jac = ca.jacobian(_Defects(shooting)(w), w)
+    defects = _Defects(shooting)  # CasADi keeps no reference to a Python callback
+    jac = ca.jacobian(defects(w), w)
     assert jac.sparsity() == shooting.jacobian_sparsity
 
 

@@ -150,16 +150,23 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
             print(f"resuming after stage {finished[-1]}: t_f {guess.final_time:.4f} s, {done} iterations done",
                   flush=True)
     iterations = stage_iterations or options.max_iterations
+    previous = stages[-1]["substeps"] if stages else None
     while True:
-        substeps = substeps_for(guess.final_time, n_nodes, max_dt)
-        problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=substeps,
-                                 final_time_max=guess.final_time)
-        shooting = MultipleShooting(problem, threads=threads)
-        guess.controls = np.clip(guess.controls, problem.control_lower, problem.control_upper)
-        first = project(shooting, shooting.check_guess(guess), tolerance=PROJECTION_TOLERANCE, verbose=False)
-        if not first.converged:
+        # Fewer substeps as t_f falls; if the start then diverges or does not project (a hard
+        # contact needs dt below 0.5 ms), keep the previous stage's substeps.
+        for substeps in dict.fromkeys(s for s in (substeps_for(guess.final_time, n_nodes, max_dt), previous) if s):
+            problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=substeps,
+                                     final_time_max=guess.final_time)
+            shooting = MultipleShooting(problem, threads=threads)
+            guess.controls = np.clip(guess.controls, problem.control_lower, problem.control_upper)
+            first = project(shooting, shooting.check_guess(guess), tolerance=PROJECTION_TOLERANCE, verbose=False)
+            if first.converged:
+                break
+            shooting.close()
+        else:
             raise RuntimeError(f"stage {k}: its start does not project onto the constraints "
-                               f"(max defect {first.max_defect:.2e}); substeps {substeps}")
+                               f"(max defect {first.max_defect:.2e}) with {substeps} substeps")
+        previous = substeps
         limit = min(iterations, options.max_iterations - done)
         stage_out = _stage_dir(out, k)
         stage_out.mkdir(parents=True, exist_ok=True)
