@@ -34,7 +34,10 @@ class BlockBFGS(ca.Callback):
         s_end = 1 + sh.n * nx
         self.index = np.hstack([np.zeros((m, 1), dtype=np.int64), 1 + j * nx + np.arange(nx),
                                 s_end + j * nu + np.arange(nu)])  # (m, g) variables of each block
-        self.blocks = np.zeros((m, self.g, self.g))  # 0 until the first update
+        # Unit curvature per scaled variable until a block's first update (as IPOPT's L-BFGS):
+        # a zero start lets the first steps run to the bounds and beyond any linearisation.
+        self.blocks = np.tile(np.eye(self.g), (m, 1, 1))
+        self._fresh = np.ones(m, dtype=bool)
         # Variables fixed by their bounds never move: their rows of y would only add spurious curvature.
         self._movable = (sh.scaled_upper > sh.scaled_lower)[self.index]
         self.n_con = n_con
@@ -114,13 +117,13 @@ class BlockBFGS(ca.Callback):
         if not active.any():
             return
         sy = np.einsum("jc,jc->j", s, y)
-        fresh = np.all(self.blocks == 0.0, axis=(1, 2))
-        # A block starts at zero (no curvature: exact for linear dynamics) and, at its first
-        # step with positive curvature, becomes the scaled identity |y|^2 / s^T y (Shanno-Phua).
-        init = fresh & active & (sy > 0)
+        # At its first step with positive curvature a block is rescaled to |y|^2 / s^T y times
+        # the identity (Shanno-Phua) before its first BFGS update.
+        init = self._fresh & active & (sy > 0)
         yy = np.einsum("jc,jc->j", y, y)
         self.blocks[init] = (yy[init] / sy[init])[:, None, None] * np.eye(self.g)
-        active &= ~fresh | init
+        self._fresh &= ~init
+        active &= ~self._fresh
         hs = np.einsum("jab,jb->ja", self.blocks, s)
         shs = np.einsum("ja,ja->j", s, hs)
         theta = np.where(sy >= DAMPING * shs, 1.0, (1 - DAMPING) * shs / np.where(shs - sy != 0, shs - sy, 1.0))

@@ -66,7 +66,11 @@ def jog_summary(result, fine: dict, distance: float) -> dict:
         "top_speed": float(speed[i_top]),
         "time_to_top_speed": float(fine["t"][i_top]),
         "mean_speed_last_second": float(np.mean(speed[last_second])),
-        "net_horizontal_impulse_bw_s": float(sum(c.net_impulse for c in contacts)),
+        # All horizontal GRF over the run (= momentum gained / BW); the part outside detected
+        # contacts is the viscous friction on a foot skimming the floor (docs/model-notes.md).
+        "net_horizontal_impulse_bw_s": float(np.trapezoid(fine["grf"][:, 0] + fine["grf"][:, 2], fine["t"])
+                                             / result.body_weight),
+        "contact_horizontal_impulse_bw_s": float(sum(c.net_impulse for c in contacts)),
         "fourth_step_propulsive_impulse_bw_s": contacts[3].propulsive_impulse if len(contacts) > 3 else float("nan"),
         "alternating": all(a.side != b.side for a, b in zip(contacts, contacts[1:])),
         "min_vertical_grf_n": float(np.min(fine["grf"][:, [1, 3]])),
