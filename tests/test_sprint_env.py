@@ -203,10 +203,13 @@ RENDER_SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_rgb_array_render_headless():
-    """Offscreen rendering through MuJoCo; in a subprocess so that a GL failure cannot take pytest down."""
+def test_rgb_array_render_headless(tmp_path):
+    """Offscreen rendering through MuJoCo; in a subprocess so that a GL failure cannot take pytest down.
+    It runs in an empty folder: ``python -c`` puts its working directory first on sys.path, and the
+    repository root would shadow the installed package with the uncompiled source tree."""
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
-    proc = subprocess.run([sys.executable, "-c", RENDER_SCRIPT], env=env, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-c", RENDER_SCRIPT], env=env, capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
     if proc.returncode != 0:
         gl_failure = any(word in proc.stderr for word in ("EGL", "OpenGL", "GLFW", "OSMesa", "gl_context", "mjr_"))
         if gl_failure:
