@@ -25,7 +25,8 @@ NOISE = 1e-6  # |y_j| below NOISE |J_j| |lambda_j| is finite-difference noise, n
 class BlockBFGS(ca.Callback):
     """IPOPT's ``hess_lag`` (x, p, lam_f, lam_g) -> upper triangle of the Hessian."""
 
-    def __init__(self, shooting: MultipleShooting, w: ca.MX, objective: ca.MX, extra: ca.MX, n_con: int):
+    def __init__(self, shooting: MultipleShooting, w: ca.MX, objective: ca.MX, extra: ca.MX, n_con: int,
+                 initial_curvature: float = 0.0):
         ca.Callback.__init__(self)
         self.shooting = sh = shooting
         m, nx, nu = sh.m, sh.nx, sh.nu
@@ -34,9 +35,10 @@ class BlockBFGS(ca.Callback):
         s_end = 1 + sh.n * nx
         self.index = np.hstack([np.zeros((m, 1), dtype=np.int64), 1 + j * nx + np.arange(nx),
                                 s_end + j * nu + np.arange(nu)])  # (m, g) variables of each block
-        # Unit curvature per scaled variable until a block's first update (as IPOPT's L-BFGS):
-        # a zero start lets the first steps run to the bounds and beyond any linearisation.
-        self.blocks = np.tile(np.eye(self.g), (m, 1, 1))
+        # initial_curvature x identity until a block's first update: 0 is exact for linear
+        # dynamics; 1 (IPOPT's L-BFGS start) keeps the first steps of a stiff contact
+        # problem within reach of its linearisation.
+        self.blocks = np.tile(initial_curvature * np.eye(self.g), (m, 1, 1))
         self._fresh = np.ones(m, dtype=bool)
         # Variables fixed by their bounds never move: their rows of y would only add spurious curvature.
         self._movable = (sh.scaled_upper > sh.scaled_lower)[self.index]

@@ -36,6 +36,7 @@ class SolverOptions:
     acceptable_iterations: int = 15  # acceptable_iter
     hessian: str = "block-bfgs"  # "block-bfgs" (optimizers.hessian) or IPOPT's "limited-memory"
     hessian_memory: int = 20  # limited_memory_max_history (limited-memory only)
+    hessian_start: float = 0.0  # block-bfgs: curvature x identity of each block before its first update
     mu_strategy: str = "adaptive"
     mu_init: float = 0.1  # initial barrier parameter (small: the guess is a good, feasible point)
     bound_push: float = 1e-2  # bound_push and bound_frac: how far IPOPT moves the guess off its bounds
@@ -54,6 +55,8 @@ class SolverOptions:
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 0:
                 raise ValueError(f"SolverOptions.{name} must be a non-negative integer, got {value!r}")
+        if not (np.isfinite(self.hessian_start) and self.hessian_start >= 0):
+            raise ValueError(f"SolverOptions.hessian_start must be a non-negative number, got {self.hessian_start!r}")
         for name in ("tolerance", "constraint_tolerance", "acceptable_tolerance", "max_wall_time", "mu_init",
                      "bound_push", "bound_frac", "objective_scaling", "infeasibility_limit"):
             value = getattr(self, name)
@@ -265,7 +268,7 @@ def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = Sol
         "iteration_callback_ignore_errors": False,
     }
     if options.hessian == "block-bfgs":
-        hessian = BlockBFGS(shooting, w, objective, extra, n_con=len(lbg))
+        hessian = BlockBFGS(shooting, w, objective, extra, n_con=len(lbg), initial_curvature=options.hessian_start)
         solver_options["hess_lag"] = hessian
     solver = ca.nlpsol("shooting", "ipopt", nlp, solver_options)
     args = {"x0": w0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}

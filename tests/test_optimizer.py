@@ -287,13 +287,13 @@ def test_ipopt_sees_the_sparse_defect_jacobian(slip_model):
 
 def test_block_bfgs_satisfies_the_secant_equation(slip_model):
     """Each interval's block gets a BFGS update: H_new s = y whenever s^T y is large enough
-    that no damping applies; a step without curvature (linear dynamics) leaves the start."""
+    that no damping applies; a block whose curvature is zero (linear dynamics) stays zero."""
     from optimizers.hessian import BlockBFGS
 
     p, guess = slip_stance_problem(slip_model, n_nodes=4)
     shooting = MultipleShooting(p)
     w = ca.MX.sym("w", shooting.n_var)
-    hess = BlockBFGS(shooting, w, shooting.objective(w), ca.MX(0, 1), n_con=shooting.n_defect)
+    hess = BlockBFGS(shooting, w, shooting.objective(w), ca.MX(0, 1), n_con=shooting.n_defect, initial_curvature=1.0)
     rng = np.random.default_rng(0)
     a = np.stack([np.eye(hess.g) + 0.1 * rng.standard_normal((hess.g, hess.g)) for _ in range(shooting.m)])
     a = a @ a.transpose(0, 2, 1)  # SPD curvature per block
@@ -304,7 +304,7 @@ def test_block_bfgs_satisfies_the_secant_equation(slip_model):
     np.testing.assert_allclose(np.einsum("jab,jb->ja", hess.blocks, s), y, rtol=1e-10, atol=1e-10)
     zero = BlockBFGS(shooting, w, shooting.objective(w), ca.MX(0, 1), n_con=shooting.n_defect)
     zero._bfgs(s, np.zeros_like(s))
-    np.testing.assert_array_equal(zero.blocks, np.tile(np.eye(hess.g), (shooting.m, 1, 1)))
+    assert np.all(zero.blocks == 0.0)
 
 
 def test_projection_restores_continuity_quadratically(slip_model):

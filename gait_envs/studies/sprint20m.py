@@ -44,6 +44,7 @@ SPEED_BOUNDS = {"x": (-3.0, 15.0), "y": (-5.0, 5.0), "l_R": (-10.0, 10.0), "l_L"
 PROJECTION_TOLERANCE = 1e-9  # max violation after a stage's Newton projection [m, rad, m/s, rad/s]
 STALL = 1e-3  # a stage that shortens t_f by less than this fraction ends the solve
 MIN_STAGE_ITERATIONS = 2  # a stage this short whose end does not project ends the solve
+SHRINK = 0.97  # t_f factor of the time-scaled start tried when IPOPT's iterate does not project
 REPLAY_SUBSTEPS = 5  # sub-steps per integrator step in the GRF replay (see controllers.jog.resimulate)
 QUICK = {"distance": 1.0, "max_iterations": 30, "stage_iterations": 15}
 # IPOPT settings for a guess that is feasible and sits on control bounds (model-notes, Time-optimal sprint).
@@ -130,8 +131,9 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
     A stage bounds t_f by its feasible start's t_f, takes the fewest substeps for
     dt <= the MJCF's timestep there, projects its start (the substeps changed), runs IPOPT
     for ``stage_iterations`` (0: the whole budget) and projects IPOPT's last iterate with t_f
-    held (``optimizers.feasibility``).  A failed projection halves the next try's
-    iterations.  Stops when IPOPT converges, t_f improves by < 0.1 %, or the iteration or
+    held (``optimizers.feasibility``).  If that fails, the start run 3 % faster (speeds
+    scaled, t_f x 0.97) is projected instead; if that fails too, the stage is repeated with
+    half the iterations.  Stops when IPOPT converges, t_f improves by < 0.1 %, or the iteration or
     wall-time budget is spent.  Each stage writes ``stageK/end.npz`` (its feasible result)
     and ``stageK/stage.json``; ``resume`` continues from the last one.
     Returns (shooting, w, stages, last IPOPT result) of the best stage."""
@@ -177,6 +179,12 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         result = solve(shooting, Guess(tf_start, st0, u0), replace(options, max_iterations=max(limit, 1)),
                        out_dir=stage_out)
         end = project(shooting, result.last_w, tolerance=PROJECTION_TOLERANCE)
+        method = "ipopt"
+        if not end.converged:
+            # IPOPT ran beyond the linearisation: shrink t_f instead (the start, time-scaled).
+            method = "shrink"
+            end = project(shooting, shooting.scale(shooting.pack(SHRINK * tf_start, _time_scaled(st0, SHRINK, problem),
+                                                                 u0)), tolerance=PROJECTION_TOLERANCE)
         projected = end.converged
         if not projected:
             end = first
@@ -184,12 +192,12 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         done += result.iterations
         info = {"stage": k, "start_final_time": tf_start, "substeps": substeps, "iterations": result.iterations,
                 "ipopt_final_time": result.objective, "ipopt_max_defect": result.max_defect,
-                "status": result.status, "success": result.success, "projected": projected,
+                "status": result.status, "success": result.success, "projected": projected, "method": method,
                 "final_time": tf, "max_defect": end.max_defect, "wall_time": result.wall_time}
         np.savez(stage_out / "end.npz", final_time=tf, states=states, controls=controls)
         write_json(stage_out / "stage.json", info)
         stages.append(info)
-        print(f"stage {k} done: {result.status}, projected {projected}, t_f {tf_start:.4f} -> {tf:.4f} s, "
+        print(f"stage {k} done: {result.status}, projected {projected} ({method}), t_f {tf_start:.4f} -> {tf:.4f} s, "
               f"{done} iterations, {time.perf_counter() - start:.0f} s", flush=True)
         converged = result.success and projected
         stalled = projected and tf > (1 - STALL) * tf_start or not projected and iterations <= MIN_STAGE_ITERATIONS
@@ -200,6 +208,15 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         shooting.close()
         guess = Guess(tf, states, controls)
         k += 1
+
+
+def _time_scaled(states: np.ndarray, factor: float, problem: ShootingProblem) -> np.ndarray:
+    """Node states of the same path run in ``factor`` times the time: speeds / factor
+    (the first node's speeds stay fixed at rest)."""
+    scaled = states.copy()
+    nq = problem.layout.nq
+    scaled[1:, nq:nq + problem.layout.nv] /= factor
+    return np.clip(scaled, problem.state_lower, problem.state_upper)
 
 
 # --- analysis --------------------------------------------------------------------------
