@@ -264,8 +264,7 @@ def walking_posture(model, params: Mapping[str, float]) -> tuple[np.ndarray, np.
     at ``INITIAL_ACTIVATION`` and its equilibrium fibre length."""
     import mujoco
 
-    from gait_envs import muscle as hill
-    from gait_envs.models.musculo import MusculoBiped
+    from gait_envs.models.musculo import MusculoBiped, equilibrium_act
 
     data = mujoco.MjData(model)
     biped = MusculoBiped(model, data)
@@ -280,18 +279,9 @@ def walking_posture(model, params: Mapping[str, float]) -> tuple[np.ndarray, np.
     mujoco.mj_kinematics(model, data)
     lowest = min(biped.foot_points(s)[:, 1].min() for s in SIDES)
     qpos[model.joint("y").qposadr[0]] = -lowest
-    data.qpos[:] = qpos
-    mujoco.mj_fwdPosition(model, data)
     qvel = np.zeros(model.nv)
     qvel[model.joint("x").dofadr[0]] = params["init_speed"]
-    p = hill.parameters(model)
-    l_mt = hill.musculotendon_length(model, data, p)
-    act = np.zeros(model.na)
-    for k, i in enumerate(p.actuator):
-        adr = model.actuator_actadr[i]
-        act[adr] = hill.equilibrium_fiber_length(p.gain[k], p.bias[k], l_mt[k], INITIAL_ACTIVATION)
-        act[adr + 1] = INITIAL_ACTIVATION
-    return qpos, qvel, act
+    return qpos, qvel, equilibrium_act(model, qpos, INITIAL_ACTIVATION)
 
 
 def fell(biped) -> bool:
