@@ -4,7 +4,8 @@ IPOPT's iterates on the SLIP sprint improve t_f long before their continuity def
 reach 1e-6 (the contact law is stiff, the Hessian a quasi-Newton one).  With t_f held,
 the minimum-norm Newton step dw = -A^T (A A^T)^-1 r on the violated constraints r
 (scaled variables, fixed and bound-pinned variables excluded; halved until the largest
-violation falls) converges quadratically from such iterates, so an improved, feasible trajectory comes out of any stopped solve.
+violation falls) converges quadratically from such iterates, so an improved, feasible
+trajectory comes out of any stopped solve.
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ class Projection:
     converged: bool
 
 
-def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 15,
+def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 30,
             verbose: bool = True) -> Projection:
     """Newton iterations on the defects and node constraints with t_f fixed, until the
     largest violation is below ``tolerance`` (physical units) or ``max_iterations``."""

@@ -144,7 +144,8 @@ class MultipleShooting:
                              f"got {guess.states.shape} and {guess.controls.shape}")
         z = self.pack(guess.final_time, guess.states, guess.controls)
         if not np.all(np.isfinite(z)):
-            raise ValueError(f"initial guess has non-finite values at {self.variable_name(int(np.flatnonzero(~np.isfinite(z))[0]))}")
+            first = int(np.flatnonzero(~np.isfinite(z))[0])
+            raise ValueError(f"initial guess has non-finite values at {self.variable_name(first)}")
         slack = tolerance * np.maximum(1.0, np.abs(self.range))
         bad = np.flatnonzero((z < self.lower - slack) | (z > self.upper + slack))
         if bad.size:

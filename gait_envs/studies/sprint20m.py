@@ -55,15 +55,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--distance", type=float, default=20.0, help="sprint distance [m] (20; --quick: 1)")
     parser.add_argument("--bounds-scale", type=float, default=1.0, help="actuator bounds factor (thesis: 0.9, 1.1)")
     parser.add_argument("--nodes-per-second", type=float, default=40.0,
-                        help="node rate on the jog's clock [Hz]; a divisor of the jog's 40 Hz control keeps "
-                             "the guess exact")
+                        help="node rate on the jog's clock [Hz]; at 40 (the jog's control rate) the guess is "
+                             "the jog's own nodes, without defects")
     parser.add_argument("--max-iterations", type=int, default=3000, help="IPOPT iterations over all stages")
     parser.add_argument("--stage-iterations", type=int, default=20,
                         help="IPOPT iterations per stage, between Newton projections (0: one stage)")
     parser.add_argument("--max-wall-time", type=float, default=np.inf,
                         help="no new stage after this many seconds of solving [s]")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
-    parser.add_argument("--resume", action="store_true", help="continue from --out's last stage checkpoint")
+    parser.add_argument("--resume", action="store_true", help="continue after --out's last finished stage")
     parser.add_argument("--multistart", type=int, default=0, help="re-optimisations from the perturbed optimum")
     parser.add_argument("--noise", type=float, default=0.01, help="multi-start noise amplitude (scaled units)")
 
@@ -131,8 +131,8 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
     A stage bounds t_f by its feasible start's t_f, takes the fewest substeps for
     dt <= the MJCF's timestep there, projects its start (the substeps changed), runs IPOPT
     for ``stage_iterations`` (0: the whole budget) and projects IPOPT's last iterate with t_f
-    held (``optimizers.feasibility``).  If that fails, the start run 3 % faster (speeds
-    scaled, t_f x 0.97) is projected instead; if that fails too, the stage is repeated with
+    held (``optimizers.feasibility``).  If that fails or gains < 0.1 %, the start run 3 %
+    faster (speeds scaled, t_f x 0.97) is projected instead; if that fails too, the stage is repeated with
     half the iterations.  Stops when IPOPT converges, t_f improves by < 0.1 %, or the iteration or
     wall-time budget is spent.  Each stage writes ``stageK/end.npz`` (its feasible result)
     and ``stageK/stage.json``; ``resume`` continues from the last one.
@@ -180,11 +180,13 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
                        out_dir=stage_out)
         end = project(shooting, result.last_w, tolerance=PROJECTION_TOLERANCE)
         method = "ipopt"
-        if not end.converged:
-            # IPOPT ran beyond the linearisation: shrink t_f instead (the start, time-scaled).
-            method = "shrink"
-            end = project(shooting, shooting.scale(shooting.pack(SHRINK * tf_start, _time_scaled(st0, SHRINK, problem),
-                                                                 u0)), tolerance=PROJECTION_TOLERANCE)
+        if not end.converged or shooting.unscale(end.w)[0] > (1 - STALL) * tf_start:
+            # IPOPT ran beyond the linearisation or made no progress: shrink t_f instead
+            # (the start, time-scaled).
+            faster = shooting.pack(SHRINK * tf_start, _time_scaled(st0, SHRINK, problem), u0)
+            shrunk = project(shooting, shooting.scale(faster), tolerance=PROJECTION_TOLERANCE)
+            if shrunk.converged or not end.converged:
+                end, method = shrunk, "shrink"
         projected = end.converged
         if not projected:
             end = first
@@ -322,7 +324,8 @@ def run(args) -> dict:
         tf_end = shooting.unpack(shooting.unscale(end.w))[0]
         multistart.append({"seed": k, "noise": args.noise, "finish_time": tf_end if end.converged else None,
                            "max_defect": end.max_defect, "status": r.status, "iterations": r.iterations})
-        print(f"multi-start {k}: {r.status}, projected {end.converged}, t_f = {tf_end:.4f} s", flush=True)
+        print(f"multi-start {k}: {r.status}, " + (f"t_f = {tf_end:.4f} s" if end.converged else "did not project"),
+              flush=True)
 
     fine = resimulate(model, sol, substeps=REPLAY_SUBSTEPS)
     jog_fine = resimulate(model, jog_solution, substeps=REPLAY_SUBSTEPS)
