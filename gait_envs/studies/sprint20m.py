@@ -261,7 +261,9 @@ def gait_metrics(model: mujoco.MjModel, fine: dict, body_weight: float) -> tuple
         "initial_trunk_lean_deg": float(lean[0]),
         "min_trunk_lean_deg": float(lean[i_min]),
         "min_trunk_lean_time": float(t[i_min]),
-        "net_horizontal_impulse_bw_s": float(sum(c.net_impulse for c in contacts)),
+        # all horizontal GRF over the run (= momentum gained / BW), as the jog summary reports it
+        "net_horizontal_impulse_bw_s": float(np.trapezoid(fine["grf"][:, 0] + fine["grf"][:, 2], t) / body_weight),
+        "contact_horizontal_impulse_bw_s": float(sum(c.net_impulse for c in contacts)),
         "fourth_step_propulsive_impulse_bw_s": contacts[3].propulsive_impulse if len(contacts) > 3 else float("nan"),
         "alternating": all(a.side != b.side for a, b in zip(contacts, contacts[1:])),
         "contacts": [{"side": c.side, "start": c.start, "end": c.end, "duration": c.duration,
