@@ -6,7 +6,7 @@ env's frame_skip, the same number of integrator steps).  Gymnasium's
 ``Walker2d-v5`` (and MyoSuite's ``myoLegWalk-v0`` if installed) are measured in
 the same run as references.  Random actions, resets included.
 
-    python benchmarks/env_throughput.py [--seconds 3] [--json out.json]
+    python benchmarks/env_throughput.py [--seconds 3] [--rounds 3] [--json out.json]
 """
 from __future__ import annotations
 
@@ -60,7 +60,8 @@ def bare_rate(model: mujoco.MjModel, frame_skip: int, seconds: float) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=3.0, help="measuring time per case")
+    parser.add_argument("--seconds", type=float, default=3.0, help="measuring time per case and round")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating env/bare rounds; the best of each is kept")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args()
     registered = gym.registry.keys()
@@ -74,7 +75,14 @@ def main() -> None:
         except Exception as exc:  # a reference env whose dependencies are missing
             print(f"{env_id:<16} skipped: {exc}")
             continue
-        bare = bare_rate(r.pop("model"), r["frame_skip"], args.seconds)
+        model = r.pop("model")
+        bare = bare_rate(model, r["frame_skip"], args.seconds)
+        for _ in range(args.rounds - 1):  # alternate, so that load changes hit both alike
+            again = env_rate(env_id, args.seconds)
+            again.pop("model")
+            if again["env_steps_per_s"] > r["env_steps_per_s"]:
+                r = again
+            bare = max(bare, bare_rate(model, r["frame_skip"], args.seconds))
         r["bare_periods_per_s"] = bare
         r["overhead"] = bare / r["env_steps_per_s"] - 1.0
         results[env_id] = r
