@@ -325,3 +325,16 @@ def test_walking_state_is_a_right_heel_strike_that_maxspeed_accepts(musculo_mode
     obs, _ = env.reset(options={"initial_state": (qpos, qvel, act)})
     assert obs[0] == pytest.approx(qpos[musculo_model.joint("y").qposadr[0]])
     env.close()
+
+
+@pytest.mark.slow
+def test_reflex_walk_study_full_20_s(tmp_path):
+    """The issue's criterion in full: 20 s without a fall at 1.1-1.5 m/s (about 3 min; CI runs the quick one)."""
+    import argparse
+
+    from gait_envs.studies import reflex_walk
+
+    args = argparse.Namespace(out=tmp_path, quick=False, video=None, duration=None, params=None)
+    summary = reflex_walk.run(args)
+    assert summary["fell"] is False and summary["duration"] == pytest.approx(20.0, abs=1e-6)
+    assert 1.1 <= summary["speed"] <= 1.5
