@@ -327,9 +327,8 @@ def test_walking_state_is_a_right_heel_strike_that_maxspeed_accepts(musculo_mode
     env.close()
 
 
-@pytest.mark.slow
 def test_reflex_walk_study_full_20_s(tmp_path):
-    """The issue's criterion in full: 20 s without a fall at 1.1-1.5 m/s (about 3 min; CI runs the quick one)."""
+    """The issue's criterion in full: 20 s without a fall at 1.1-1.5 m/s (20-60 s of wall time)."""
     import argparse
 
     from gait_envs.studies import reflex_walk
