@@ -38,9 +38,9 @@ class BipedEnv(MujocoEnv):
 
     def __init__(self, control_dt: float, observation_space: spaces.Box, render_mode: str | None,
                  width: int, height: int, camera_name: str | None = None):
-        probe = load_model(self.model_file)
-        frame_skip = frame_skip_for(probe, control_dt)
-        self.metadata = dict(self.metadata, render_fps=int(np.round(1.0 / (probe.opt.timestep * frame_skip))))
+        self._loaded = load_model(self.model_file)  # compiled once; _initialize_simulation hands it over
+        frame_skip = frame_skip_for(self._loaded, control_dt)
+        self.metadata = dict(self.metadata, render_fps=int(np.round(1.0 / (self._loaded.opt.timestep * frame_skip))))
         with as_file(files("gait_envs.assets") / self.model_file) as path:
             MujocoEnv.__init__(
                 self, str(path), frame_skip, observation_space, render_mode=render_mode,
@@ -52,7 +52,7 @@ class BipedEnv(MujocoEnv):
 
     # MujocoEnv hooks ----------------------------------------------------------------
     def _initialize_simulation(self):
-        model = load_model(self.model_file)
+        model, self._loaded = self._loaded, None
         self.edit_model(model)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)

@@ -50,6 +50,8 @@ class MusculoBiped:
         self._points = {s: [model.site(f"contact_{s}{i}").id for i in range(CONTACT_POINTS)] for s in SIDES}
         self.trunk_body = model.body("trunk").id
         self.hip_site = model.site("hip").id
+        self._slot_key: bytes | None = None  # site_user laws the cached contact slots belong to
+        self._slot_cache: dict[str, list[int]] = {}
 
     # --- joints ------------------------------------------------------------------------
     def _joint(self, name: str) -> str:
@@ -157,7 +159,7 @@ class MusculoBiped:
         if side not in SIDES:
             raise ValueError(f"side must be one of {SIDES}, got {side!r}")
         key = self.model.site_user[:, 0].tobytes()
-        if key != getattr(self, "_slot_key", None):
+        if key != self._slot_key:
             active = list(np.flatnonzero(self.model.site_user[:, 0] > 0))
             self._slot_cache = {s: [active.index(i) for i in self._points[s] if i in active] for s in SIDES}
             self._slot_key = key
