@@ -5,8 +5,8 @@ Sprint20m-v0.  Each folder is read as its producer left it (jog and optimum:
 ``summary.json`` + ``solution.npz`` of ``gait-reproduce jog`` / ``sprint20m``;
 RL: ``eval.json`` + ``solution.npz`` of ``gait-eval`` and ``learning_curve.json``
 of ``gait-train``).  Top speed, steps, contact times and GRF impulses are
-recomputed from every ``solution.npz`` by ``agents.metrics`` (one definition for
-all four, at the integrator step); a missing folder or file becomes a row with a note, not an error.
+recomputed from every ``solution.npz`` by ``agents.metrics`` (``gait_envs.gait``'s one
+definition for all four, at a fifth of the integrator step); a missing folder or file becomes a row with a note, not an error.
 
 Writes ``compare.md``, ``compare.json``, ``compare.png`` (speed and distance
 over time) and ``learning_curve.png`` (RL finish time and distance vs env steps,
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.metrics import gait_metrics, resample
+from agents.metrics import gait_metrics, replay
 from gait_envs.io import read_json, read_solution, write_json
 
 DISTANCE = 20.0  # m, Sprint20m-v0
@@ -33,9 +33,9 @@ PRODUCERS = {"jog": "gait-reproduce jog", "optimum": "gait-reproduce sprint20m",
 THESIS_FINISH = {"jog": 6.64, "optimum": 2.79}  # s, Celik Ch. 3
 COLUMNS = (("finish_time", "finish time [s]"), ("finish_fraction", "finishing"), ("distance", "distance [m]"), ("top_speed", "top speed [m/s]"),
            ("steps", "steps"), ("mean_contact_time", "mean contact [s]"),
-           ("net_horizontal_impulse", "net GRF_x impulse [BW s]"), ("propulsive_impulse", "propulsive [BW s]"),
-           ("braking_impulse", "braking [BW s]"), ("env_steps", "env steps"), ("wall_time_s", "wall time [s]"))
-SUMMARY_FALLBACK = ("top_speed", "steps", "mean_contact_time", "net_horizontal_impulse")
+           ("net_horizontal_impulse_bw_s", "net GRF_x impulse [BW s]"),
+           ("propulsive_impulse_bw_s", "propulsive [BW s]"), ("braking_impulse_bw_s", "braking [BW s]"), ("env_steps", "env steps"), ("wall_time_s", "wall time [s]"))
+SUMMARY_FALLBACK = ("top_speed", "steps", "mean_contact_time", "net_horizontal_impulse_bw_s")
 
 
 def _read(path: Path, reader):
@@ -82,8 +82,8 @@ def load_source(name: str, folder: Path | None) -> dict:
                 row[key] = report[key]
     else:
         gait = gait_metrics(solution, distance=DISTANCE)
-        row.update({k: v for k, v in gait.items() if k not in ("stances", "finish_time")})
-        row["stances"] = gait["stances"]
+        row.update({k: v for k, v in gait.items() if k not in ("contacts", "finish_time")})
+        row["contacts"] = gait["contacts"]
         row["trajectory_finish_time"] = gait["finish_time"]
         row["_solution"] = solution
     return row
@@ -149,7 +149,7 @@ def plot_trajectories(rows: list[dict], path: Path) -> None:
     for r in rows:
         if "_solution" not in r:
             continue
-        s = resample(r["_solution"])
+        s = replay(r["_solution"])
         ax_v.plot(s["t"], s["hip_vx"], label=r["label"])
         ax_x.plot(s["t"], s["trunk_com_x"], label=r["label"])
     ax_x.axhline(DISTANCE, color="k", lw=0.8, ls=":")

@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     summary = dict(result["summary"])
     if "gait" in result:
-        summary.update({k: v for k, v in result["gait"].items() if k != "stances"})
+        summary.update({k: v for k, v in result["gait"].items() if k != "contacts"})
     print(json.dumps(summary, indent=2))
     return 0
 

@@ -26,7 +26,7 @@ SEED_S = 0.05  # m, the seed's constant read literally
 
 
 def contact_params(model: mujoco.MjModel, s_height: float) -> np.ndarray:
-    params = model.site_user[model.site("foot_R").id, 1:7].copy()
+    params = model.site_user[model.site("foot_R").id, 1:8].copy()
     params[4] = s_height
     return params
 

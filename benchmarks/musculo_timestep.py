@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from gait_envs.models import load_model
-from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped, standing_state
+from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped, start_standing
 
 DURATION = 0.4  # s
 SAMPLE = 0.01  # s between compared samples
@@ -26,9 +26,7 @@ def run(integrator: str, timestep: float, drop: float, excitation: float) -> np.
     model.opt.timestep = timestep
     data = mujoco.MjData(model)
     biped = MusculoBiped(model, data)
-    qpos, qvel, act = standing_state(model, excitation)
-    qpos[model.joint("y").qposadr[0]] += drop
-    data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:] = qpos, qvel, act, excitation
+    start_standing(model, data, excitation, drop)
     per_sample = int(round(SAMPLE / timestep))
     rows = []
     for _ in range(int(round(DURATION / SAMPLE))):

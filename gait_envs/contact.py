@@ -17,13 +17,20 @@ def smooth_step(z, s):
     return 0.5 + 0.5 * np.tanh(z / s)
 
 
+def tension_free(z, eps):
+    """Smooth max(0, z) = (z + sqrt(z^2 + eps^2)) / 2; ``eps`` = 0 returns z."""
+    return 0.5 * (z + np.sqrt(z * z + eps * eps)) if eps > 0 else z
+
+
 def marhefka_orin(params, height, vel_x, vel_z):
-    """Eqs. 3.9-3.13; params = (a [N/m^3], b [s/m], c [N s/m], mu, s_height [m], s_vel [m/s])."""
-    a, b, c, mu, s_h, s_v = params[:6]
+    """Eqs. 3.9-3.13; params = (a [N/m^3], b [s/m], c [N s/m], mu, s_height [m], s_vel [m/s],
+    s_tension [-]): with s_tension > 0 eq. 3.9's factor (1 + b delta_dot) is smoothly kept >= 0,
+    so the floor never pulls the foot."""
+    a, b, c, mu, s_h, s_v, s_t = params[:7]
     h = smooth_step(-height, s_h)
     delta = -height * h
     delta_dot = -vel_z * h
-    grf_y = a * delta**3 * (1.0 + b * delta_dot)
+    grf_y = a * delta**3 * tension_free(1.0 + b * delta_dot, s_t)
     grf_x = mu * grf_y * np.tanh(vel_x / s_v) + c * vel_x * h  # opposes sliding
     return np.array([-grf_x, grf_y, delta])
 
@@ -41,6 +48,17 @@ def bogert(params, height, vel_x, vel_z):
 
 
 LAWS = {MARHEFKA_ORIN: marhefka_orin, BOGERT: bogert}
+N_PARAMS = {MARHEFKA_ORIN: 7, BOGERT: 6}  # site_user entries after the law id
+
+
+def check_sites(model) -> None:
+    """ValueError naming a contact site whose site_user row is too short for its law (the
+    native callback reads the parameters without bounds)."""
+    for i in range(model.nsite):
+        kind = int(model.site_user[i, 0]) if model.nuser_site else 0
+        if kind in N_PARAMS and model.nuser_site < 1 + N_PARAMS[kind]:
+            raise ValueError(f"site {model.site(i).name!r} uses contact law {kind}, which needs "
+                             f"{N_PARAMS[kind]} parameters, but nuser_site = {model.nuser_site}")
 
 
 def contact_point(kind: int, params, height: float, vel_x: float, vel_z: float) -> np.ndarray:

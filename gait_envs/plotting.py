@@ -1,5 +1,5 @@
-"""Figures of Celik's Chapter 3 (Figs. 3-2 to 3-7) from trajectory arrays, and the
-gait read-outs behind them (foot contacts, step impulses).
+"""Figures of Celik's Chapter 3 (Figs. 3-2 to 3-7) from trajectory arrays and the foot
+contacts of ``gait_envs.gait``.
 
 Everything takes plain arrays or ``solution``-style dicts (``t``, ``qpos`` ... as in
 ``gait_envs.io``) plus, for the stick figure, the ``MjModel``; drawing functions take a
@@ -8,7 +8,6 @@ are built with ``matplotlib.figure.Figure`` (no pyplot state, no display needed)
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -16,68 +15,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from gait_envs.gait import Contact
 from gait_envs.io import atomic_write
 
 SIDES = ("R", "L")
 SIDE_COLOR = {"R": "black", "L": "0.55"}  # thesis figures: right black, left grey
-CONTACT_THRESHOLD = 0.01  # body weights: vertical GRF above this marks a foot contact
-MIN_CONTACT_TIME = 0.01  # s: shorter loaded spells (the unloading of a foot at t = 0) are not contacts
-
-
-@dataclass(frozen=True)
-class Contact:
-    """One foot contact: the spell with vertical GRF above ``CONTACT_THRESHOLD``."""
-
-    side: str
-    start: float  # s
-    end: float  # s
-    net_impulse: float  # body weight x s, horizontal GRF integrated over the contact (+ forward)
-    propulsive_impulse: float  # body weight x s, its forward part only
-    complete: bool  # False if the contact was still on at the end of the record
-
-    @property
-    def duration(self) -> float:
-        return self.end - self.start
-
-
-def _crossing(t0: float, t1: float, f0: float, f1: float, level: float) -> float:
-    """Time at which a linearly interpolated signal crosses ``level`` between two samples."""
-    return t0 + (level - f0) / (f1 - f0) * (t1 - t0) if f1 != f0 else t0
-
-
-def foot_contacts(t: np.ndarray, grf: np.ndarray, body_weight: float,
-                  threshold: float = CONTACT_THRESHOLD, min_duration: float = MIN_CONTACT_TIME) -> list[Contact]:
-    """Foot contacts of both feet in time order.
-
-    ``grf`` has columns x_R, z_R, x_L, z_L [N] sampled at times ``t``; contact edges are
-    interpolated to the threshold crossing.  Impulses are trapezoidal integrals over the
-    samples inside the contact.
-    """
-    t = np.asarray(t, dtype=float)
-    grf = np.asarray(grf, dtype=float)
-    if grf.ndim != 2 or grf.shape != (len(t), 4):
-        raise ValueError(f"grf must have shape ({len(t)}, 4), got {grf.shape}")
-    if not (np.isfinite(body_weight) and body_weight > 0):
-        raise ValueError(f"body_weight must be a positive number of newtons, got {body_weight!r}")
-    level = threshold * body_weight
-    contacts = []
-    for k, side in enumerate(SIDES):
-        fx, fz = grf[:, 2 * k], grf[:, 2 * k + 1]
-        on = fz > level
-        edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
-        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1):
-            start = t[a] if a == 0 else _crossing(t[a - 1], t[a], fz[a - 1], fz[a], level)
-            complete = b < len(t) - 1
-            end = _crossing(t[b], t[b + 1], fz[b], fz[b + 1], level) if complete else t[b]
-            if end - start < min_duration:
-                continue
-            inside = slice(a, b + 1)
-            contacts.append(Contact(
-                side=side, start=float(start), end=float(end),
-                net_impulse=float(np.trapezoid(fx[inside], t[inside]) / body_weight),
-                propulsive_impulse=float(np.trapezoid(np.maximum(fx[inside], 0.0), t[inside]) / body_weight),
-                complete=bool(complete)))
-    return sorted(contacts, key=lambda c: c.start)
 
 
 # --- drawing ---------------------------------------------------------------------------

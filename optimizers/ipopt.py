@@ -46,6 +46,10 @@ class SolverOptions:
     second_order_corrections: int = 4  # max_soc: each one costs a rollout of all intervals
     max_wall_time: float = 1e20  # s
     checkpoint_every: int = 10  # iterations between checkpoints (0: none)
+    # Projection candidates: the lowest-objective iterate at or below each of these max
+    # violations [physical units] is kept (IPOPT's iterates on stiff contact cycle near,
+    # not on, the constraints; ``optimizers.feasibility.project`` finishes the job).
+    candidate_violations: tuple[float, ...] = (1e-3, 3e-3, 1e-2)
     print_level: int = 0  # IPOPT's own output (0: only the progress lines below)
     progress: bool = True  # one line per iteration
 
@@ -66,6 +70,9 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.mu_strategy must be 'adaptive' or 'monotone', got {self.mu_strategy!r}")
         if self.hessian not in ("block-bfgs", "limited-memory"):
             raise ValueError(f"SolverOptions.hessian must be 'block-bfgs' or 'limited-memory', got {self.hessian!r}")
+        if not all(np.isfinite(v) and v > 0 for v in self.candidate_violations):
+            raise ValueError(f"SolverOptions.candidate_violations must be positive numbers, "
+                             f"got {self.candidate_violations!r}")
         if self.print_level > 12:
             raise ValueError(f"SolverOptions.print_level must be 0..12, got {self.print_level!r}")
 
@@ -104,6 +111,7 @@ class SolveResult:
     wall_time: float  # s, this run
     history: list  # (iteration, objective, violation) per iteration
     last_w: np.ndarray | None = None  # IPOPT's own last iterate (w is the best one when it failed)
+    candidates: list = None  # Checkpoints: lowest objective per SolverOptions.candidate_violations level
 
 
 class _Defects(ca.Callback):
@@ -183,6 +191,7 @@ class _Monitor(ca.Callback):
         self.iteration = first_iteration - 1
         self.history: list[tuple[int, float, float]] = []
         self.best: Checkpoint | None = None
+        self.candidates: dict[float, Checkpoint] = {}
         self.start = time.perf_counter()
         self.construct("monitor", {})
 
@@ -214,6 +223,10 @@ class _Monitor(ca.Callback):
         self.history.append((cp.iteration, cp.objective, cp.violation))
         if self.best is None or self._better(cp, self.best):
             self.best = cp
+        for level in self.options.candidate_violations:
+            held = self.candidates.get(level)
+            if cp.violation <= level and (held is None or cp.objective < held.objective):
+                self.candidates[level] = cp
         if self.options.progress:
             print(f"iter {cp.iteration:5d}  objective {cp.objective:.6g}  violation {cp.violation:.3e}  "
                   f"{time.perf_counter() - self.start:7.1f} s", flush=True, file=sys.stdout)
@@ -295,9 +308,10 @@ def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = Sol
         print(f"IPOPT did not converge: {status}; keeping the best iterate "
               f"(iteration {final.iteration}, objective {final.objective:.6g}, violation {final.violation:.3e})",
               flush=True)
+    candidates = sorted({id(c): c for c in monitor.candidates.values()}.values(), key=lambda c: c.objective)
     return SolveResult(w=final.w, status=status, success=success, iterations=monitor.iteration,
                        objective=final.objective, max_defect=max_defect, max_violation=final.violation,
-                       wall_time=wall, history=monitor.history, last_w=w_final)
+                       wall_time=wall, history=monitor.history, last_w=w_final, candidates=candidates)
 
 
 def default_threads() -> int:

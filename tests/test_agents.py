@@ -113,7 +113,7 @@ def test_gait_metrics_obey_impulse_momentum(trained, tmp_path):
     _, out, _ = trained
     evaluate.evaluate(out, episodes=1, seed=1, out=tmp_path)
     sol = read_solution(tmp_path / "solution.npz")
-    samples = metrics.resample(sol)
+    samples = metrics.replay(sol)
     last = len(sol["t"]) - 1
     while not np.all(np.isfinite(sol["qvel"][last])):
         last -= 1
@@ -131,8 +131,8 @@ def test_gait_metrics_obey_impulse_momentum(trained, tmp_path):
     mass, weight = model.body_subtreemass[0], float(samples["body_weight"])
     dp = (momentum[1] - momentum[0]) * mass / weight  # BW s
     duration = sol["t"][-1] - sol["t"][0]
-    assert gait["net_horizontal_impulse"] == pytest.approx(dp[0], abs=2e-3)
-    assert gait["vertical_impulse"] - duration == pytest.approx(dp[2], abs=2e-3)
+    assert gait["net_horizontal_impulse_bw_s"] == pytest.approx(dp[0], abs=2e-3)
+    assert gait["vertical_impulse_bw_s"] - duration == pytest.approx(dp[2], abs=2e-3)
 
 
 def test_standing_feet_carry_body_weight():
@@ -152,8 +152,8 @@ def test_standing_feet_carry_body_weight():
     sol = {k: np.array(v) for k, v in rows.items()}
     sol["timestep"] = np.full(len(sol["ctrl"]), base.model.opt.timestep)
     gait = metrics.gait_metrics(sol)
-    assert gait["steps"] == 2 and all(not s["touchdown"] for s in gait["stances"])
-    assert gait["vertical_impulse"] == pytest.approx(sol["t"][-1], rel=0.05)
+    assert gait["steps"] == 2 and all(not c["touchdown"] for c in gait["contacts"])
+    assert gait["vertical_impulse_bw_s"] == pytest.approx(sol["t"][-1], rel=0.05)
     assert gait["finish_time"] is None
 
 

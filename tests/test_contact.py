@@ -13,7 +13,8 @@ from gait_envs.contact import BOGERT, MARHEFKA_ORIN, contact_point, marhefka_ori
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.models.slip import SIDES, SlipBiped
 
-SLIP_CONTACT = (5e7, 0.75, 50.0, 0.6, 0.001, 0.05)  # a, b, c, mu, s_height [m], s_vel [m/s]
+SLIP_CONTACT = (5e7, 0.75, 50.0, 0.6, 0.001, 0.05, 0.01)  # a, b, c, mu, s_height [m], s_vel [m/s], s_tension
+LITERAL = SLIP_CONTACT[:6] + (0.0,)  # eq. 3.9 as printed: the floor pulls a foot lifted faster than 1/b
 CH4_CONTACT = (1.0, 5e7, 1.0, 1.0, 50.0)  # k1 [N/m], k2 [N/m^3], b [s/m], mu, c [s/m] (Appendix B)
 
 
@@ -28,7 +29,8 @@ def native_point(kind: int, params, height: float, vel_x: float, vel_z: float) -
 
 @pytest.mark.parametrize("kind, params", [
     (MARHEFKA_ORIN, SLIP_CONTACT),
-    (MARHEFKA_ORIN, (5e7, 0.75, 50.0, 0.6, 0.05, 0.05)),  # the seed's literal s = 0.05 m
+    (MARHEFKA_ORIN, LITERAL),
+    (MARHEFKA_ORIN, (5e7, 0.75, 50.0, 0.6, 0.05, 0.05, 0.0)),  # the seed's literal s = 0.05 m
     (BOGERT, CH4_CONTACT + (0.0,)),
     (BOGERT, CH4_CONTACT + (1.0,)),  # with the separation case of eq. 5.8
 ])
@@ -45,25 +47,50 @@ def test_unknown_law_gives_no_force():
     assert np.array_equal(contact_point(7, SLIP_CONTACT, -0.01, 1.0, -1.0), np.zeros(3))
 
 
-# Eqs. 3.9-3.13 evaluated by hand (s_height = 0.001 m, s_vel = 0.05 m/s):
+# Eqs. 3.9-3.13 evaluated by hand (s_height = 0.001 m, s_vel = 0.05 m/s, s_tension = 0.01;
+# smax(z) = (z + sqrt(z^2 + 0.01^2)) / 2 is eq. 3.9's factor (1 + b delta'), kept >= 0):
 #   y_f = -0.01 m, y_f' = -0.5 m/s, x_f' = 0.2 m/s; H(0.01/0.001) = 1 - 2.06e-9, taken as 1:
-#     GRF_y = 5e7 * 0.01^3 * (1 + 0.75 * 0.5) = 68.75 N
-#     GRF_x = 0.6 * 68.75 * tanh(0.2 / 0.05) + 50 * 0.2 = 41.25 * 0.99932930 + 10 = 51.22233 N
+#     smax(1.375) = 1.3750182;  GRF_y = 5e7 * 0.01^3 * 1.3750182 = 68.75091 N
+#     GRF_x = 0.6 * 68.75091 * tanh(0.2 / 0.05) + 50 * 0.2 = 41.25055 * 0.99932930 + 10 = 51.22288 N
 #   y_f = -0.01 m, y_f' = +2 m/s (pulled out faster than 1/b = 1.33 m/s), x_f' = -1 m/s:
-#     GRF_y = 50 * (1 - 0.75 * 2) = -25 N (sticky: the thesis' form)
-#     GRF_x = 0.6 * (-25) * tanh(-20) + 50 * (-1) = 15 - 50 = -35 N
+#     smax(-0.5) = 4.99950e-5;  GRF_y = 50 * 4.99950e-5 = 2.49975e-3 N (the printed form: -25 N, sticky)
+#     GRF_x = 0.6 * 2.49975e-3 * tanh(-20) + 50 * (-1) = -50.0015 N
 #   y_f = +0.01 m (above the floor), x_f' = 3 m/s, y_f' = -1 m/s: H(-10) = 1/(1 + e^20) = 2.0611536e-9
-#     GRF_y = 5e7 * (-0.01 H)^3 * (1 + 0.75 H) = -4.3784e-25 N;  GRF_x = 50 * 3 * H = 3.0917e-7 N
-@pytest.mark.parametrize("height, vel_x, vel_z, force_x, force_z", [
-    (-0.01, 0.2, -0.5, -51.22233, 68.75),
-    (-0.01, -1.0, 2.0, 35.0, -25.0),
-    (0.01, 3.0, -1.0, -3.0917e-7, -4.3784e-25),
+#     GRF_y = 5e7 * (-0.01 H)^3 * smax(1 + 0.75 H) = -4.3783648e-25 N;  GRF_x = 50 * 3 * H = 3.0917304e-7 N
+@pytest.mark.parametrize("params, height, vel_x, vel_z, force_x, force_z", [
+    (SLIP_CONTACT, -0.01, 0.2, -0.5, -51.22288, 68.75091),
+    (SLIP_CONTACT, -0.01, -1.0, 2.0, 50.0015, 2.49975e-3),
+    (LITERAL, -0.01, -1.0, 2.0, 35.0, -25.0),
+    (SLIP_CONTACT, 0.01, 3.0, -1.0, -3.0917304e-7, -4.3783648e-25),
 ])
-def test_marhefka_orin_by_hand(height, vel_x, vel_z, force_x, force_z):
+def test_marhefka_orin_by_hand(params, height, vel_x, vel_z, force_x, force_z):
     """Force on the foot = (-GRF_x, GRF_y) of eqs. 3.9-3.13."""
-    out = native_point(MARHEFKA_ORIN, SLIP_CONTACT, height, vel_x, vel_z)
-    np.testing.assert_allclose(out[:2], [force_x, force_z], rtol=1e-4, atol=0)
+    out = native_point(MARHEFKA_ORIN, params, height, vel_x, vel_z)
+    np.testing.assert_allclose(out[:2], [force_x, force_z], rtol=2e-6, atol=0)
     assert out[2] == pytest.approx(max(-height, 0.0), abs=1e-10)
+
+
+def test_floor_never_pulls(rng):
+    """With s_tension the vertical force on a penetrating foot stays positive however fast it
+    is pulled out; eq. 3.9 as printed pulls it back."""
+    pulled = 0
+    for _ in range(500):
+        h, vz = rng.uniform(-0.03, -0.002), rng.uniform(-3.0, 5.0)
+        assert native_point(MARHEFKA_ORIN, SLIP_CONTACT, h, 0.0, vz)[1] > 0
+        pulled += native_point(MARHEFKA_ORIN, LITERAL, h, 0.0, vz)[1] < 0
+    assert pulled > 100
+
+
+def test_model_rejects_short_contact_parameters():
+    from gait_envs.contact import check_sites
+
+    model = load_model(SLIP_BIPED)
+    check_sites(model)
+    short = mujoco.MjModel.from_xml_string(
+        '<mujoco><size nuser_site="7"/><worldbody><site name="foot" user="1 5e7 0.75 50 0.6 0.001 0.05"/>'
+        '</worldbody></mujoco>')
+    with pytest.raises(ValueError, match="'foot'.*7 parameters"):
+        check_sites(short)
 
 
 def test_friction_opposes_sliding(rng):
@@ -71,7 +98,7 @@ def test_friction_opposes_sliding(rng):
     for _ in range(500):
         h = rng.uniform(-0.03, 0.0)
         vx = rng.uniform(-5.0, 5.0)
-        vz = rng.uniform(-3.0, 1.0)  # GRF_y > 0 needs the penetration rate above -1/b
+        vz = rng.uniform(-3.0, 3.0)
         fx, fz, _ = native_point(MARHEFKA_ORIN, SLIP_CONTACT, h, vx, vz)
         assert fz > 0
         assert np.sign(fx) == -np.sign(vx)
@@ -140,12 +167,13 @@ def test_height_smoothing_attraction(s_height, strongest_pull):
     """Above the floor, delta = -y_f H(-y_f) < 0 makes a delta^3 attractive.  With the seed's
     s = 0.05 read as metres the pull peaks near 17 N (14 % of body weight, at 3.2 cm);
     with the model's 0.001 m it stays below 2e-4 N (benchmarks/contact_smoothing.py)."""
-    params = SLIP_CONTACT[:4] + (s_height, SLIP_CONTACT[5])
+    params = SLIP_CONTACT[:4] + (s_height,) + SLIP_CONTACT[5:]
     heights = np.geomspace(1e-6, 0.2, 4001)
     pull = -min(marhefka_orin(params, h, 0.0, 0.0)[1] for h in heights)
     assert strongest_pull[0] < pull < strongest_pull[1]
     if s_height == 0.05:  # the errata's figure: about -12 N with the foot 2 cm up
-        assert marhefka_orin(params, 0.02, 0.0, 0.0)[1] == pytest.approx(-5e7 * (0.02 * 0.5 * (1 - np.tanh(0.4))) ** 3)
+        assert marhefka_orin(params, 0.02, 0.0, 0.0)[1] == pytest.approx(-5e7 * (0.02 * 0.5 * (1 - np.tanh(0.4))) ** 3,
+                                                                        rel=1e-4)
 
 
 def test_standing_static_penetration(slip):

@@ -9,12 +9,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from gait_envs import plotting
+from gait_envs import gait
 from gait_envs.cli import main
-from gait_envs.controllers.jog import JogConfig, resimulate, run_jog
+from gait_envs.controllers.jog import JogConfig, run_jog
+from gait_envs.gait import REPLAY_SUBSTEPS, resimulate
 from gait_envs.io import read_solution
 from gait_envs.models import load_model
-from gait_envs.studies.jog import REPLAY_SUBSTEPS
 
 THESIS_FINISH_TIME = 6.64  # s, §3.3
 SUMMARY_KEYS = {"finish_time", "steps", "mean_contact_time", "top_speed", "thesis", "contacts", "config"}
@@ -43,7 +43,7 @@ def test_jog_finishes_20m_near_the_thesis_time(jog20):
 
 def test_feet_alternate_and_every_contact_is_a_step(jog20):
     result, fine = jog20
-    contacts = plotting.foot_contacts(fine["t"], fine["grf"], result.body_weight)
+    contacts = gait.foot_contacts(fine["t"], fine["grf"], result.body_weight)
     sides = "".join(c.side for c in contacts)
     assert len(sides) >= 15
     assert sides == ("RL" * len(sides))[: len(sides)], sides
@@ -103,7 +103,7 @@ def test_quick_study_writes_consistent_files(quick_study):
     # Steps counted from the saved 40 Hz GRFs agree with the summary's (from the replay).
     # A 50 ms floor drops only the unloading of the swing foot at t = 0 (one node).
     weight = float(-load_model(str(sol["model"])).opt.gravity[2]) * 11.98
-    node_contacts = plotting.foot_contacts(sol["t"], sol["grf"], weight, min_duration=0.05)
+    node_contacts = gait.foot_contacts(sol["t"], sol["grf"], weight, min_duration=0.05)
     assert len(node_contacts) == summary["steps"] == len(summary["contacts"])
     assert summary["mean_contact_time"] == pytest.approx(
         np.mean([c["duration"] for c in summary["contacts"] if c["complete"]]))
@@ -137,3 +137,21 @@ def test_video_is_written(tmp_path):
     path = write_video(tmp_path / "jog.mp4", model, t, qpos, fps=40.0, width=64, height=48)
     frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(path))
     assert frames == 5 and seconds == pytest.approx(5 / 40.0, abs=0.03)
+
+
+def test_gait_metrics_cut_at_the_finish_line(jog20):
+    """With a distance, the measures stop where the trunk COM crosses it; the crossing is
+    the env's own finish time to within one 0.1 ms replay sample."""
+    result, fine = jog20
+    model = load_model(result.model_file)
+    whole, _ = gait.gait_metrics(model, fine, result.body_weight)
+    cut, contacts = gait.gait_metrics(model, fine, result.body_weight, distance=10.0)
+    com = gait.trunk_com_x(model, fine["qpos"])
+    assert cut["finish_time"] == pytest.approx(gait.crossing_time(fine["t"], com, 10.0))
+    assert whole["finish_time"] == pytest.approx(fine["t"][-1])
+    assert all(c["start"] <= cut["finish_time"] for c in cut["contacts"])
+    assert cut["steps"] < whole["steps"]
+    env_finish, _ = gait.gait_metrics(model, fine, result.body_weight, distance=20.0)
+    assert env_finish["finish_time"] == pytest.approx(result.finish_time, abs=2e-4)
+    assert gait.crossing_time(np.array([0.0, 1.0, 2.0]), np.array([0.0, 2.0, 4.0]), 3.0) == pytest.approx(1.5)
+    assert gait.crossing_time(np.array([0.0, 1.0]), np.array([0.0, 1.0]), 5.0) is None

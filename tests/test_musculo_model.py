@@ -6,7 +6,7 @@ import pytest
 
 from gait_envs import muscle as hill
 from gait_envs.models import load_model
-from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped, set_contact_points, standing_state
+from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped, set_contact_points, standing_state, start_standing
 
 D2R = np.pi / 180
 # Table B-2 (SOL phi_max read as 110 deg, not the OCR's 20): muscle -> rho, crossings
@@ -177,9 +177,7 @@ def simulate(model, drop, excitation, duration, timestep=None):
         model.opt.timestep = timestep
     data = mujoco.MjData(model)
     biped = MusculoBiped(model, data)
-    qpos, qvel, act = standing_state(model, excitation)
-    qpos[model.joint("y").qposadr[0]] += drop
-    data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:] = qpos, qvel, act, excitation
+    start_standing(model, data, excitation, drop)
     rows = []
     for _ in range(int(round(duration / model.opt.timestep))):
         mujoco.mj_step(model, data)

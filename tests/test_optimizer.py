@@ -323,3 +323,24 @@ def test_projection_restores_continuity_quadratically(slip_model):
     assert result.converged and result.iterations <= 5
     assert np.max(np.abs(shooting.defects(result.w))) <= 1e-9
     assert result.w[0] == w[0]  # t_f held
+
+
+def test_solve_keeps_near_feasible_candidates():
+    """Every ``candidate_violations`` level keeps its lowest-objective iterate within that
+    violation; the candidates come sorted by objective."""
+    distance = 1.5
+    p = point_mass_problem(distance)
+    shooting = MultipleShooting(p)
+    levels = (1e-8, 1e-2, 10.0)
+    result = solve(shooting, line_guess(p, distance, 3.0), SolverOptions(
+        tolerance=1e-10, constraint_tolerance=1e-10, progress=False, checkpoint_every=0, candidate_violations=levels))
+    assert result.success
+    assert result.candidates
+    objectives = [c.objective for c in result.candidates]
+    assert objectives == sorted(objectives)
+    for level in levels:
+        within = [(it, f) for it, f, v in result.history if v <= level]
+        assert min(c.objective for c in result.candidates if c.violation <= level) == \
+            pytest.approx(min(f for _, f in within))
+    with pytest.raises(ValueError, match="candidate_violations"):
+        SolverOptions(candidate_violations=(0.0,))

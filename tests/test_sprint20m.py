@@ -8,6 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from gait_envs.io import read_solution
+
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.studies import sprint20m
 from optimizers import MultipleShooting
@@ -74,7 +76,28 @@ def test_quick_sprint_beats_the_jog(tmp_path):
     assert summary["max_continuity_violation"] <= 1e-6
     assert summary["max_continuity_violation_mj_step"] <= 1e-6
     assert summary["stages"][0]["projected"]  # the first IPOPT burst already projects onto the constraints
+    # The optimum is feasible for RK4 at 0.1 ms too (t_f held), and its replay there agrees.
+    assert summary["verified"]["converged"] and summary["verified"]["timestep"] <= 1e-4
+    fine = read_solution(tmp_path / "solution_verified.npz")
+    assert fine["t"][-1] == pytest.approx(summary["finish_time"])
+    assert np.max(sprint20m.replay_defects(load_model(SLIP_BIPED), fine)) <= 1e-6
     assert summary["finish_time"] <= 0.6 * summary["jog_finish_time"]
     timesteps = np.load(tmp_path / "solution.npz")["timestep"]
     assert np.all(timesteps <= load_model(SLIP_BIPED).opt.timestep + 1e-12)  # RK4 never above 0.5 ms
     assert (tmp_path / "solution.npz").is_file() and (tmp_path / "fig3-3_hip_velocity.png").is_file()
+    # --resume with the budget spent re-solves nothing; the multi-start (thesis §3.4) re-optimises
+    # the perturbed optimum, and a restart that projects is feasible.
+    again = parser.parse_args(["--threads", "2", "--resume", "--multistart", "1", "--multistart-iterations", "10"])
+    again.out, again.quick, again.video = tmp_path, True, None
+    resumed = sprint20m.run(again)
+    assert resumed["stages"] == summary["stages"] and resumed["finish_time"] == pytest.approx(summary["finish_time"])
+    summary = resumed
+    (start,) = summary["multistart"]
+    assert summary["multistart_spread"]["starts"] == 1
+    assert summary["multistart_spread"]["projected"] == (start["finish_time"] is not None)
+    if start["finish_time"] is not None:
+        assert start["max_defect"] <= 1e-9 and start["finish_time"] < summary["jog_finish_time"]
+    bad = parser.parse_args(["--noise", "-1"])
+    bad.out, bad.quick, bad.video = tmp_path, True, None
+    with pytest.raises(ValueError, match="noise"):
+        sprint20m.run(bad)

@@ -10,6 +10,7 @@ from importlib.resources import as_file, files
 import mujoco
 
 from gait_envs import _native
+from gait_envs.contact import check_sites
 
 SLIP_BIPED = "slip_biped.xml"
 
@@ -30,4 +31,6 @@ def load_model(name: str) -> mujoco.MjModel:
     if not resource.is_file():
         asset_text(name)  # raises with the list of available models
     with as_file(resource) as path:
-        return mujoco.MjModel.from_xml_path(str(path))
+        model = mujoco.MjModel.from_xml_path(str(path))
+    check_sites(model)
+    return model

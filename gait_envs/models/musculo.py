@@ -240,3 +240,11 @@ def standing_state(model: mujoco.MjModel, activation: float = 0.05, trunk_angle:
     active = [i for i in points if model.site_user[i, 0] > 0] or points
     qpos[qadr["y"]] = -data.site_xpos[active, 2].min() - static_penetration(model, len(active))
     return qpos, np.zeros(model.nv), equilibrium_act(model, qpos, activation)
+
+
+def start_standing(model: mujoco.MjModel, data: mujoco.MjData, excitation: float, drop: float = 0.0) -> None:
+    """Puts ``data`` in the ``standing_state`` at ``excitation`` (held in ``ctrl``), raised by
+    ``drop`` [m]: the quiet-stance and drop-landing scenes of the timestep checks."""
+    qpos, qvel, act = standing_state(model, excitation)
+    qpos[model.joint("y").qposadr[0]] += drop
+    data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:] = qpos, qvel, act, excitation

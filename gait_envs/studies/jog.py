@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gait_envs import plotting
-from gait_envs.controllers.jog import JogConfig, resimulate, run_jog
+from gait_envs import gait, plotting
+from gait_envs.controllers.jog import JogConfig, run_jog
+from gait_envs.gait import REPLAY_SUBSTEPS, resimulate
 from gait_envs.io import write_json, write_solution
 from gait_envs.models import load_model
 
@@ -26,7 +27,6 @@ THESIS = {  # §3.2.5, §3.3, §3.4, Fig. 3-3
     "time_to_top_speed": 4.3, "net_horizontal_impulse_bw_s": 0.447, "fourth_step_propulsive_impulse_bw_s": 0.043,
 }
 QUICK_DISTANCE = 5.0  # m, the CI variant
-REPLAY_SUBSTEPS = 5  # integrator steps per model timestep in the analysis replay (GRF impulses, see resimulate)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,37 +47,20 @@ def load_config(path: Path | None) -> JogConfig:
     return JogConfig(**overrides)
 
 
-def jog_summary(result, fine: dict, distance: float) -> dict:
-    """The §3.3 measures of a jog from its integrator-step replay ``fine``."""
+def jog_summary(result, fine: dict, distance: float) -> tuple[dict, list]:
+    """The §3.3 measures of a jog from its sub-stepped replay ``fine``; (summary, contacts)."""
     model = load_model(result.model_file)
-    ix = model.joint("x").dofadr[0]
-    contacts = plotting.foot_contacts(fine["t"], fine["grf"], result.body_weight)
-    complete = [c for c in contacts if c.complete]
-    speed = fine["qvel"][:, ix]
-    i_top = int(np.argmax(speed))
-    last_second = fine["t"] >= fine["t"][-1] - 1.0
-    return {
+    metrics, contacts = gait.gait_metrics(model, fine, result.body_weight)
+    speed = fine["qvel"][:, model.joint("x").dofadr[0]]
+    summary = {
         "distance": distance,
         "finished": result.finish_time is not None,
         "fell": result.fell,
+        **metrics,
         "finish_time": result.finish_time,
-        "steps": len(contacts),
-        "mean_contact_time": float(np.mean([c.duration for c in complete])) if complete else float("nan"),
-        "top_speed": float(speed[i_top]),
-        "time_to_top_speed": float(fine["t"][i_top]),
-        "mean_speed_last_second": float(np.mean(speed[last_second])),
-        # All horizontal GRF over the run (= momentum gained / BW); the part outside detected
-        # contacts is the viscous friction on a foot skimming the floor (docs/model-notes.md).
-        "net_horizontal_impulse_bw_s": float(np.trapezoid(fine["grf"][:, 0] + fine["grf"][:, 2], fine["t"])
-                                             / result.body_weight),
-        "contact_horizontal_impulse_bw_s": float(sum(c.net_impulse for c in contacts)),
-        "fourth_step_propulsive_impulse_bw_s": contacts[3].propulsive_impulse if len(contacts) > 3 else float("nan"),
-        "alternating": all(a.side != b.side for a, b in zip(contacts, contacts[1:])),
-        "min_vertical_grf_n": float(np.min(fine["grf"][:, [1, 3]])),
-        "contacts": [{"side": c.side, "start": c.start, "end": c.end, "duration": c.duration,
-                      "net_impulse_bw_s": c.net_impulse, "propulsive_impulse_bw_s": c.propulsive_impulse,
-                      "complete": c.complete} for c in contacts],
+        "mean_speed_last_second": float(np.mean(speed[fine["t"] >= fine["t"][-1] - 1.0])),
     }
+    return summary, contacts
 
 
 def write_figures(out: Path, model, result, fine: dict, contacts: list) -> list[Path]:
@@ -125,13 +108,12 @@ def run(args) -> dict:
     write_solution(out / "solution.npz", **solution)
     model = load_model(result.model_file)
     fine = resimulate(model, solution, substeps=REPLAY_SUBSTEPS)
-    summary = jog_summary(result, fine, distance)
+    summary, contacts = jog_summary(result, fine, distance)
     summary["thesis"] = THESIS
     summary["quick"] = bool(args.quick)
     summary["config"] = asdict(config)
     summary["control_period"] = float(result.t[1] - result.t[0])
     summary["nodes"] = len(result.t)
-    contacts = plotting.foot_contacts(fine["t"], fine["grf"], result.body_weight)
     summary["figures"] = [p.name for p in write_figures(out, model, result, fine, contacts)]
     if args.video is not None:
         from gait_envs.video import write_video

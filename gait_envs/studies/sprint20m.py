@@ -21,8 +21,8 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from gait_envs import plotting
-from gait_envs.controllers.jog import JogConfig, JogResult, resimulate, run_jog
+from gait_envs.controllers.jog import JogConfig, JogResult, run_jog
+from gait_envs.gait import REPLAY_SUBSTEPS, gait_metrics, resimulate
 from gait_envs.io import write_json, write_solution
 from gait_envs.models import SLIP_BIPED, load_model
 from optimizers import FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, resample, solve
@@ -45,7 +45,6 @@ PROJECTION_TOLERANCE = 1e-9  # max violation after a stage's Newton projection [
 STALL = 1e-3  # a stage that shortens t_f by less than this fraction ends the solve
 MIN_STAGE_ITERATIONS = 2  # a stage this short whose end does not project ends the solve
 SHRINK = 0.97  # t_f factor of the time-scaled start tried when IPOPT's iterate does not project
-REPLAY_SUBSTEPS = 5  # sub-steps per integrator step in the GRF replay (see controllers.jog.resimulate)
 QUICK = {"distance": 1.0, "max_iterations": 30, "stage_iterations": 15}
 # IPOPT settings for a guess that is feasible and sits on control bounds (model-notes, Time-optimal sprint).
 SOLVER = SolverOptions(bound_push=1e-6, bound_frac=1e-6, mu_init=1e-3, second_order_corrections=0)
@@ -57,8 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nodes-per-second", type=float, default=40.0,
                         help="node rate on the jog's clock [Hz]; at 40 (the jog's control rate) the guess is "
                              "the jog's own nodes, without defects")
-    parser.add_argument("--max-iterations", type=int, default=3000, help="IPOPT iterations over all stages")
-    parser.add_argument("--stage-iterations", type=int, default=20,
+    parser.add_argument("--max-iterations", type=int, default=600, help="IPOPT iterations over all stages")
+    parser.add_argument("--stage-iterations", type=int, default=250,
                         help="IPOPT iterations per stage, between Newton projections (0: one stage)")
     parser.add_argument("--max-wall-time", type=float, default=np.inf,
                         help="no new stage after this many seconds of solving [s]")
@@ -66,6 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue after --out's last finished stage")
     parser.add_argument("--multistart", type=int, default=0, help="re-optimisations from the perturbed optimum")
     parser.add_argument("--noise", type=float, default=0.01, help="multi-start noise amplitude (scaled units)")
+    parser.add_argument("--multistart-iterations", type=int, default=100, help="IPOPT iterations per multi-start")
+    parser.add_argument("--verify-timestep", type=float, default=1e-4,
+                        help="project the optimum, t_f held, onto RK4 at this finer step [s] (0: skip)")
 
 
 # --- problem ---------------------------------------------------------------------------
@@ -130,13 +132,16 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
 
     A stage bounds t_f by its feasible start's t_f, takes the fewest substeps for
     dt <= the MJCF's timestep there, projects its start (the substeps changed), runs IPOPT
-    for ``stage_iterations`` (0: the whole budget) and projects IPOPT's last iterate with t_f
-    held (``optimizers.feasibility``).  If that fails or gains < 0.1 %, the start run 3 %
+    for ``stage_iterations`` (0: the whole budget) and projects, with t_f held
+    (``optimizers.feasibility``), IPOPT's last iterate or else its lowest-t_f iterates within
+    ``SolverOptions.candidate_violations`` of the constraints (IPOPT's iterates on the stiff
+    contact cycle near them without converging).  If all fail or gain < 0.1 %, the start run 3 %
     faster (speeds scaled, t_f x 0.97) is projected instead; if that fails too, the stage is repeated with
     half the iterations.  Stops when IPOPT converges, t_f improves by < 0.1 %, or the iteration or
     wall-time budget is spent.  Each stage writes ``stageK/end.npz`` (its feasible result)
     and ``stageK/stage.json``; ``resume`` continues from the last one.
-    Returns (shooting, w, stages, last IPOPT result) of the best stage."""
+    Returns (shooting, w, stages, last IPOPT result) of the best stage; the result is None
+    when ``resume`` finds the iteration budget already spent."""
     n_nodes = len(guess.states)
     max_dt = float(model.opt.timestep)
     stages: list[dict] = []
@@ -151,6 +156,15 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
             done = sum(st["iterations"] for st in stages)
             print(f"resuming after stage {finished[-1]}: t_f {guess.final_time:.4f} s, {done} iterations done",
                   flush=True)
+    if stages and done >= options.max_iterations:
+        # Nothing left to solve (e.g. --resume to add a multi-start): the last stage's result.
+        last = stages[-1]
+        problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=last["substeps"],
+                                 final_time_max=last["start_final_time"])
+        shooting = MultipleShooting(problem, threads=threads)
+        print(f"iteration budget spent ({done}): keeping stage {len(stages) - 1}'s t_f {guess.final_time:.4f} s",
+              flush=True)
+        return shooting, shooting.check_guess(guess), stages, None
     iterations = stage_iterations or options.max_iterations
     previous = stages[-1]["substeps"] if stages else None
     while True:
@@ -175,27 +189,31 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         print(f"stage {k}: t_f {guess.final_time:.4f} s, {substeps} substeps "
               f"(dt {guess.final_time / ((n_nodes - 1) * substeps) * 1e3:.3f} ms), {limit} IPOPT iterations",
               flush=True)
+        stage_start = time.perf_counter()
         tf_start, st0, u0 = shooting.unpack(shooting.unscale(first.w))
         result = solve(shooting, Guess(tf_start, st0, u0), replace(options, max_iterations=max(limit, 1)),
                        out_dir=stage_out)
-        end = project(shooting, result.last_w, tolerance=PROJECTION_TOLERANCE)
-        method = "ipopt"
-        if not end.converged or shooting.unscale(end.w)[0] > (1 - STALL) * tf_start:
+        # IPOPT's last iterate, else its lowest-t_f iterates near the constraints
+        # (SolverOptions.candidate_violations), projected with t_f held.
+        end, method = project_result(shooting, result, final_time_limit=(1 - STALL) * tf_start, label=f"stage {k}"), "ipopt"
+        if end is None:
             # IPOPT ran beyond the linearisation or made no progress: shrink t_f instead
             # (the start, time-scaled).
             faster = shooting.pack(SHRINK * tf_start, _time_scaled(st0, SHRINK, problem), u0)
-            shrunk = project(shooting, shooting.scale(faster), tolerance=PROJECTION_TOLERANCE)
-            if shrunk.converged or not end.converged:
+            shrunk = project(shooting, shooting.scale(faster), tolerance=PROJECTION_TOLERANCE, verbose=False)
+            if shrunk.converged:
                 end, method = shrunk, "shrink"
-        projected = end.converged
+        projected = end is not None
         if not projected:
             end = first
         tf, states, controls = shooting.unpack(shooting.unscale(end.w))
         done += result.iterations
         info = {"stage": k, "start_final_time": tf_start, "substeps": substeps, "iterations": result.iterations,
-                "ipopt_final_time": result.objective, "ipopt_max_defect": result.max_defect,
+                "ipopt_final_time": float(shooting.unscale(result.last_w)[0]),
+                "ipopt_max_defect": float(np.max(np.abs(shooting.defects(result.last_w)))),
                 "status": result.status, "success": result.success, "projected": projected, "method": method,
-                "final_time": tf, "max_defect": end.max_defect, "wall_time": result.wall_time}
+                "final_time": tf, "max_defect": end.max_defect, "wall_time": result.wall_time,
+                "stage_wall_time": time.perf_counter() - stage_start}
         np.savez(stage_out / "end.npz", final_time=tf, states=states, controls=controls)
         write_json(stage_out / "stage.json", info)
         stages.append(info)
@@ -210,6 +228,48 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         shooting.close()
         guess = Guess(tf, states, controls)
         k += 1
+
+
+def project_result(shooting: MultipleShooting, result, *, final_time_limit: float, label: str):
+    """The first of IPOPT's last iterate and its near-feasible candidates (lowest t_f first)
+    that projects onto the constraints with t_f held and t_f <= ``final_time_limit``; None if none does."""
+    for w_try in [result.last_w] + [c.w for c in sorted(result.candidates, key=lambda c: c.objective)]:
+        tf = shooting.unscale(w_try)[0]
+        if tf > final_time_limit:
+            continue
+        trial = project(shooting, w_try, tolerance=PROJECTION_TOLERANCE, verbose=False)
+        print(f"{label}: projecting an iterate at t_f {tf:.4f} s: "
+              f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
+        if trial.converged:
+            return trial
+    return None
+
+
+def verify_fine(model: mujoco.MjModel, sol: dict, *, distance: float, max_timestep: float, threads: int,
+                out: Path) -> dict:
+    """Is the optimum's t_f feasible for well-resolved dynamics?  Newton-projects the
+    solution, t_f held, onto RK4 at <= ``max_timestep`` (the model's own step does not
+    resolve stance at sprint loads, ``benchmarks/interval_convergence.py``) and writes
+    ``solution_verified.npz`` if that converges."""
+    tf, n = float(sol["t"][-1]), len(sol["t"])
+    substeps = substeps_for(tf, n, max_timestep)
+    problem = sprint_problem(model, n_nodes=n, distance=distance, substeps=substeps, final_time_max=tf)
+    shooting = MultipleShooting(problem, threads=threads)
+    start = time.perf_counter()
+    try:
+        w = shooting.check_guess(Guess(tf, np.hstack([sol["qpos"], sol["qvel"]]), sol["ctrl"]))
+        initial = float(np.max(np.abs(shooting.defects(w))))
+        result = project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=20, verbose=False)
+        if result.converged:
+            write_solution(out / "solution_verified.npz", **solution_arrays(shooting, result.w), model=SLIP_BIPED,
+                           substeps=np.array(substeps))
+    finally:
+        shooting.close()
+    print(f"verification at {shooting.timestep(tf) * 1e3:.3f} ms: defect {initial:.2e} -> {result.max_defect:.2e} "
+          f"({'feasible' if result.converged else 'not feasible'}, t_f {tf:.4f} s held)", flush=True)
+    return {"timestep": shooting.timestep(tf), "substeps": substeps, "initial_max_defect": initial,
+            "converged": bool(result.converged), "max_defect": float(result.max_defect),
+            "iterations": int(result.iterations), "wall_time": time.perf_counter() - start}
 
 
 def _time_scaled(states: np.ndarray, factor: float, problem: ShootingProblem) -> np.ndarray:
@@ -241,38 +301,6 @@ def replay_defects(model: mujoco.MjModel, sol: dict) -> np.ndarray:
     return out
 
 
-def gait_metrics(model: mujoco.MjModel, fine: dict, body_weight: float) -> tuple[dict, list]:
-    """The §3.3 measures of a trajectory from its sub-stepped replay ``fine``
-    (``controllers.jog.resimulate``); returns (metrics, foot contacts)."""
-    t, q, v = fine["t"], fine["qpos"], fine["qvel"]
-    contacts = plotting.foot_contacts(t, fine["grf"], body_weight)
-    complete = [c for c in contacts if c.complete]
-    ix, it = model.joint("x").dofadr[0], model.joint("theta_t").qposadr[0]
-    lean = -np.degrees(q[:, it])
-    # Minimum lean away from the start and the finishing dive: over the middle of the race.
-    inner = (t > 0.2 * t[-1]) & (t < 0.95 * t[-1])
-    i_min = int(np.flatnonzero(inner)[np.argmin(lean[inner])]) if inner.any() else int(np.argmin(lean))
-    metrics = {
-        "finish_time": float(t[-1]),
-        "top_speed": float(np.max(v[:, ix])),
-        "time_to_top_speed": float(t[int(np.argmax(v[:, ix]))]),
-        "steps": len(contacts),
-        "mean_contact_time": float(np.mean([c.duration for c in complete])) if complete else float("nan"),
-        "initial_trunk_lean_deg": float(lean[0]),
-        "min_trunk_lean_deg": float(lean[i_min]),
-        "min_trunk_lean_time": float(t[i_min]),
-        # all horizontal GRF over the run (= momentum gained / BW), as the jog summary reports it
-        "net_horizontal_impulse_bw_s": float(np.trapezoid(fine["grf"][:, 0] + fine["grf"][:, 2], t) / body_weight),
-        "contact_horizontal_impulse_bw_s": float(sum(c.net_impulse for c in contacts)),
-        "fourth_step_propulsive_impulse_bw_s": contacts[3].propulsive_impulse if len(contacts) > 3 else float("nan"),
-        "alternating": all(a.side != b.side for a, b in zip(contacts, contacts[1:])),
-        "contacts": [{"side": c.side, "start": c.start, "end": c.end, "duration": c.duration,
-                      "net_impulse_bw_s": c.net_impulse, "propulsive_impulse_bw_s": c.propulsive_impulse,
-                      "complete": c.complete} for c in contacts],
-    }
-    return metrics, contacts
-
-
 # --- study -----------------------------------------------------------------------------
 def _settings(args) -> dict:
     s = {"distance": args.distance, "max_iterations": args.max_iterations, "stage_iterations": args.stage_iterations}
@@ -290,6 +318,11 @@ def run(args) -> dict:
         raise ValueError(f"--bounds-scale must be a positive number, got {args.bounds_scale!r}")
     if not (np.isfinite(s["distance"]) and s["distance"] > 0):
         raise ValueError(f"--distance must be a positive number of metres, got {s['distance']!r}")
+    if not (np.isfinite(args.verify_timestep) and args.verify_timestep >= 0):
+        raise ValueError(f"--verify-timestep must be a non-negative number of seconds, got {args.verify_timestep!r}")
+    if args.multistart < 0 or args.multistart_iterations < 1 or not (np.isfinite(args.noise) and args.noise >= 0):
+        raise ValueError(f"--multistart must be >= 0, --multistart-iterations >= 1 and --noise a non-negative number, "
+                         f"got {args.multistart!r}, {args.multistart_iterations!r} and {args.noise!r}")
     if s["stage_iterations"] < 0 or s["max_iterations"] < 1:
         raise ValueError(f"--stage-iterations must be >= 0 and --max-iterations >= 1, got {s['stage_iterations']!r}"
                          f" and {s['max_iterations']!r}")
@@ -308,7 +341,8 @@ def run(args) -> dict:
     model = load_model(SLIP_BIPED)
     model.actuator_ctrlrange[:] *= args.bounds_scale
     options = replace(SOLVER, max_iterations=s["max_iterations"])
-    shooting, w, stages, result = solve_in_stages(model, guess, distance=s["distance"], options=options,
+    resumed = sorted(p for p in out.glob("stage*") if (p / "end.npz").is_file()) if args.resume else []
+    shooting, w, stages, _ = solve_in_stages(model, guess, distance=s["distance"], options=options,
                                                   stage_iterations=s["stage_iterations"], threads=args.threads,
                                                   out=out, resume=args.resume, max_wall_time=args.max_wall_time)
     sol = solution_arrays(shooting, w)
@@ -321,14 +355,22 @@ def run(args) -> dict:
                         shooting.scaled_lower, shooting.scaled_upper)
         tf, st, u = shooting.unpack(shooting.unscale(noisy))
         r = solve(shooting, Guess(tf, st, u), replace(options, checkpoint_every=0,
-                                                      max_iterations=s["stage_iterations"] or options.max_iterations))
-        end = project(shooting, r.last_w, tolerance=PROJECTION_TOLERANCE, verbose=False)
-        tf_end = shooting.unpack(shooting.unscale(end.w))[0]
-        multistart.append({"seed": k, "noise": args.noise, "finish_time": tf_end if end.converged else None,
-                           "max_defect": end.max_defect, "status": r.status, "iterations": r.iterations})
-        print(f"multi-start {k}: {r.status}, " + (f"t_f = {tf_end:.4f} s" if end.converged else "did not project"),
+                                                      max_iterations=args.multistart_iterations))
+        end = project_result(shooting, r, final_time_limit=np.inf, label=f"multi-start {k}")
+        tf_end = None if end is None else shooting.unpack(shooting.unscale(end.w))[0]
+        multistart.append({"seed": k, "noise": args.noise, "start_final_time": tf, "finish_time": tf_end,
+                           "max_defect": None if end is None else end.max_defect, "status": r.status,
+                           "iterations": r.iterations, "wall_time": r.wall_time})
+        print(f"multi-start {k}: {r.status}, " + (f"t_f = {tf_end:.4f} s" if end else "did not project"),
               flush=True)
 
+    verified = None
+    if args.verify_timestep > 0:
+        verified = verify_fine(model, sol, distance=s["distance"], max_timestep=args.verify_timestep,
+                               threads=args.threads, out=out)
+    optima = [m["finish_time"] for m in multistart if m["finish_time"] is not None]
+    spread = {"starts": len(multistart), "projected": len(optima),
+              **({"min": min(optima), "max": max(optima), "std": float(np.std(optima))} if optima else {})}
     fine = resimulate(model, sol, substeps=REPLAY_SUBSTEPS)
     jog_fine = resimulate(model, jog_solution, substeps=REPLAY_SUBSTEPS)
     metrics, contacts = gait_metrics(model, fine, jog.body_weight)
@@ -339,12 +381,14 @@ def run(args) -> dict:
         "max_continuity_violation": float(np.max(np.abs(shooting.defects(w)))),
         "max_continuity_violation_mj_step": float(np.max(replay_defects(model, sol))),
         "iterations": sum(st["iterations"] for st in stages),
-        "status": result.status,
-        "success": result.success,
+        "status": stages[-1]["status"],
+        "success": bool(stages[-1]["success"]) and bool(stages[-1]["projected"]),
         "stages": stages,
-        "wall_time": time.perf_counter() - start,
+        # this process plus the stages an earlier run (--resume) had solved
+        "wall_time": time.perf_counter() - start + sum(st.get("stage_wall_time", st["wall_time"])
+                                                       for st in stages[:len(resumed)]),
         "jog_wall_time": jog_wall,
-        "solver_wall_time": float(sum(st["wall_time"] for st in stages)),
+        "solver_wall_time": float(sum(st.get("stage_wall_time", st["wall_time"]) for st in stages)),
         "jog_finish_time": float(jog.finish_time),
         "guess_final_time": float(guess.final_time),
         "jog": {k: v for k, v in jog_metrics.items() if k != "contacts"},
@@ -357,6 +401,8 @@ def run(args) -> dict:
         "threads": args.threads,
         "active_speed_bounds": _active_speed_bounds(shooting, w),
         "multistart": multistart,
+        "multistart_spread": spread,
+        "verified": verified,
         "contacts": metrics["contacts"],
         "thesis": THESIS,
         "quick": bool(args.quick),

@@ -1,7 +1,7 @@
 """Figures 3-2..3-8 of the thesis for the PD jog (grey) and the optimised sprint (black).
 
-Inputs are ``gait_envs.controllers.jog.resimulate`` replays (``t``, ``qpos``, ``qvel``,
-``grf`` at every integrator sub-step) and their ``gait_envs.plotting.foot_contacts``;
+Inputs are ``gait_envs.gait.resimulate`` replays (``t``, ``qpos``, ``qvel``,
+``grf`` at every integrator sub-step) and their ``gait_envs.gait.foot_contacts``;
 the drawing itself is ``gait_envs.plotting``'s, so the jog study's figures and these agree.
 """
 from __future__ import annotations
