@@ -15,13 +15,12 @@ from gait_envs.models import SLIP_BIPED, load_model
 
 
 def replay(solution: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """``gait_envs.gait.resimulate`` of a solution at ``REPLAY_SUBSTEPS``, plus ``hip_vx``,
-    ``trunk_com_x`` and ``body_weight`` [N]."""
+    """``gait_envs.gait.resimulate`` of a solution at ``REPLAY_SUBSTEPS``, plus ``hip_vx`` and
+    ``trunk_com_x``."""
     model = load_model(str(solution.get("model", SLIP_BIPED)) or SLIP_BIPED)
     fine = gait.resimulate(model, solution, substeps=gait.REPLAY_SUBSTEPS)
     fine["hip_vx"] = fine["qvel"][:, model.joint("x").dofadr[0]]
     fine["trunk_com_x"] = gait.trunk_com_x(model, fine["qpos"])
-    fine["body_weight"] = np.array(model.body_subtreemass[0] * -model.opt.gravity[2])
     fine["model"] = model
     return fine
 

@@ -48,7 +48,8 @@ class Contact:
 def resimulate(model: mujoco.MjModel, solution: dict, substeps: int = 1) -> dict[str, np.ndarray]:
     """Replays each interval of a solution with plain ``mj_step`` from its saved start node,
     holding the interval's control, and records time, qpos, qvel and the foot GRFs
-    (x_R, z_R, x_L, z_L [N]) at every integrator step (the last sample is the final node).
+    (x_R, z_R, x_L, z_L [N]) at every integrator step (the last sample is the final node), and
+    the model's ``body_weight`` [N].
 
     Re-anchoring at every node keeps a sub-stepped replay on the saved trajectory (the jog
     is chaotic: 1e-8 grows to a fall within seconds).  ``substeps`` > 1 integrates (and
@@ -88,7 +89,8 @@ def resimulate(model: mujoco.MjModel, solution: dict, substeps: int = 1) -> dict
         record()
     finally:
         model.opt.timestep = model_timestep
-    return {"t": np.array(ts), "qpos": np.array(qs), "qvel": np.array(vs), "grf": np.array(grf).reshape(-1, 4)}
+    return {"t": np.array(ts), "qpos": np.array(qs), "qvel": np.array(vs), "grf": np.array(grf).reshape(-1, 4),
+            "body_weight": np.array(biped.body_weight)}
 
 
 def _crossing(t0: float, t1: float, f0: float, f1: float, level: float) -> float:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -111,7 +111,8 @@ class SolveResult:
     wall_time: float  # s, this run
     history: list  # (iteration, objective, violation) per iteration
     last_w: np.ndarray | None = None  # IPOPT's own last iterate (w is the best one when it failed)
-    candidates: list = None  # Checkpoints: lowest objective per SolverOptions.candidate_violations level
+    # Checkpoints, sorted by objective: the lowest one per SolverOptions.candidate_violations level
+    candidates: list = field(default_factory=list)
 
 
 class _Defects(ca.Callback):

@@ -126,6 +126,11 @@ def _stage_dir(out: Path, k: int) -> Path:
     return out / f"stage{k}"
 
 
+def finished_stages(out: Path) -> list[int]:
+    """Numbers of the stages in ``out`` that wrote their feasible result (``stageK/end.npz``)."""
+    return sorted(int(p.name[5:]) for p in out.glob("stage*") if (p / "end.npz").is_file())
+
+
 def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, options: SolverOptions,
                     stage_iterations: int, threads: int, out: Path, resume: bool, max_wall_time: float = np.inf):
     """IPOPT bursts, each followed by a Newton projection onto the constraints.
@@ -147,7 +152,7 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
     stages: list[dict] = []
     k, done, start = 0, 0, time.perf_counter()
     if resume:
-        finished = sorted(int(p.name[5:]) for p in out.glob("stage*") if (p / "end.npz").is_file())
+        finished = finished_stages(out)
         if finished:
             k = finished[-1] + 1
             stages = [json.loads((_stage_dir(out, j) / "stage.json").read_text()) for j in finished]
@@ -195,7 +200,8 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
                        out_dir=stage_out)
         # IPOPT's last iterate, else its lowest-t_f iterates near the constraints
         # (SolverOptions.candidate_violations), projected with t_f held.
-        end, method = project_result(shooting, result, final_time_limit=(1 - STALL) * tf_start, label=f"stage {k}"), "ipopt"
+        end = project_result(shooting, result, final_time_limit=(1 - STALL) * tf_start, label=f"stage {k}")
+        method = "ipopt"
         if end is None:
             # IPOPT ran beyond the linearisation or made no progress: shrink t_f instead
             # (the start, time-scaled).
@@ -231,9 +237,10 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
 
 
 def project_result(shooting: MultipleShooting, result, *, final_time_limit: float, label: str):
-    """The first of IPOPT's last iterate and its near-feasible candidates (lowest t_f first)
-    that projects onto the constraints with t_f held and t_f <= ``final_time_limit``; None if none does."""
-    for w_try in [result.last_w] + [c.w for c in sorted(result.candidates, key=lambda c: c.objective)]:
+    """The first of IPOPT's last iterate and its near-feasible candidates (``solve`` sorts them,
+    lowest t_f first) that projects onto the constraints with t_f held and t_f <=
+    ``final_time_limit``; None if none does."""
+    for w_try in [result.last_w] + [c.w for c in result.candidates]:
         tf = shooting.unscale(w_try)[0]
         if tf > final_time_limit:
             continue
@@ -341,7 +348,7 @@ def run(args) -> dict:
     model = load_model(SLIP_BIPED)
     model.actuator_ctrlrange[:] *= args.bounds_scale
     options = replace(SOLVER, max_iterations=s["max_iterations"])
-    resumed = sorted(p for p in out.glob("stage*") if (p / "end.npz").is_file()) if args.resume else []
+    resumed = finished_stages(out) if args.resume else []
     shooting, w, stages, _ = solve_in_stages(model, guess, distance=s["distance"], options=options,
                                                   stage_iterations=s["stage_iterations"], threads=args.threads,
                                                   out=out, resume=args.resume, max_wall_time=args.max_wall_time)
