@@ -18,7 +18,8 @@
 
   Foot-floor contact is the thesis' Marhefka-Orin law (eqs. 3.9-3.13), computed by
   gait_envs' native passive-force callback at the sites with site_user[0] = 1:
-    user = "law a[N/m^3] b[s/m] c[N s/m] mu s_height[m] s_velocity[m/s] s_tension[-]"
+    user = "law a[N/m^3] b[s/m] c[s/m] mu s_height[m] s_tension[-]"
+  Friction is cone-bounded: GRF_x = mu GRF_y tanh(c xdot_f) (eq. 3.13, c = 50 s/m).
   s_tension > 0 keeps the floor from pulling (no sticky tensile force, thesis Ch. 3).
   MuJoCo's own collision is disabled.  See docs/model-notes.md for s_height.
 
@@ -32,7 +33,7 @@
          for the optimiser) instead of silently jumping back to qpos0. -->
     <flag contact="disable" autoreset="disable"/>
   </option>
-  <size nuser_site="8" nuserdata="6"/>
+  <size nuser_site="7" nuserdata="6"/>
 
   <visual>
     <global offwidth="960" offheight="540"/>
@@ -78,7 +79,7 @@
           <inertial pos="0 0 0" mass="0.160532" diaginertia="1e-9 1e-9 1e-9"/>
           <geom name="shank_R" type="capsule" fromto="0 0 0 0 0 0.6" size="0.015" rgba="0.2 0.25 0.45 1"/>
           <geom name="foot_R" type="sphere" size="0.03" rgba="0.2 0.25 0.45 1"/>
-          <site name="foot_R" user="1 5e7 0.75 50 0.6 0.001 0.05 0.01"/>
+          <site name="foot_R" user="1 5e7 0.75 50 0.6 0.001 0.01"/>
         </body>
       </body>
       <body name="leg_L">
@@ -91,7 +92,7 @@
           <inertial pos="0 0 0" mass="0.160532" diaginertia="1e-9 1e-9 1e-9"/>
           <geom name="shank_L" type="capsule" fromto="0 0 0 0 0 0.6" size="0.015" rgba="0.4 0.45 0.6 1"/>
           <geom name="foot_L" type="sphere" size="0.03" rgba="0.4 0.45 0.6 1"/>
-          <site name="foot_L" user="1 5e7 0.75 50 0.6 0.001 0.05 0.01"/>
+          <site name="foot_L" user="1 5e7 0.75 50 0.6 0.001 0.01"/>
         </body>
       </body>
     </body>

@@ -2,10 +2,10 @@
 
 The seed prints one constant, s = 0.05.  Read as metres in the height Heaviside it
 makes the floor attract a foot above it and deepens the static penetration; the
-model uses s_height = 0.001 m there and s = 0.05 m/s only in the friction tanh.
+model uses s_height = 0.001 m there (friction is mu GRF_y tanh(c x_f'), c = 50 s/m).
 This prints, for both readings: the largest attractive (negative) vertical force
 on a foot above the floor, the static penetration in double and single support,
-the viscous drag on a swinging foot near the floor, and, in simulated drops and
+the friction on a swinging foot near the floor, and, in simulated drops and
 hops of the full model, the most negative GRF_y (eq. 3.9 goes negative when the
 penetration rate is below -1/b).  Quoted in docs/model-notes.md.
 
@@ -26,7 +26,7 @@ SEED_S = 0.05  # m, the seed's constant read literally
 
 
 def contact_params(model: mujoco.MjModel, s_height: float) -> np.ndarray:
-    params = model.site_user[model.site("foot_R").id, 1:8].copy()
+    params = model.site_user[model.site("foot_R").id, 1:7].copy()
     params[4] = s_height
     return params
 
@@ -107,7 +107,7 @@ def random_actions(model: mujoco.MjModel, seeds: int = 5, seconds: float = 2.0, 
 def main() -> None:
     model = load_model(SLIP_BIPED)
     weight = SlipBiped(model, mujoco.MjData(model)).body_weight
-    print(f"body weight {weight:.2f} N; contact parameters (a, b, c, mu, s_height, s_vel) = "
+    print(f"body weight {weight:.2f} N; contact parameters (a, b, c, mu, s_height, s_tension) = "
           f"{contact_params(model, MODEL_S_HEIGHT).tolist()}")
     print(f"{'s_height [m]':>12} {'max attraction [N]':>19} {'at height [m]':>14} {'static pen. 2 feet [m]':>23} "
           f"{'1 foot [m]':>11} {'drag 1 cm up, 8 m/s [N]':>24} {'drag 2 cm up [N]':>17}")

@@ -23,15 +23,16 @@ def tension_free(z, eps):
 
 
 def marhefka_orin(params, height, vel_x, vel_z):
-    """Eqs. 3.9-3.13; params = (a [N/m^3], b [s/m], c [N s/m], mu, s_height [m], s_vel [m/s],
-    s_tension [-]): with s_tension > 0 eq. 3.9's factor (1 + b delta_dot) is smoothly kept >= 0,
-    so the floor never pulls the foot."""
-    a, b, c, mu, s_h, s_v, s_t = params[:7]
+    """Eqs. 3.9-3.13; params = (a [N/m^3], b [s/m], c [s/m], mu, s_height [m], s_tension [-]).
+    Friction is cone-bounded, GRF_x = mu GRF_y tanh(c xdot_f) (docs/model-notes.md); with
+    s_tension > 0 eq. 3.9's factor (1 + b delta_dot) is smoothly kept >= 0, so the floor never
+    pulls the foot."""
+    a, b, c, mu, s_h, s_t = params[:6]
     h = smooth_step(-height, s_h)
     delta = -height * h
     delta_dot = -vel_z * h
     grf_y = a * delta**3 * tension_free(1.0 + b * delta_dot, s_t)
-    grf_x = mu * grf_y * np.tanh(vel_x / s_v) + c * vel_x * h  # opposes sliding
+    grf_x = mu * grf_y * np.tanh(c * vel_x)  # opposes sliding, |GRF_x| <= mu GRF_y
     return np.array([-grf_x, grf_y, delta])
 
 
@@ -48,7 +49,7 @@ def bogert(params, height, vel_x, vel_z):
 
 
 LAWS = {MARHEFKA_ORIN: marhefka_orin, BOGERT: bogert}
-N_PARAMS = {MARHEFKA_ORIN: 7, BOGERT: 6}  # site_user entries after the law id
+N_PARAMS = {MARHEFKA_ORIN: 6, BOGERT: 6}  # site_user entries after the law id
 
 
 def check_sites(model) -> None:

@@ -13,8 +13,8 @@ from gait_envs.contact import BOGERT, MARHEFKA_ORIN, contact_point, marhefka_ori
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.models.slip import SIDES, SlipBiped
 
-SLIP_CONTACT = (5e7, 0.75, 50.0, 0.6, 0.001, 0.05, 0.01)  # a, b, c, mu, s_height [m], s_vel [m/s], s_tension
-LITERAL = SLIP_CONTACT[:6] + (0.0,)  # eq. 3.9 as printed: the floor pulls a foot lifted faster than 1/b
+SLIP_CONTACT = (5e7, 0.75, 50.0, 0.6, 0.001, 0.01)  # a, b, c [s/m], mu, s_height [m], s_tension
+LITERAL = SLIP_CONTACT[:5] + (0.0,)  # eq. 3.9 as printed: the floor pulls a foot lifted faster than 1/b
 CH4_CONTACT = (1.0, 5e7, 1.0, 1.0, 50.0)  # k1 [N/m], k2 [N/m^3], b [s/m], mu, c [s/m] (Appendix B)
 
 
@@ -30,7 +30,7 @@ def native_point(kind: int, params, height: float, vel_x: float, vel_z: float) -
 @pytest.mark.parametrize("kind, params", [
     (MARHEFKA_ORIN, SLIP_CONTACT),
     (MARHEFKA_ORIN, LITERAL),
-    (MARHEFKA_ORIN, (5e7, 0.75, 50.0, 0.6, 0.05, 0.05, 0.0)),  # the seed's literal s = 0.05 m
+    (MARHEFKA_ORIN, (5e7, 0.75, 50.0, 0.6, 0.05, 0.0)),  # the seed's literal s = 0.05 m
     (BOGERT, CH4_CONTACT + (0.0,)),
     (BOGERT, CH4_CONTACT + (1.0,)),  # with the separation case of eq. 5.8
 ])
@@ -47,21 +47,21 @@ def test_unknown_law_gives_no_force():
     assert np.array_equal(contact_point(7, SLIP_CONTACT, -0.01, 1.0, -1.0), np.zeros(3))
 
 
-# Eqs. 3.9-3.13 evaluated by hand (s_height = 0.001 m, s_vel = 0.05 m/s, s_tension = 0.01;
+# Eqs. 3.9-3.13 evaluated by hand (s_height = 0.001 m, c = 50 s/m, s_tension = 0.01;
 # smax(z) = (z + sqrt(z^2 + 0.01^2)) / 2 is eq. 3.9's factor (1 + b delta'), kept >= 0):
-#   y_f = -0.01 m, y_f' = -0.5 m/s, x_f' = 0.2 m/s; H(0.01/0.001) = 1 - 2.06e-9, taken as 1:
+#   y_f = -0.01 m, y_f' = -0.5 m/s, x_f' = 0.02 m/s; H(0.01/0.001) = 1 - 2.06e-9, taken as 1:
 #     smax(1.375) = 1.3750182;  GRF_y = 5e7 * 0.01^3 * 1.3750182 = 68.75091 N
-#     GRF_x = 0.6 * 68.75091 * tanh(0.2 / 0.05) + 50 * 0.2 = 41.25055 * 0.99932930 + 10 = 51.22288 N
+#     GRF_x = 0.6 * 68.75091 * tanh(50 * 0.02) = 41.25055 * 0.76159416 = 31.41617 N
 #   y_f = -0.01 m, y_f' = +2 m/s (pulled out faster than 1/b = 1.33 m/s), x_f' = -1 m/s:
 #     smax(-0.5) = 4.99950e-5;  GRF_y = 50 * 4.99950e-5 = 2.49975e-3 N (the printed form: -25 N, sticky)
-#     GRF_x = 0.6 * 2.49975e-3 * tanh(-20) + 50 * (-1) = -50.0015 N
+#     GRF_x = 0.6 * 2.49975e-3 * tanh(-50) = -1.49985e-3 N (an unloaded foot gets no traction)
 #   y_f = +0.01 m (above the floor), x_f' = 3 m/s, y_f' = -1 m/s: H(-10) = 1/(1 + e^20) = 2.0611536e-9
-#     GRF_y = 5e7 * (-0.01 H)^3 * smax(1 + 0.75 H) = -4.3783648e-25 N;  GRF_x = 50 * 3 * H = 3.0917304e-7 N
+#     GRF_y = 5e7 * (-0.01 H)^3 * smax(1 + 0.75 H) = -4.3783648e-25 N;  GRF_x = 0.6 GRF_y = -2.6270189e-25 N
 @pytest.mark.parametrize("params, height, vel_x, vel_z, force_x, force_z", [
-    (SLIP_CONTACT, -0.01, 0.2, -0.5, -51.22288, 68.75091),
-    (SLIP_CONTACT, -0.01, -1.0, 2.0, 50.0015, 2.49975e-3),
-    (LITERAL, -0.01, -1.0, 2.0, 35.0, -25.0),
-    (SLIP_CONTACT, 0.01, 3.0, -1.0, -3.0917304e-7, -4.3783648e-25),
+    (SLIP_CONTACT, -0.01, 0.02, -0.5, -31.41617, 68.75091),
+    (SLIP_CONTACT, -0.01, -1.0, 2.0, 1.49985e-3, 2.49975e-3),
+    (LITERAL, -0.01, -1.0, 2.0, -15.0, -25.0),
+    (SLIP_CONTACT, 0.01, 3.0, -1.0, 2.6270189e-25, -4.3783648e-25),
 ])
 def test_marhefka_orin_by_hand(params, height, vel_x, vel_z, force_x, force_z):
     """Force on the foot = (-GRF_x, GRF_y) of eqs. 3.9-3.13."""
@@ -87,9 +87,9 @@ def test_model_rejects_short_contact_parameters():
     model = load_model(SLIP_BIPED)
     check_sites(model)
     short = mujoco.MjModel.from_xml_string(
-        '<mujoco><size nuser_site="7"/><worldbody><site name="foot" user="1 5e7 0.75 50 0.6 0.001 0.05"/>'
+        '<mujoco><size nuser_site="6"/><worldbody><site name="foot" user="1 5e7 0.75 50 0.6 0.001"/>'
         '</worldbody></mujoco>')
-    with pytest.raises(ValueError, match="'foot'.*7 parameters"):
+    with pytest.raises(ValueError, match="'foot'.*6 parameters"):
         check_sites(short)
 
 
@@ -102,7 +102,21 @@ def test_friction_opposes_sliding(rng):
         fx, fz, _ = native_point(MARHEFKA_ORIN, SLIP_CONTACT, h, vx, vz)
         assert fz > 0
         assert np.sign(fx) == -np.sign(vx)
-        assert abs(fx) <= SLIP_CONTACT[3] * fz + SLIP_CONTACT[2] * abs(vx) + 1e-9  # Coulomb + viscous bound
+
+
+@pytest.mark.parametrize("kind, params", [(MARHEFKA_ORIN, SLIP_CONTACT), (BOGERT, CH4_CONTACT + (1.0,))])
+def test_friction_within_cone(kind, params, rng):
+    """Feet at any depth (or above the floor) sliding at any speed: the floor never pushes a foot
+    sideways by more than mu times that foot's vertical force (|tanh| <= 1 is the smoothing)."""
+    mu = params[3]
+    heights = np.concatenate([-rng.exponential(0.01, 3000), rng.uniform(0.0, 0.05, 500), [0.0]])
+    for h in heights:
+        vx = rng.standard_cauchy()  # mostly slow, some very fast slides
+        vz = rng.uniform(-5.0, 5.0)
+        fx, fz, _ = native_point(kind, params, h, vx, vz)
+        if kind == MARHEFKA_ORIN:  # (eq. 5.8's k1 term pulls up to k1 y (1 - b y') above the floor)
+            assert fz > -1e-3  # the height smoothing's residual pull (test_height_smoothing_attraction), damped
+        assert abs(fx) <= mu * abs(fz) * (1 + 1e-12) + 1e-300
 
 
 def slip_state(slip: SlipBiped, rng) -> None:

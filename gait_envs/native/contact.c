@@ -19,19 +19,21 @@ static mjtNum tension_free(mjtNum z, mjtNum eps) {
   return eps > 0 ? 0.5 * (z + sqrt(z * z + eps * eps)) : z;
 }
 
-/* Ch. 3 Marhefka-Orin law.  params: a, b, c, mu, s_height, s_vel, s_tension.
- * GRF_x of eq. 3.13 is the friction magnitude opposing foot sliding, so the
- * force on the foot is its negative; s_tension > 0 keeps eq. 3.9's damping
- * factor (1 + b delta_dot) from going negative, so the floor never pulls
- * (docs/model-notes.md). */
+/* Ch. 3 Marhefka-Orin law.  params: a, b, c, mu, s_height, s_tension.
+ * Eq. 3.13 is read as cone-bounded Coulomb friction with a viscous (linear) core,
+ * GRF_x = mu GRF_y tanh(c xdot_f), c in s/m as Appendix A prints it: the floor never
+ * pushes a foot sideways by more than mu times its vertical force.  GRF_x is the
+ * friction opposing sliding, so the force on the foot is its negative; s_tension > 0
+ * keeps eq. 3.9's damping factor (1 + b delta_dot) from going negative, so the floor
+ * never pulls (docs/model-notes.md). */
 static void marhefka_orin(const mjtNum* p, mjtNum y, mjtNum vx, mjtNum vy,
                           mjtNum out[GAIT_CONTACT_OUT]) {
-  mjtNum a = p[0], b = p[1], c = p[2], mu = p[3], s_h = p[4], s_v = p[5], s_t = p[6];
+  mjtNum a = p[0], b = p[1], c = p[2], mu = p[3], s_h = p[4], s_t = p[5];
   mjtNum h = smooth_step(-y, s_h);
   mjtNum delta = -y * h;         /* eq. 3.10 */
   mjtNum delta_dot = -vy * h;    /* eq. 3.11 */
   mjtNum grf_y = a * delta * delta * delta * tension_free(1.0 + b * delta_dot, s_t); /* eq. 3.9 */
-  mjtNum grf_x = mu * grf_y * tanh(vx / s_v) + c * vx * h;          /* eq. 3.13 */
+  mjtNum grf_x = mu * grf_y * tanh(c * vx);                                           /* eq. 3.13 */
   out[0] = -grf_x;
   out[1] = grf_y;
   out[2] = delta;
