@@ -193,3 +193,46 @@ def gait_metrics(model: mujoco.MjModel, fine: dict, body_weight: float, *,
         "contacts": [c.as_dict() for c in contacts],
     }
     return metrics, contacts
+
+
+def step_table(model: mujoco.MjModel, fine: dict, contacts: list[Contact]) -> list[dict]:
+    """Per step (a contact with its touchdown, up to the next touchdown or the record's end):
+    contact time [s], propulsive and net horizontal impulse [BW s], mean hip speed [m/s]."""
+    t, speed = fine["t"], fine["qvel"][:, model.joint("x").dofadr[0]]
+    starts = [c.start for c in contacts] + [float(t[-1])]
+    rows = []
+    for k, c in enumerate(contacts):
+        inside = (t >= starts[k]) & (t <= starts[k + 1])
+        mean_speed = float(np.trapezoid(speed[inside], t[inside]) / (t[inside][-1] - t[inside][0])) \
+            if np.count_nonzero(inside) > 1 else float(speed[np.searchsorted(t, c.start)])
+        rows.append({"step": k + 1, "side": c.side, "touchdown": c.start, "contact_time": c.duration,
+                     "propulsive_impulse_bw_s": c.propulsive_impulse, "net_impulse_bw_s": c.net_impulse,
+                     "mean_hip_speed": mean_speed})
+    return rows
+
+
+def contact_audit(model: mujoco.MjModel, fine: dict) -> dict:
+    """Loophole checks of a replay's foot forces: the floor never pulls, friction stays in the
+    Coulomb cone |GRF_x| <= mu GRF_y (mu from each foot's ``site_user``), and the start is at rest
+    with the body carried statically.  Forces in N, impulses in BW s, depths in m."""
+    biped = SlipBiped(model, mujoco.MjData(model))
+    weight = biped.body_weight
+    t, grf = fine["t"], fine["grf"]
+    excess, beyond = [], 0.0
+    for k, side in enumerate(SIDES):
+        mu = float(biped.contact_params(side)[4])
+        over = np.abs(grf[:, 2 * k]) - mu * np.maximum(grf[:, 2 * k + 1], 0.0)
+        excess.append(float(np.max(over)))
+        beyond += float(np.trapezoid(np.maximum(over, 0.0), t) / weight)
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = fine["qpos"][0], fine["qvel"][0]
+    mujoco.mj_forward(model, data)
+    start = SlipBiped(model, data)
+    return {
+        "min_vertical_grf_n": float(np.min(grf[:, [1, 3]])),
+        "max_friction_cone_excess_n": max(excess),
+        "impulse_beyond_friction_cone_bw_s": beyond,
+        "start_max_speed": float(np.max(np.abs(fine["qvel"][0]))),
+        "start_vertical_grf_bw": float(sum(start.contact_force(s)[1] for s in SIDES) / weight),
+        "start_max_penetration_m": float(max(start.penetration(s) for s in SIDES)),
+    }

@@ -306,9 +306,9 @@ def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = Sol
         final.save(out_dir / BEST)
     max_defect = float(np.max(np.abs(shooting.defects(final.w))))
     if not success:
-        print(f"IPOPT did not converge: {status}; keeping the best iterate "
-              f"(iteration {final.iteration}, objective {final.objective:.6g}, violation {final.violation:.3e})",
-              flush=True)
+        print(f"IPOPT did not converge: {status}; its most feasible iterate is iteration {final.iteration} "
+              f"(objective {final.objective:.6g}, violation {final.violation:.3e}); the last one and the "
+              f"near-feasible ones are kept as candidates for projection", flush=True)
     candidates = sorted({id(c): c for c in monitor.candidates.values()}.values(), key=lambda c: c.objective)
     return SolveResult(w=final.w, status=status, success=success, iterations=monitor.iteration,
                        objective=final.objective, max_defect=max_defect, max_violation=final.violation,

@@ -101,3 +101,51 @@ def test_quick_sprint_beats_the_jog(tmp_path):
     bad.out, bad.quick, bad.video = tmp_path, True, None
     with pytest.raises(ValueError, match="noise"):
         sprint20m.run(bad)
+
+
+def test_standing_start_expressions_match_mujoco(slip_model, rng):
+    """The start constraints' foot height and resting GRF are MuJoCo's site height and the
+    native contact law's vertical force at zero velocity."""
+    from gait_envs.models.slip import SlipBiped
+
+    data = mujoco.MjData(slip_model)
+    biped = SlipBiped(slip_model, data)
+    s = ca.MX.sym("s", slip_model.nq + slip_model.nv)
+    for side in ("R", "L"):
+        height = ca.Function("h", [s], [sprint20m.foot_height(slip_model, side)(s)])
+        delta, grf = sprint20m.resting_grf(slip_model, side)
+        pen = ca.Function("d", [s], [delta(s), grf(s)])
+        for _ in range(20):
+            data.qpos[:] = slip_model.qpos0
+            for name, (lo, hi) in {"y": (0.95, 1.02), f"l_{side}": (0.95, 1.05), f"theta_{side}": (-0.3, 0.3)}.items():
+                data.qpos[slip_model.joint(name).qposadr[0]] = rng.uniform(lo, hi)
+            data.qvel[:] = 0
+            mujoco.mj_forward(slip_model, data)
+            state = np.concatenate([data.qpos, data.qvel])
+            assert float(height(state)) == pytest.approx(biped.foot_position(side)[1], abs=1e-12)
+            d, f = (float(v) for v in pen(state))
+            assert d == pytest.approx(biped.penetration(side), rel=1e-10, abs=1e-15)
+            assert f == pytest.approx(biped.contact_force(side)[1], rel=1e-10, abs=1e-12)
+
+
+def test_standing_start_is_a_constraint(slip_model):
+    """A start with a foot buried 40 mm (the first wave's optimum) violates the problem's
+    start constraints; the jog's standing start satisfies them."""
+    from gait_envs.controllers.jog import run_jog
+
+    jog = run_jog(distance=0.5)
+    guess = sprint20m.jog_guess(jog, 40.0)
+    n = len(guess.states)
+    p = sprint20m.sprint_problem(slip_model, n_nodes=n, distance=0.5, substeps=50, final_time_max=guess.final_time)
+    start = [c for c in p.node_constraints if c.name.startswith("standing start")]
+    assert len(start) == 2
+    s0 = guess.states[0]
+    weight = 11.98 * 9.81
+    load = float(start[0].fun(ca.DM(s0)))
+    assert 0.9 * weight <= load <= 1.1 * weight
+    assert np.all(np.asarray(start[1].fun(ca.DM(s0))).ravel() <= start[1].upper)
+    assert sprint20m.static_depth(slip_model, weight) == pytest.approx((weight / 5e7) ** (1 / 3), rel=1e-4)
+    buried = s0.copy()
+    buried[p.layout.state("qpos.y")] -= 0.03  # feet 40 mm deep
+    assert float(start[0].fun(ca.DM(buried))) > 10 * weight
+    assert np.any(np.asarray(start[1].fun(ca.DM(buried))).ravel() > start[1].upper)

@@ -35,29 +35,31 @@ STANCE, SWING = "stance", "swing"
 
 @dataclass(frozen=True)
 class JogConfig:
-    """Gains and targets of the PD jog (units in the comments)."""
+    """Gains and targets of the PD jog (units in the comments).  The defaults were tuned with
+    ``python -m gait_envs.studies.jog_tune`` towards the thesis' jog: 20 m in 6.64 s with a top
+    speed of about 4.3 m/s well before the line (docs/model-notes.md, "PD jog")."""
 
     # (i) trunk posture, by the stance hip torque
-    trunk_kp: float = 300.0  # N m/rad, trunk angle -> stance hip torque
+    trunk_kp: float = 381.6  # N m/rad, trunk angle -> stance hip torque
     trunk_kd: float = 40.0  # N m s/rad, trunk angular rate -> stance hip torque
     # (ii) swing-leg placement (Raibert): land half a stance ahead of the hip, less a speed correction
-    swing_kp: float = 182.0  # N m/rad, swing hip angle error -> hip torque
-    swing_kd: float = 16.2  # N m s/rad
-    target_speed: float = 4.25  # m/s, the speed the foot placement servoes to
-    speed_gain: float = 0.257  # m of foot-placement shift per m/s of speed shortfall
-    max_placement_offset: float = 0.188  # m, cap on that shift (it sets the acceleration)
+    swing_kp: float = 182.2  # N m/rad, swing hip angle error -> hip torque
+    swing_kd: float = 16.16  # N m s/rad
+    target_speed: float = 4.867  # m/s, the speed the foot placement servoes to
+    speed_gain: float = 0.1616  # m of foot-placement shift per m/s of speed shortfall
+    max_placement_offset: float = 0.1674  # m, cap on that shift (it sets the acceleration)
     stance_time_guess: float = 0.2  # s, stance duration assumed before one is measured
     max_touchdown_angle: float = 0.6  # rad, cap on the touchdown hip angle
     # (iii) stance-leg sweep and thrust, swing-leg retraction
-    start_sweep: float = 18.5  # N m, stance-hip extension torque of the first stance (falls forward from rest)
-    start_sweep_time: float = 0.22  # s, how long the first stance sweeps
-    stance_kp: float = 2150.0  # N/m, virtual stance-leg stiffness added to the leg spring
-    stance_length: float = 0.954  # m, rest length of that virtual spring
-    thrust: float = 237.0  # N, extra stance-leg force for the push-off
-    thrust_angle: float = 0.051  # rad, the push-off starts once the extending stance leg is behind this hip angle
-    swing_length: float = 0.8  # m, retracted swing-leg length (foot clearance)
-    touchdown_length: float = 0.979  # m, swing-leg length for the landing
-    extend_angle: float = 0.196  # rad, hip flexion past which the swing leg re-extends
+    start_sweep: float = 22.0  # N m, stance-hip extension torque of the first stance (falls forward from rest)
+    start_sweep_time: float = 0.1751  # s, how long the first stance sweeps
+    stance_kp: float = 2347.0  # N/m, virtual stance-leg stiffness added to the leg spring
+    stance_length: float = 0.9797  # m, rest length of that virtual spring
+    thrust: float = 298.2  # N, extra stance-leg force for the push-off
+    thrust_angle: float = 0.1451  # rad, the push-off starts once the extending stance leg is behind this hip angle
+    swing_length: float = 0.8004  # m, retracted swing-leg length (foot clearance)
+    touchdown_length: float = 0.9719  # m, swing-leg length for the landing
+    extend_angle: float = 0.2312  # rad, hip flexion past which the swing leg re-extends
     swing_leg_kp: float = 800.0  # N/m, swing-leg length feedback on top of the spring feedforward
     # phase detection
     contact_threshold: float = 0.02  # body weights, vertical GRF that marks a contact

@@ -27,6 +27,17 @@ THESIS = {  # §3.2.5, §3.3, §3.4, Fig. 3-3
     "time_to_top_speed": 4.3, "net_horizontal_impulse_bw_s": 0.447, "fourth_step_propulsive_impulse_bw_s": 0.043,
 }
 QUICK_DISTANCE = 5.0  # m, the CI variant
+UNITS = {
+    "distance": "m", "finish_time": "s (trunk COM crossing the line, interpolated)", "duration": "s",
+    "top_speed": "m/s (hip, forward)", "time_to_top_speed": "s",
+    "steps": "foot contacts (vertical GRF > 0.01 BW for > 10 ms)", "mean_contact_time": "s",
+    "*_trunk_lean_deg": "deg, -theta_t: positive = trunk leaning forward", "min_trunk_lean_time": "s",
+    "*_impulse_bw_s": "body weight x s; horizontal: + forward", "min_vertical_grf_n": "N (negative = floor pulls)",
+    "mean_speed_last_second": "m/s", "control_period": "s", "nodes": "control nodes of the jog",
+    "guess_nodes": "nodes of the sprint's initial guess (40 Hz on the jog's clock)",
+    "guess_variables": "NLP variables of that guess: t_f + 14 states per node + 4 controls per interval",
+    "wall_time": "s",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -109,8 +120,14 @@ def run(args) -> dict:
     model = load_model(result.model_file)
     fine = resimulate(model, solution, substeps=REPLAY_SUBSTEPS)
     summary, contacts = jog_summary(result, fine, distance)
-    summary["thesis"] = THESIS
+    summary["thesis"] = THESIS if distance == 20.0 else None  # the thesis' jog is the 20 m one
     summary["quick"] = bool(args.quick)
+    guess_nodes = int(np.floor(result.t[-1] * 40.0 + 1e-6)) + 1  # studies.sprint20m.jog_guess at 40 Hz
+    summary["guess_nodes"] = guess_nodes
+    summary["guess_variables"] = 1 + guess_nodes * (model.nq + model.nv) + (guess_nodes - 1) * model.nu
+    summary["audit"] = gait.contact_audit(model, fine)
+    summary["steps_table"] = gait.step_table(model, fine, contacts)
+    summary["units"] = UNITS
     summary["config"] = asdict(config)
     summary["control_period"] = float(result.t[1] - result.t[0])
     summary["nodes"] = len(result.t)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -21,10 +22,13 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from gait_envs.controllers.jog import JogConfig, JogResult, run_jog
-from gait_envs.gait import REPLAY_SUBSTEPS, gait_metrics, resimulate
-from gait_envs.io import write_json, write_solution
+from gait_envs.contact import MARHEFKA_ORIN, tension_free
+from gait_envs.controllers.jog import JogResult, run_jog
+from gait_envs.gait import REPLAY_SUBSTEPS, contact_audit, gait_metrics, resimulate, step_table
+from gait_envs.gait import trunk_com_x as trunk_com_x_np
+from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import SLIP_BIPED, load_model
+from gait_envs.studies.jog import load_config
 from optimizers import FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, resample, solve
 from optimizers.feasibility import project
 from optimizers.ipopt import default_threads
@@ -41,11 +45,30 @@ HIP_HEIGHT = (0.7, 1.3)  # m, Appendix A bounds on y
 # Generalised-speed bounds: for scaling only (the thesis set them wide enough never to be active).
 SPEED_BOUNDS = {"x": (-3.0, 15.0), "y": (-5.0, 5.0), "l_R": (-10.0, 10.0), "l_L": (-10.0, 10.0),
                 "theta_t": (-20.0, 20.0), "theta_R": (-40.0, 40.0), "theta_L": (-40.0, 40.0)}  # m/s, rad/s
-PROJECTION_TOLERANCE = 1e-9  # max violation after a stage's Newton projection [m, rad, m/s, rad/s]
+PROJECTION_TOLERANCE = 1e-7  # max violation after a Newton projection [m, rad, m/s, rad/s]: FD Jacobians stall near 5e-9 on a 20 m jog
 STALL = 1e-3  # a stage that shortens t_f by less than this fraction ends the solve
 MIN_STAGE_ITERATIONS = 2  # a stage this short whose end does not project ends the solve
 SHRINK = 0.97  # t_f factor of the time-scaled start tried when IPOPT's iterate does not project
 QUICK = {"distance": 1.0, "max_iterations": 30, "stage_iterations": 15}
+MAX_WALL_TIME = 600.0  # s: the default run starts no new stage after this (issue 9: <= 15 min in all)
+VARIANTS = {  # name: (bounds scale, distance [m], thesis finish time [s]) (§3.4)
+    "sprint20m_bounds110": (1.1, 20.0, 2.65),
+    "sprint20m_bounds090": (0.9, 20.0, 2.93),
+    "sprint15m": (1.0, 15.0, 2.23),
+}
+SLOW_DOWN = (1.0, 1.03, 1.06, 1.1, 1.15, 1.2, 1.3)  # time factors tried on a warm start that does not project
+UNITS = {
+    "finish_time": "s", "duration": "s", "top_speed": "m/s (hip, forward)", "time_to_top_speed": "s",
+    "steps": "foot contacts (vertical GRF > 0.01 BW for > 10 ms)", "mean_contact_time": "s",
+    "initial_trunk_lean_deg": "deg, -theta_t: positive = trunk leaning forward",
+    "min_trunk_lean_deg": "deg, -theta_t: positive = trunk leaning forward", "min_trunk_lean_time": "s",
+    "*_impulse_bw_s": "body weight x s; horizontal: + forward", "min_vertical_grf_n": "N (negative = floor pulls)",
+    "max_continuity_violation*": "max |defect| over states [m, rad, m/s, rad/s]", "wall_time": "s",
+    "timestep": "s", "distance": "m", "n_variables": "NLP variables (t_f, node states, interval controls)",
+    "audit.max_friction_cone_excess_n": "N, max over samples of |GRF_x| - mu GRF_y",
+    "audit.start_vertical_grf_bw": "body weights", "audit.start_max_penetration_m": "m",
+    "steps_table.mean_hip_speed": "m/s, touchdown to next touchdown", "steps_table.contact_time": "s",
+}
 # IPOPT settings for a guess that is feasible and sits on control bounds (model-notes, Time-optimal sprint).
 SOLVER = SolverOptions(bound_push=1e-6, bound_frac=1e-6, mu_init=1e-3, second_order_corrections=0)
 
@@ -59,15 +82,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-iterations", type=int, default=600, help="IPOPT iterations over all stages")
     parser.add_argument("--stage-iterations", type=int, default=250,
                         help="IPOPT iterations per stage, between Newton projections (0: one stage)")
-    parser.add_argument("--max-wall-time", type=float, default=np.inf,
-                        help="no new stage after this many seconds of solving [s]")
+    parser.add_argument("--max-wall-time", type=float, default=MAX_WALL_TIME,
+                        help="no new stage after this many seconds of solving [s] (inf: no limit)")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
+    parser.add_argument("--hessian", choices=("limited-memory", "block-bfgs"), default=SOLVER.hessian,
+                        help="IPOPT's Hessian approximation (optimizers.SolverOptions.hessian)")
     parser.add_argument("--resume", action="store_true", help="continue after --out's last finished stage")
     parser.add_argument("--multistart", type=int, default=0, help="re-optimisations from the perturbed optimum")
     parser.add_argument("--noise", type=float, default=0.01, help="multi-start noise amplitude (scaled units)")
     parser.add_argument("--multistart-iterations", type=int, default=100, help="IPOPT iterations per multi-start")
-    parser.add_argument("--verify-timestep", type=float, default=1e-4,
+    parser.add_argument("--verify-timestep", type=float, default=5e-5,
                         help="project the optimum, t_f held, onto RK4 at this finer step [s] (0: skip)")
+    parser.add_argument("--jog-config", type=Path, default=None,
+                        help="JSON file of JogConfig fields for the PD jog that makes the initial guess")
+    parser.add_argument("--warm-start", type=Path, default=None,
+                        help="start from this solution.npz (e.g. the 20 m optimum) instead of the PD jog; "
+                             "cut at the finish for a shorter --distance, controls clipped to the bounds")
+    parser.add_argument("--variants", action="store_true",
+                        help="the thesis' three variants (bounds x1.1, x0.9, 15 m), each warm-started from "
+                             "OUT/sprint20m/solution.npz (solved first unless --resume finds it), into "
+                             "OUT/sprint20m_bounds110, OUT/sprint20m_bounds090, OUT/sprint15m")
 
 
 # --- problem ---------------------------------------------------------------------------
@@ -77,6 +111,56 @@ def trunk_com_x(model: mujoco.MjModel):
     z_t = float(model.body_ipos[model.body("trunk").id][2])
     ix, it = (int(model.joint(n).qposadr[0]) for n in ("x", "theta_t"))
     return lambda s: s[ix] - z_t * ca.sin(s[it])
+
+
+STANDING_LOAD = (0.9, 1.1)  # body weights: total vertical GRF of the standing start (issue 9)
+
+
+def foot_height(model: mujoco.MjModel, side: str):
+    """Foot height above the floor y - l cos(theta_leg) (Appendix A geometry: the foot is ``l``
+    from the hip along the leg) as a function of the state vector."""
+    iy, il, ith = (int(model.joint(n).qposadr[0]) for n in ("y", f"l_{side}", f"theta_{side}"))
+    return lambda s: s[iy] - s[il] * ca.cos(s[ith])
+
+
+def resting_grf(model: mujoco.MjModel, side: str):
+    """(penetration delta [m], vertical GRF [N]) of a foot at rest, eqs. 3.9-3.12 with
+    delta' = 0 and the foot's own ``site_user`` parameters, as functions of the state vector."""
+    site = model.site(f"foot_{side}").id
+    if int(model.site_user[site, 0]) != MARHEFKA_ORIN:
+        raise ValueError(f"foot_{side} does not use the Marhefka-Orin law (site_user[0] = {model.site_user[site, 0]})")
+    a, _, _, _, s_height, s_tension = model.site_user[site, 1:7]
+    rest_factor = float(tension_free(1.0, s_tension))  # eq. 3.9's (1 + b delta') at delta' = 0
+    height = foot_height(model, side)
+
+    def delta(s):
+        h = height(s)
+        return -h * (0.5 + 0.5 * ca.tanh(-h / s_height))
+
+    return delta, lambda s: a * delta(s) ** 3 * rest_factor
+
+
+def static_depth(model: mujoco.MjModel, load: float) -> float:
+    """Penetration [m] at which one foot at rest carries ``load`` [N] (eq. 3.9 with delta' = 0)."""
+    site = model.site("foot_R").id
+    a, s_tension = model.site_user[site, 1], model.site_user[site, 6]
+    return float((load / (a * tension_free(1.0, s_tension))) ** (1.0 / 3.0))
+
+
+def add_standing_start(problem: ShootingProblem, model: mujoco.MjModel) -> None:
+    """The start is a standing body at rest (thesis §3.2.6 plus a floor that is not a loaded
+    spring): the feet carry 0.9-1.1 body weights between them, and neither is deeper than one
+    foot standing alone under the whole body weight.  (Velocities zero and leg lengths 1.0 m
+    are bounds of node 0.)"""
+    weight = float(model.body_subtreemass[0] * -model.opt.gravity[2])
+    deepest = static_depth(model, weight)
+    feet = [resting_grf(model, side) for side in ("R", "L")]
+    problem.add_node_constraint("standing start: total vertical GRF [N]",
+                                lambda s: feet[0][1](s) + feet[1][1](s), node=0,
+                                lower=STANDING_LOAD[0] * weight, upper=STANDING_LOAD[1] * weight)
+    problem.add_node_constraint("standing start: foot penetrations [m]",
+                                lambda s: ca.vertcat(feet[0][0](s), feet[1][0](s)), node=0,
+                                lower=[-np.inf, -np.inf], upper=[deepest, deepest])
 
 
 def sprint_problem(model: mujoco.MjModel, *, n_nodes: int, distance: float, substeps: int,
@@ -95,6 +179,7 @@ def sprint_problem(model: mujoco.MjModel, *, n_nodes: int, distance: float, subs
         p.fix_state(f"qvel.{joint}", 0.0, nodes=0)
     for side in ("R", "L"):
         p.fix_state(f"qpos.l_{side}", 1.0, nodes=0)
+    add_standing_start(p, model)
     com = trunk_com_x(model)
     p.add_node_constraint("trunk COM x at start", com, node=0, lower=0.0)
     p.add_node_constraint("trunk COM x at finish", com, node=-1, lower=distance, upper=np.inf)
@@ -148,7 +233,6 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
     Returns (shooting, w, stages, last IPOPT result) of the best stage; the result is None
     when ``resume`` finds the iteration budget already spent."""
     n_nodes = len(guess.states)
-    max_dt = float(model.opt.timestep)
     stages: list[dict] = []
     k, done, start = 0, 0, time.perf_counter()
     if resume:
@@ -175,18 +259,10 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
     while True:
         # Fewer substeps as t_f falls; if the start then diverges or does not project (a hard
         # contact needs dt below 0.5 ms), keep the previous stage's substeps.
-        for substeps in dict.fromkeys(s for s in (substeps_for(guess.final_time, n_nodes, max_dt), previous) if s):
-            problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=substeps,
-                                     final_time_max=guess.final_time)
-            shooting = MultipleShooting(problem, threads=threads)
-            guess.controls = np.clip(guess.controls, problem.control_lower, problem.control_upper)
-            first = project(shooting, shooting.check_guess(guess), tolerance=PROJECTION_TOLERANCE, verbose=False)
-            if first.converged:
-                break
-            shooting.close()
-        else:
-            raise RuntimeError(f"stage {k}: its start does not project onto the constraints "
-                               f"(max defect {first.max_defect:.2e}) with {substeps} substeps")
+        first = _feasible_start(model, guess, distance=distance, previous_substeps=previous, threads=threads,
+                                slow_down=SLOW_DOWN if k == 0 else (1.0,), label=f"stage {k}")
+        shooting, substeps = first.shooting, first.substeps
+        first = first.projection
         previous = substeps
         limit = min(iterations, options.max_iterations - done)
         stage_out = _stage_dir(out, k)
@@ -205,7 +281,7 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         if end is None:
             # IPOPT ran beyond the linearisation or made no progress: shrink t_f instead
             # (the start, time-scaled).
-            faster = shooting.pack(SHRINK * tf_start, _time_scaled(st0, SHRINK, problem), u0)
+            faster = shooting.pack(SHRINK * tf_start, _time_scaled(st0, SHRINK, shooting.problem), u0)
             shrunk = project(shooting, shooting.scale(faster), tolerance=PROJECTION_TOLERANCE, verbose=False)
             if shrunk.converged:
                 end, method = shrunk, "shrink"
@@ -217,7 +293,7 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         info = {"stage": k, "start_final_time": tf_start, "substeps": substeps, "iterations": result.iterations,
                 "ipopt_final_time": float(shooting.unscale(result.last_w)[0]),
                 "ipopt_max_defect": float(np.max(np.abs(shooting.defects(result.last_w)))),
-                "status": result.status, "success": result.success, "projected": projected, "method": method,
+                "status": result.status, "ipopt_converged": result.success, "projected": projected, "method": method,
                 "final_time": tf, "max_defect": end.max_defect, "wall_time": result.wall_time,
                 "stage_wall_time": time.perf_counter() - stage_start}
         np.savez(stage_out / "end.npz", final_time=tf, states=states, controls=controls)
@@ -234,6 +310,42 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         shooting.close()
         guess = Guess(tf, states, controls)
         k += 1
+
+
+class _Start:
+    """A projected start: its transcription, substeps and projection."""
+
+    def __init__(self, shooting, substeps, projection):
+        self.shooting, self.substeps, self.projection = shooting, substeps, projection
+
+
+def _feasible_start(model: mujoco.MjModel, guess: Guess, *, distance: float, previous_substeps: int | None,
+                    threads: int, slow_down: tuple[float, ...], label: str) -> _Start:
+    """Projects ``guess`` (controls clipped to the bounds) onto the constraints with t_f held, at
+    the substeps for dt <= the MJCF's step (else the previous stage's); a warm start from a
+    stronger model or another distance that does not project is retried run ``slow_down``
+    times slower (speeds scaled, t_f x factor), which weaker actuators can follow."""
+    n_nodes = len(guess.states)
+    max_dt = float(model.opt.timestep)
+    worst = np.inf
+    for factor in slow_down:
+        tf = guess.final_time * factor
+        for substeps in dict.fromkeys(s for s in (substeps_for(tf, n_nodes, max_dt), previous_substeps) if s):
+            problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=substeps,
+                                     final_time_max=tf)
+            shooting = MultipleShooting(problem, threads=threads)
+            states = _time_scaled(guess.states, factor, problem) if factor != 1.0 else guess.states
+            controls = np.clip(guess.controls, problem.control_lower, problem.control_upper)
+            w = shooting.scale(shooting.pack(tf, np.clip(states, problem.state_lower, problem.state_upper), controls))
+            first = project(shooting, w, tolerance=PROJECTION_TOLERANCE, verbose=False)
+            if first.converged:
+                if factor != 1.0:
+                    print(f"{label}: start projected run {factor:g} x slower (t_f {tf:.4f} s)", flush=True)
+                return _Start(shooting, substeps, first)
+            worst = min(worst, first.max_defect)
+            shooting.close()
+    raise RuntimeError(f"{label}: its start does not project onto the constraints (max defect {worst:.2e}), "
+                       f"also run up to {max(slow_down):g} x slower")
 
 
 def project_result(shooting: MultipleShooting, result, *, final_time_limit: float, label: str):
@@ -316,11 +428,21 @@ def _settings(args) -> dict:
     return s
 
 
-def run(args) -> dict:
-    start = time.perf_counter()
+def warm_start_guess(model: mujoco.MjModel, path: Path, distance: float) -> Guess:
+    """A saved solution as a guess: up to the first node whose trunk COM is past ``distance``
+    (the whole of it if it ends first), at its own nodes and controls."""
+    sol = read_solution(path)
+    states = np.hstack([sol["qpos"], sol["qvel"]])
+    past = np.flatnonzero(trunk_com_x_np(model, sol["qpos"]) >= distance)
+    last = int(past[0]) if past.size else len(sol["t"]) - 1
+    if last < 1:
+        raise ValueError(f"{path}: its first node is already past {distance:g} m")
+    return Guess(float(sol["t"][last]), states[:last + 1].copy(), sol["ctrl"][:last].copy())
+
+
+def check_args(args) -> dict:
+    """ValueError naming the first bad option; the effective settings otherwise."""
     s = _settings(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     if not (np.isfinite(args.bounds_scale) and args.bounds_scale > 0):
         raise ValueError(f"--bounds-scale must be a positive number, got {args.bounds_scale!r}")
     if not (np.isfinite(s["distance"]) and s["distance"] > 0):
@@ -333,25 +455,89 @@ def run(args) -> dict:
     if s["stage_iterations"] < 0 or s["max_iterations"] < 1:
         raise ValueError(f"--stage-iterations must be >= 0 and --max-iterations >= 1, got {s['stage_iterations']!r}"
                          f" and {s['max_iterations']!r}")
+    if not args.max_wall_time > 0:
+        raise ValueError(f"--max-wall-time must be a positive number of seconds, got {args.max_wall_time!r}")
+    if args.warm_start is not None and not Path(args.warm_start).is_file():
+        raise ValueError(f"--warm-start {str(args.warm_start)!r} is not a file")
+    if args.variants and (args.warm_start is not None or args.quick):
+        raise ValueError("--variants takes its warm starts from OUT/sprint20m; it goes with neither --warm-start "
+                         "nor --quick")
+    return s
 
-    jog = run_jog(distance=s["distance"], config=JogConfig())
+
+def run(args) -> dict:
+    """One sprint (or, with ``--variants``, the base and the thesis' three variants)."""
+    check_args(args)
+    if args.variants:
+        return run_variants(args)
+    return run_one(args)
+
+
+def run_variants(args) -> dict:
+    """The base sprint into OUT/sprint20m (reused with --resume), then each of ``VARIANTS``
+    warm-started from it (continuation in the bound scale or the distance) into its own folder."""
+    root = Path(args.out)
+    base_dir = root / "sprint20m"
+    if args.resume and (base_dir / "summary.json").is_file():
+        base = read_json(base_dir / "summary.json")
+        print(f"base: reusing {base_dir} (t_f {base['finish_time']:.4f} s)", flush=True)
+    else:
+        base = run_one(argparse.Namespace(**{**vars(args), "variants": False, "out": base_dir}))
+    rows = {"sprint20m": _variant_row(base, 1.0, 20.0, THESIS["finish_time"], base["finish_time"])}
+    for name, (scale, distance, thesis) in VARIANTS.items():
+        if args.resume and (root / name / "summary.json").is_file():
+            summary = read_json(root / name / "summary.json")
+        else:
+            print(f"variant {name}: bounds x{scale:g}, {distance:g} m, warm start {base_dir / 'solution.npz'}",
+                  flush=True)
+            summary = run_one(argparse.Namespace(**{**vars(args), "variants": False, "out": root / name,
+                                                    "bounds_scale": scale, "distance": distance,
+                                                    "warm_start": base_dir / "solution.npz", "resume": False}))
+        rows[name] = _variant_row(summary, scale, distance, thesis, base["finish_time"])
+    table = {"variants": rows, "units": {"finish_time": "s", "thesis_finish_time": "s", "error_percent": "%"}}
+    write_json(root / "sprint_variants.json", table)
+    return {k: v["finish_time"] for k, v in rows.items()}
+
+
+def _variant_row(summary: dict, scale: float, distance: float, thesis: float, base_time: float) -> dict:
+    tf = summary["finish_time"]
+    return {"bounds_scale": scale, "distance": distance, "finish_time": tf, "thesis_finish_time": thesis,
+            "error_percent": 100.0 * (tf - thesis) / thesis, "feasible": summary["feasible"],
+            "verified": bool(summary["verified"] and summary["verified"]["converged"]),
+            "converged": summary["converged"],
+            # a stronger model (or a shorter race) must not come out slower than the base
+            "not_slower_than_base": bool(tf <= base_time + 1e-9) if scale >= 1.0 else None}
+
+
+def run_one(args) -> dict:
+    start = time.perf_counter()
+    s = check_args(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    jog = run_jog(distance=s["distance"], config=load_config(args.jog_config))
     if jog.finish_time is None:
         raise RuntimeError(f"the PD jog did not finish {s['distance']:g} m; no initial guess")
     jog_solution = jog.solution()
     write_solution(out / "jog.npz", **jog_solution)
-    guess = jog_guess(jog, args.nodes_per_second)
-    n_nodes = len(guess.states)
-    jog_wall = time.perf_counter() - start
-    print(f"jog: {s['distance']:g} m in {jog.finish_time:.3f} s ({jog_wall:.1f} s wall); {n_nodes} nodes, "
-          f"guess t_f {guess.final_time:.3f} s", flush=True)
-
     model = load_model(SLIP_BIPED)
     model.actuator_ctrlrange[:] *= args.bounds_scale
-    options = replace(SOLVER, max_iterations=s["max_iterations"])
+    if args.warm_start is not None:
+        guess = warm_start_guess(model, Path(args.warm_start), s["distance"])
+        source = str(args.warm_start)
+    else:
+        guess = jog_guess(jog, args.nodes_per_second)
+        source = "PD jog"
+    n_nodes = len(guess.states)
+    jog_wall = time.perf_counter() - start
+    print(f"jog: {s['distance']:g} m in {jog.finish_time:.3f} s ({jog_wall:.1f} s wall); guess from {source}: "
+          f"{n_nodes} nodes, t_f {guess.final_time:.3f} s", flush=True)
+
+    options = replace(SOLVER, max_iterations=s["max_iterations"], hessian=args.hessian)
     resumed = finished_stages(out) if args.resume else []
     shooting, w, stages, _ = solve_in_stages(model, guess, distance=s["distance"], options=options,
-                                                  stage_iterations=s["stage_iterations"], threads=args.threads,
-                                                  out=out, resume=args.resume, max_wall_time=args.max_wall_time)
+                                             stage_iterations=s["stage_iterations"], threads=args.threads,
+                                             out=out, resume=args.resume, max_wall_time=args.max_wall_time)
     sol = solution_arrays(shooting, w)
     write_solution(out / "solution.npz", **sol, model=SLIP_BIPED, substeps=np.array(shooting.problem.substeps))
 
@@ -383,13 +569,18 @@ def run(args) -> dict:
     metrics, contacts = gait_metrics(model, fine, jog.body_weight)
     jog_metrics, jog_contacts = gait_metrics(model, jog_fine, jog.body_weight)
     jog_metrics["finish_time"] = float(jog.finish_time)
+    max_defect = float(np.max(np.abs(shooting.defects(w))))
+    thesis_case = s["distance"] == 20.0 and args.bounds_scale == 1.0
     summary = {
         **{k: v for k, v in metrics.items() if k != "contacts"},
-        "max_continuity_violation": float(np.max(np.abs(shooting.defects(w)))),
+        "feasible": bool(max_defect <= 1e-6),
+        "converged": bool(stages[-1]["ipopt_converged"]) and bool(stages[-1]["projected"]),
+        "max_continuity_violation": max_defect,
         "max_continuity_violation_mj_step": float(np.max(replay_defects(model, sol))),
+        "audit": contact_audit(model, fine),
+        "steps_table": step_table(model, fine, contacts),
         "iterations": sum(st["iterations"] for st in stages),
         "status": stages[-1]["status"],
-        "success": bool(stages[-1]["success"]) and bool(stages[-1]["projected"]),
         "stages": stages,
         # this process plus the stages an earlier run (--resume) had solved
         "wall_time": time.perf_counter() - start + sum(st.get("stage_wall_time", st["wall_time"])
@@ -397,22 +588,26 @@ def run(args) -> dict:
         "jog_wall_time": jog_wall,
         "solver_wall_time": float(sum(st.get("stage_wall_time", st["wall_time"]) for st in stages)),
         "jog_finish_time": float(jog.finish_time),
+        "guess": source,
         "guess_final_time": float(guess.final_time),
         "jog": {k: v for k, v in jog_metrics.items() if k != "contacts"},
         "n_nodes": n_nodes,
+        "n_variables": int(shooting.n_var),
         "nodes_per_second": args.nodes_per_second,
         "substeps": shooting.problem.substeps,
         "timestep": float(sol["timestep"][0]),
         "distance": s["distance"],
         "bounds_scale": args.bounds_scale,
         "threads": args.threads,
-        "active_speed_bounds": _active_speed_bounds(shooting, w),
+        "active_bounds": active_bounds(shooting, w),
         "multistart": multistart,
         "multistart_spread": spread,
         "verified": verified,
         "contacts": metrics["contacts"],
-        "thesis": THESIS,
+        # the thesis' values belong to its 20 m, full-strength sprint only
+        "thesis": THESIS if thesis_case else None,
         "quick": bool(args.quick),
+        "units": UNITS,
     }
     write_json(out / "summary.json", summary)
     from gait_envs.studies import sprint_figures
@@ -430,12 +625,15 @@ def run(args) -> dict:
     return summary
 
 
-def _active_speed_bounds(shooting: MultipleShooting, w: np.ndarray) -> int:
-    """Generalised-speed bounds active at the optimum (after the fixed first node)."""
-    _, s, _ = shooting.unpack(w)
-    _, lo, _ = shooting.unpack(shooting.scaled_lower)
-    _, hi, _ = shooting.unpack(shooting.scaled_upper)
-    layout = shooting.problem.layout
-    cols = [k for k, n in enumerate(layout.state_names) if n.startswith("qvel.")]
-    sub = s[1:, cols]
-    return int(np.sum((sub <= lo[1:, cols] + 1e-4) | (sub >= hi[1:, cols] - 1e-4)))
+def active_bounds(shooting: MultipleShooting, w: np.ndarray, tolerance: float = 1e-4) -> dict:
+    """Variables at a bound at the optimum (scaled distance < ``tolerance``), counted by name,
+    fixed ones (equal bounds: the start at rest) left out: which limits shape the sprint."""
+    lo, hi = shooting.scaled_lower, shooting.scaled_upper
+    free = hi > lo
+    at = free & ((w <= lo + tolerance) | (w >= hi - tolerance))
+    counts: dict[str, int] = {}
+    for i in np.flatnonzero(at):
+        name = re.sub(r" (at node|in interval) \d+$", "", shooting.variable_name(int(i)))
+        side = "upper" if w[i] >= hi[i] - tolerance else "lower"
+        counts[f"{name} {side}"] = counts.get(f"{name} {side}", 0) + 1
+    return dict(sorted(counts.items()))
