@@ -5,7 +5,7 @@ Sprint20m-v0.  Each folder is read as its producer left it (jog and optimum:
 ``summary.json`` + ``solution.npz`` of ``gait-reproduce jog`` / ``sprint20m``;
 RL: ``eval.json`` + ``solution.npz`` of ``gait-eval`` and ``learning_curve.json``
 of ``gait-train``).  Top speed, steps, contact times and GRF impulses are
-recomputed from every ``solution.npz`` by ``agents.metrics`` (``gait_envs.gait``'s one
+recomputed from every ``solution.npz`` by ``gait_envs.agents.metrics`` (``gait_envs.gait``'s one
 definition for all four, at a fifth of the integrator step); a missing folder or file becomes a row with a note, not an error.
 
 Writes ``compare.md``, ``compare.json``, ``compare.png`` (speed and distance
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.metrics import gait_metrics, replay
+from gait_envs.agents.metrics import gait_metrics, replay
 from gait_envs.io import read_json, read_solution, write_json
 
 DISTANCE = 20.0  # m, Sprint20m-v0
@@ -114,7 +114,7 @@ def markdown_table(rows: list[dict]) -> str:
     notes = [f"- **{r['label']}**: {n}" for r in rows for n in r["notes"]]
     text = ["# Sprint20m-v0: PD jog vs optimal control vs PPO vs SAC", "", *lines, ""]
     text += ["Gait metrics are recomputed from each `solution.npz` at a fifth of its integrator step "
-             "(`agents.metrics`); finish time is the producer's own report (RL: median over evaluation "
+             "(`gait_envs.agents.metrics`); finish time is the producer's own report (RL: median over evaluation "
              "episodes; the jog and the optimum are single deterministic runs). "
              f"Thesis: jog {THESIS_FINISH['jog']} s, optimum {THESIS_FINISH['optimum']} s.", ""]
     if notes:

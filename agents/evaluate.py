@@ -4,7 +4,7 @@ Deterministic evaluation of a ``gait-train`` folder: K episodes reset with seeds
 S, S+1, ... (the config's reset noise makes them differ).  Writes ``eval.json``
 (per-episode totals and their distribution: finish times and the fraction
 finishing on fixed-distance tasks, mean speed and cost terms otherwise; the
-training budget; on the SLIP biped the gait metrics of ``agents.metrics``) and
+training budget; on the SLIP biped the gait metrics of ``gait_envs.agents.metrics``) and
 the first episode as ``solution.npz`` (``gait_envs.io.write_solution``).
 """
 from __future__ import annotations
@@ -18,10 +18,10 @@ from pathlib import Path
 import gymnasium as gym
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from agents.config import check_algorithm, config_for
-from agents.metrics import gait_metrics
-from agents.rollout import run_episode, summarize
-from agents.train import ALGO_CLASSES
+from gait_envs.agents.config import check_algorithm, config_for
+from gait_envs.agents.metrics import gait_metrics
+from gait_envs.agents.rollout import run_episode, summarize
+from gait_envs.agents.train import ALGO_CLASSES
 from gait_envs.io import read_json, write_json, write_solution
 from gait_envs.models import SLIP_BIPED
 

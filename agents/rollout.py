@@ -15,7 +15,7 @@ import numpy as np
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from agents.config import EnvConfig
+from gait_envs.agents.config import EnvConfig
 
 EVAL_SEED_OFFSET = 1_000_000  # evaluation episodes use seeds apart from training's
 

@@ -1,7 +1,7 @@
 """``gait-train --env ID --algo {ppo,sac} --timesteps N --seed S --out DIR [--n-envs K] [--resume]``.
 
 Trains a stable-baselines3 agent on a gait_envs environment with the settings of
-``agents.config``.  The output folder holds:
+``gait_envs.agents.config``.  The output folder holds:
 
 - ``run.json``: env id, algorithm, seed, the full config, env steps and wall time;
 - ``model.zip`` (+ ``vecnormalize.pkl``): the final policy and its observation statistics;
@@ -33,8 +33,8 @@ from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.config import EnvConfig, check_algorithm, config_for
-from agents.rollout import EVAL_SEED_OFFSET, make_vec_env, run_episode, summarize
+from gait_envs.agents.config import EnvConfig, check_algorithm, config_for
+from gait_envs.agents.rollout import EVAL_SEED_OFFSET, make_vec_env, run_episode, summarize
 from gait_envs.io import read_json, write_json
 
 ALGO_CLASSES = {"ppo": PPO, "sac": SAC}
@@ -153,7 +153,7 @@ def train(*, env_id: str, algo: str, timesteps: int, seed: int, out: Path, n_env
           resume: bool = False, subproc: bool = False, config: EnvConfig | None = None) -> dict:
     """Trains (or resumes) to ``timesteps`` total env steps; returns the final ``run.json``.
 
-    ``config`` replaces ``agents.config.config_for(env_id)`` (e.g. tests' tiny rollouts).
+    ``config`` replaces ``gait_envs.agents.config.config_for(env_id)`` (e.g. tests' tiny rollouts).
     """
     cfg = _check_args(env_id, algo, timesteps, seed, n_envs)
     if config is not None:

@@ -19,7 +19,7 @@ import numpy as np
 
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.studies.sprint20m import sprint_problem
-from optimizers import Guess, MultipleShooting, SolverOptions, solve
+from gait_envs.optimizers import Guess, MultipleShooting, SolverOptions, solve
 
 
 def forward_guess(shooting: MultipleShooting, final_time: float) -> Guess:
@@ -73,7 +73,7 @@ def main() -> None:
 
     import casadi as ca
 
-    from optimizers.ipopt import _Defects
+    from gait_envs.optimizers.ipopt import _Defects
 
     sym = ca.MX.sym("w", shooting.n_var)
     defects = _Defects(shooting)

@@ -16,8 +16,8 @@ import time
 import torch
 from stable_baselines3 import PPO, SAC
 
-from agents.config import config_for
-from agents.rollout import make_vec_env
+from gait_envs.agents.config import config_for
+from gait_envs.agents.rollout import make_vec_env
 
 PPO_SETTINGS = [  # (env copies, minibatch)
     (1, 64),  # baseline: rl-zoo MuJoCo PPO

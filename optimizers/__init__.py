@@ -3,10 +3,10 @@
 Declare a ``ShootingProblem`` (model, nodes, bounds, objective, constraints),
 transcribe it with ``MultipleShooting`` and ``solve`` it with IPOPT.
 """
-from optimizers.ipopt import SolveResult, SolverOptions, solve
-from optimizers.objectives import AverageSpeed, ControlEffort, Displacement, FinalTime
-from optimizers.problem import ShootingProblem, StateLayout, SymmetryMapping
-from optimizers.shooting import Guess, MultipleShooting, resample, solution_arrays
+from gait_envs.optimizers.ipopt import SolveResult, SolverOptions, solve
+from gait_envs.optimizers.objectives import AverageSpeed, ControlEffort, Displacement, FinalTime
+from gait_envs.optimizers.problem import ShootingProblem, StateLayout, SymmetryMapping
+from gait_envs.optimizers.shooting import Guess, MultipleShooting, resample, solution_arrays
 
 __all__ = [
     "AverageSpeed", "ControlEffort", "Displacement", "FinalTime", "Guess", "MultipleShooting",

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from optimizers.shooting import MultipleShooting
+from gait_envs.optimizers.shooting import MultipleShooting
 
 REGULARISATION = 1e-12  # added to A A^T's diagonal (scaled units)
 MAX_HALVINGS = 8  # step halvings before the projection gives up

@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from optimizers.shooting import MultipleShooting
+from gait_envs.optimizers.shooting import MultipleShooting
 
 DAMPING = 0.2  # Powell: keep s^T y >= 0.2 s^T H s, so every block stays positive definite
 MIN_STEP = 1e-14  # squared step norm below which a block is not updated

@@ -20,9 +20,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from optimizers.checkpoint import BEST, CHECKPOINT, Checkpoint
-from optimizers.hessian import BlockBFGS
-from optimizers.shooting import Guess, MultipleShooting
+from gait_envs.optimizers.checkpoint import BEST, CHECKPOINT, Checkpoint
+from gait_envs.optimizers.hessian import BlockBFGS
+from gait_envs.optimizers.shooting import Guess, MultipleShooting
 
 
 @dataclass(frozen=True)

@@ -23,8 +23,8 @@ import numpy as np
 import scipy.sparse as sp
 from mujoco import rollout
 
-from optimizers.objectives import Variables
-from optimizers.problem import ShootingProblem
+from gait_envs.optimizers.objectives import Variables
+from gait_envs.optimizers.problem import ShootingProblem
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 

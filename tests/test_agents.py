@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents import compare, config, evaluate, metrics, train  # noqa: E402
+from gait_envs.agents import compare, config, evaluate, metrics, train  # noqa: E402
 from gait_envs.io import read_json, read_solution, write_json, write_solution  # noqa: E402
 from gait_envs.models import SLIP_BIPED, load_model  # noqa: E402
 

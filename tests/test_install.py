@@ -26,6 +26,7 @@ CHECK = textwrap.dedent("""
     import gymnasium as gym
     import numpy as np
     import gait_envs
+    import gait_envs.optimizers
     from gait_envs.models import SLIP_BIPED, load_model
     target = Path(sys.argv[1]).resolve()
     package = Path(gait_envs.__file__).resolve()
@@ -67,6 +68,12 @@ def test_wheel_installs_and_runs_outside_the_tree(tmp_path):
     run(pip + ["install", "--no-deps", "--target", str(target), str(wheel)], cwd=tmp_path)
     assert list(target.glob("gait_envs/_gait_native*.so")), "the wheel lacks the compiled callbacks"
     assert (target / "gait_envs" / "assets" / "slip_biped.xml").is_file()
+    assert (target / "gait_envs" / "py.typed").is_file()
+    # agents and optimizers live under gait_envs, not as clashing top-level packages
+    assert (target / "gait_envs" / "agents" / "train.py").is_file()
+    assert (target / "gait_envs" / "optimizers" / "shooting.py").is_file()
+    assert not (target / "agents").exists() and not (target / "optimizers").exists()
+    assert list(target.glob("gait_envs-*.dist-info/licenses/LICENSE"))
 
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(target)

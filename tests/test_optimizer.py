@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from gait_envs.io import read_solution, write_solution
-from optimizers import (AverageSpeed, ControlEffort, Displacement, FinalTime, Guess, MultipleShooting,
+from gait_envs.optimizers import (AverageSpeed, ControlEffort, Displacement, FinalTime, Guess, MultipleShooting,
                         ShootingProblem, SolverOptions, StateLayout, SymmetryMapping, resample, solution_arrays,
                         solve)
-from optimizers.checkpoint import CHECKPOINT
+from gait_envs.optimizers.checkpoint import CHECKPOINT
 
 MASS = 2.0  # kg
 FORCE = 3.0  # N, motor bound
@@ -275,7 +275,7 @@ def test_ipopt_sees_the_sparse_defect_jacobian(slip_model):
     """CasADi's Jacobian of the defect callback has the declared sparsity, not a dense
     block (a dense one made IPOPT factor a dense KKT matrix: 860k instead of 16k nonzeros
     on a 59-node sprint)."""
-    from optimizers.ipopt import _Defects
+    from gait_envs.optimizers.ipopt import _Defects
 
     p, _ = slip_stance_problem(slip_model, n_nodes=6)
     shooting = MultipleShooting(p)
@@ -288,7 +288,7 @@ def test_ipopt_sees_the_sparse_defect_jacobian(slip_model):
 def test_block_bfgs_satisfies_the_secant_equation(slip_model):
     """Each interval's block gets a BFGS update: H_new s = y whenever s^T y is large enough
     that no damping applies; a block whose curvature is zero (linear dynamics) stays zero."""
-    from optimizers.hessian import BlockBFGS
+    from gait_envs.optimizers.hessian import BlockBFGS
 
     p, guess = slip_stance_problem(slip_model, n_nodes=4)
     shooting = MultipleShooting(p)
@@ -310,7 +310,7 @@ def test_block_bfgs_satisfies_the_secant_equation(slip_model):
 def test_projection_restores_continuity_quadratically(slip_model):
     """A perturbed forward simulation projects back onto the defects (t_f held) to 1e-9
     within a few Newton steps."""
-    from optimizers.feasibility import project
+    from gait_envs.optimizers.feasibility import project
 
     p, guess = slip_stance_problem(slip_model, n_nodes=6)
     shooting = MultipleShooting(p)

@@ -12,7 +12,7 @@ from gait_envs.io import read_solution
 
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.studies import sprint20m
-from optimizers import MultipleShooting
+from gait_envs.optimizers import MultipleShooting
 
 
 def test_trunk_com_expression_matches_mujoco(slip_model, rng):

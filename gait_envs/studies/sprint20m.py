@@ -25,10 +25,10 @@ from gait_envs.controllers.jog import JogConfig, JogResult, run_jog
 from gait_envs.gait import REPLAY_SUBSTEPS, gait_metrics, resimulate
 from gait_envs.io import write_json, write_solution
 from gait_envs.models import SLIP_BIPED, load_model
-from optimizers import FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, resample, solve
-from optimizers.feasibility import project
-from optimizers.ipopt import default_threads
-from optimizers.shooting import solution_arrays
+from gait_envs.optimizers import FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, resample, solve
+from gait_envs.optimizers.feasibility import project
+from gait_envs.optimizers.ipopt import default_threads
+from gait_envs.optimizers.shooting import solution_arrays
 
 THESIS = {  # Ch. 3 results (§3.3, §3.4)
     "finish_time": 2.79, "jog_finish_time": 6.64, "top_speed": 8.5, "steps": 21, "mean_contact_time": 0.065,
