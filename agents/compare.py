@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from gait_envs.agents.metrics import gait_metrics, replay
+from gait_envs.commandline import Parser, check_writable_folder, fail
 from gait_envs.io import read_json, read_solution, write_json
 
 DISTANCE = 20.0  # m, Sprint20m-v0
@@ -213,18 +214,22 @@ def compare(folders: dict[str, Path | None], out: Path) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gait-compare", description="PD jog vs optimum vs PPO vs SAC on Sprint20m-v0.")
-    p.add_argument("--jog", type=Path, default=Path("out/jog"))
-    p.add_argument("--optimum", type=Path, default=Path("out/sprint20m"))
-    p.add_argument("--ppo", type=Path, default=Path("results/rl/sprint20m_ppo"))
-    p.add_argument("--sac", type=Path, default=Path("results/rl/sprint20m_sac"))
-    p.add_argument("--out", type=Path, default=Path("results/rl/compare"))
+    p = Parser(prog="gait-compare", description="PD jog vs optimum vs PPO vs SAC on Sprint20m-v0.")
+    p.add_argument("--jog", type=Path, default=Path("out/jog"), help="output folder of gait-reproduce jog")
+    p.add_argument("--optimum", type=Path, default=Path("out/sprint20m"), help="output folder of gait-reproduce sprint20m")
+    p.add_argument("--ppo", type=Path, default=Path("results/rl/sprint20m_ppo"), help="gait-train/gait-eval folder of PPO")
+    p.add_argument("--sac", type=Path, default=Path("results/rl/sprint20m_sac"), help="gait-train/gait-eval folder of SAC")
+    p.add_argument("--out", type=Path, default=Path("results/rl/compare"), help="where the table and figures go")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    result = compare({"jog": args.jog, "optimum": args.optimum, "ppo": args.ppo, "sac": args.sac}, args.out)
+    try:
+        check_writable_folder(args.out, "--out")
+        result = compare({"jog": args.jog, "optimum": args.optimum, "ppo": args.ppo, "sac": args.sac}, args.out)
+    except (ValueError, OSError) as exc:
+        return fail("gait-compare", exc)
     print((args.out / "compare.md").read_text())
     return 0 if result["rows"] else 1
 

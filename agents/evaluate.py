@@ -22,6 +22,7 @@ from gait_envs.agents.config import check_algorithm, config_for
 from gait_envs.agents.metrics import gait_metrics
 from gait_envs.agents.rollout import run_episode, summarize
 from gait_envs.agents.train import ALGO_CLASSES
+from gait_envs.commandline import Parser, fail
 from gait_envs.io import read_json, write_json, write_solution
 from gait_envs.models import SLIP_BIPED
 
@@ -99,9 +100,9 @@ def write_video(path: Path, frames: list, fps: float) -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gait-eval", description="Deterministic evaluation of a gait-train folder.")
+    p = Parser(prog="gait-eval", description="Deterministic evaluation of a gait-train folder.")
     p.add_argument("--model", type=Path, required=True, help="gait-train output folder")
-    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--episodes", type=int, default=10, help="deterministic episodes, reset with seeds S, S+1, ...")
     p.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
     p.add_argument("--out", type=Path, default=None, help="where eval.json/solution.npz go (default: --model)")
     p.add_argument("--video", type=Path, default=None, help="MP4 of the first episode")
@@ -112,9 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         result = evaluate(args.model, episodes=args.episodes, seed=args.seed, out=args.out, video=args.video)
-    except ValueError as exc:
-        print(f"gait-eval: error: {exc}", file=sys.stderr)
-        return 2
+    except (ValueError, OSError) as exc:
+        return fail("gait-eval", exc)
     summary = dict(result["summary"])
     if "gait" in result:
         summary.update({k: v for k, v in result["gait"].items() if k != "contacts"})

@@ -35,6 +35,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from gait_envs.agents.config import EnvConfig, check_algorithm, config_for
 from gait_envs.agents.rollout import EVAL_SEED_OFFSET, make_vec_env, run_episode, summarize
+from gait_envs.commandline import Parser, fail
 from gait_envs.io import read_json, write_json
 
 ALGO_CLASSES = {"ppo": PPO, "sac": SAC}
@@ -223,13 +224,13 @@ def _progress_bar() -> bool:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gait-train", description="Train a PPO or SAC agent on a gait_envs environment.")
+    p = Parser(prog="gait-train", description="Train a PPO or SAC agent on a gait_envs environment.")
     p.add_argument("--env", required=True, help="environment id, e.g. Sprint20m-v0")
     p.add_argument("--algo", required=True, help="ppo or sac")
     p.add_argument("--timesteps", type=int, required=True, help="total env steps")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the algorithm and of the training envs (seed + i)")
     p.add_argument("--out", type=Path, required=True, help="output folder (must be new or empty unless --resume)")
-    p.add_argument("--n-envs", type=int, default=1, help="env copies (default 1: faster on 2 cores)")
+    p.add_argument("--n-envs", type=int, default=1, help="env copies (1 is fastest on 2 cores)")
     p.add_argument("--subproc", action="store_true", help="run the env copies in subprocesses")
     p.add_argument("--resume", action="store_true", help="continue from the folder's latest checkpoint")
     return p
@@ -240,9 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         info = train(env_id=args.env, algo=args.algo, timesteps=args.timesteps, seed=args.seed, out=args.out,
                      n_envs=args.n_envs, resume=args.resume, subproc=args.subproc)
-    except ValueError as exc:
-        print(f"gait-train: error: {exc}", file=sys.stderr)
-        return 2
+    except (ValueError, OSError) as exc:
+        return fail("gait-train", exc)
     print(json.dumps({k: info[k] for k in ("env_id", "algo", "seed", "env_steps", "wall_time_s")}, indent=2))
     return 0
 

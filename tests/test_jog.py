@@ -111,15 +111,15 @@ def test_quick_study_writes_consistent_files(quick_study):
         assert (quick_study / name).stat().st_size > 5000
 
 
-def test_config_rejects_bad_values(tmp_path):
+def test_config_rejects_bad_values(tmp_path, capsys):
     with pytest.raises(ValueError, match="trunk_kp"):
         JogConfig(trunk_kp=float("nan"))
     with pytest.raises(ValueError, match="swing_length"):
         JogConfig(swing_length=-0.8)
     bad = tmp_path / "config.json"
     bad.write_text(json.dumps({"trunk_gain": 1.0}))
-    with pytest.raises(ValueError, match="trunk_gain"):
-        main(["jog", "--quick", "--out", str(tmp_path), "--config", str(bad)])
+    assert main(["jog", "--quick", "--out", str(tmp_path / "out"), "--config", str(bad)]) == 2
+    assert "trunk_gain" in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
 def test_video_is_written(tmp_path):

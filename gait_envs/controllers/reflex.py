@@ -50,8 +50,8 @@ def load_params(overrides: Mapping[str, float] | None = None) -> dict[str, float
     for name, value in (overrides or {}).items():
         if name not in params:
             raise ValueError(f"unknown reflex parameter {name!r}; known: {sorted(params)}")
-        if not np.isfinite(value):
-            raise ValueError(f"reflex parameter {name!r} must be finite, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise ValueError(f"reflex parameter {name!r} must be a finite number, got {value!r}")
         params[name] = float(value)
     return params
 

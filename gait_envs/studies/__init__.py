@@ -2,10 +2,21 @@
 
 Each study module defines ``add_arguments(parser)`` (its own options) and
 ``run(args) -> dict`` (writes ``args.out/summary.json``, ``solution.npz`` and
-figures, and returns the summary).  Register a study by adding it here.
+figures, and returns the summary).  Register a study by adding it here, with the
+one-line description that ``gait-reproduce --help`` shows without importing it.
 """
-STUDIES: dict[str, str] = {
-    "jog": "gait_envs.studies.jog",
-    "reflex-walk": "gait_envs.studies.reflex_walk",
-    "sprint20m": "gait_envs.studies.sprint20m",
+from typing import NamedTuple
+
+
+class Study(NamedTuple):
+    module: str
+    description: str
+
+
+STUDIES: dict[str, Study] = {
+    "jog": Study("gait_envs.studies.jog", "PD jog of the SLIP biped from rest over 20 m (thesis §3.2.5)"),
+    "reflex-walk": Study("gait_envs.studies.reflex_walk",
+                         "Geyer & Herr reflex walking of the musculoskeletal biped (thesis §4.2.3)"),
+    "sprint20m": Study("gait_envs.studies.sprint20m",
+                       "time-optimal 20 m sprint of the SLIP biped by direct multiple shooting (thesis Ch. 3)"),
 }

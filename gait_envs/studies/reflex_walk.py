@@ -10,20 +10,19 @@ strike in the layout of thesis Figs. 4-2 (joint angles, moments, GRFs) and 4-3
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from gait_envs.commandline import json_object, positive_float
 from gait_envs.controllers.reflex import MUSCLES, ReflexController, impulse_grf, load_params, walk
 from gait_envs.io import write_json, write_solution
+from gait_envs.models.musculo import MUSCULO_BIPED
 
-MODEL_FILE = "musculo_biped.xml"
 DURATION = 20.0  # s, the walk the study asks for
 QUICK_DURATION = 3.0  # s, CI variant
-GRAVITY = 9.81  # m/s^2, the model's |opt.gravity|
+VIDEO_FPS = 30  # frames per second of --video
 HEEL_STRIKE_LOAD = 0.05  # body weights: a foot starts a stance when its vertical GRF exceeds this
 MIN_STANCE = 0.1  # s: loads shorter than this (bounces) are not stances
 
@@ -39,10 +38,11 @@ REFERENCE = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=positive_float, default=None,
                         help=f"seconds to walk (default {DURATION}, --quick {QUICK_DURATION})")
-    parser.add_argument("--params", type=Path, default=None,
-                        help="JSON object of reflex parameter overrides {name: value}")
+    parser.add_argument("--params", type=json_object, default=None,
+                        help='reflex parameter overrides, a JSON object \'{"G_SOL": 1.2}\' or the path of a '
+                             "JSON file holding one (names: gait_envs/data/reflex_params.json)")
 
 
 def stance_starts(t: np.ndarray, fz: np.ndarray, body_weight: float) -> np.ndarray:
@@ -89,38 +89,28 @@ def left_foot_grf(traj: dict, *, body_mass: float, gravity: float) -> np.ndarray
     return total * share[:, None]
 
 
-def save_figure(fig, path: Path) -> Path:
-    """Saves and closes a figure atomically (temp file + rename)."""
-    import matplotlib.pyplot as plt
-
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, dpi=110, format=path.suffix.lstrip("."))
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
-
-
 def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float, out: Path) -> list[Path]:
     """Figs. 4-2 (angles, moments, GRFs) and 4-3 (activations) of the left leg over one cycle."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from gait_envs.plotting import save_figure
 
+    gravity = -float(model.opt.gravity[2])
     i, j = cycle
     gait = np.linspace(0.0, 100.0, j - i)
     deg = np.degrees
     joints = ("ankle_L", "knee_L", "hip_L")
-    fig, axes = plt.subplots(3, 3, figsize=(11, 8), sharex=True)
+    fig = Figure(figsize=(11, 8), layout="constrained")
+    axes = fig.subplots(3, 3, sharex=True)
     for row, name in enumerate(joints):
         q, d = model.joint(name).qposadr[0], model.joint(name).dofadr[0]
         axes[row, 0].plot(gait, deg(traj["qpos"][i:j, q]))
         axes[row, 0].set_ylabel(f"{name.split('_')[0]} angle (deg)")
-        axes[row, 1].plot(gait, traj["moment"][i:j, d] / (body_weight / GRAVITY))
+        axes[row, 1].plot(gait, traj["moment"][i:j, d] / (body_weight / gravity))
         axes[row, 1].set_ylabel(f"{name.split('_')[0]} moment (N m/kg)")
     axes[0, 2].plot(gait, deg(traj["qpos"][i:j, model.joint("theta_t").qposadr[0]]))
     axes[0, 2].set_ylabel("trunk angle (deg)")
-    left = left_foot_grf(traj, body_mass=body_weight / GRAVITY, gravity=GRAVITY)
+    left = left_foot_grf(traj, body_mass=body_weight / gravity, gravity=gravity)
     axes[1, 2].plot(gait, left[i:j, 0] / body_weight)
     axes[1, 2].set_ylabel("GRF x (BW), from momentum")
     axes[2, 2].plot(gait, traj["grf"][i:j, 1, 1] / body_weight)
@@ -129,11 +119,11 @@ def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float,
     for ax in axes[-1]:
         ax.set_xlabel("% gait cycle (left heel strike)")
     fig.suptitle("Reflex walking: left leg over one gait cycle (cf. thesis Fig. 4-2)")
-    fig.tight_layout()
-    kin = save_figure(fig, out / "gait_cycle.png")
+    kin = save_figure(fig, out / "gait_cycle.png", dpi=110)
 
     names = ReflexController.actuator_names
-    fig, axes = plt.subplots(4, 2, figsize=(9, 8), sharex=True, sharey=True)
+    fig = Figure(figsize=(9, 8), layout="constrained")
+    axes = fig.subplots(4, 2, sharex=True, sharey=True)
     for k, muscle in enumerate(MUSCLES):
         ax = axes.flat[k]
         ax.plot(gait, traj["activation"][i:j, names.index(f"{muscle}_L")])
@@ -142,40 +132,20 @@ def plot_cycle(traj: dict, cycle: tuple[int, int], *, model, body_weight: float,
     for ax in axes[-1]:
         ax.set_xlabel("% gait cycle")
     fig.suptitle("Muscle activations, left leg (cf. thesis Fig. 4-3)")
-    fig.tight_layout()
-    act = save_figure(fig, out / "activations.png")
+    act = save_figure(fig, out / "activations.png", dpi=110)
     return [kin, act]
-
-
-VIDEO_FPS = 30  # frames per second of --video
-
-
-def write_video(path: Path, model, qpos: np.ndarray, t: np.ndarray) -> Path:
-    """Renders the walk with the tracking camera to an MP4 (needs MUJOCO_GL=egl or osmesa headless)."""
-    import imageio
-    import mujoco
-
-    data = mujoco.MjData(model)
-    frames = np.searchsorted(t, np.arange(0.0, t[-1], 1.0 / VIDEO_FPS))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with mujoco.Renderer(model, 480, 640) as renderer, imageio.get_writer(path, fps=VIDEO_FPS) as writer:
-        for k in frames:
-            data.qpos[:] = qpos[k]
-            mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera="track")
-            writer.append_data(renderer.render())
-    return path
 
 
 def run(args: argparse.Namespace) -> dict:
     from gait_envs.models import load_model
 
+    duration = args.duration if args.duration is not None else (QUICK_DURATION if args.quick else DURATION)
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"--duration must be a positive number of seconds, got {duration!r}")
+    params = load_params(args.params or {})  # unknown names raise here, before anything is written
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    duration = args.duration if args.duration is not None else (QUICK_DURATION if args.quick else DURATION)
-    overrides = json.loads(Path(args.params).read_text()) if args.params else {}
-    params = load_params(overrides)
-    model = load_model(MODEL_FILE)
+    model = load_model(MUSCULO_BIPED)
     body_weight = float(model.body_subtreemass[0]) * -float(model.opt.gravity[2])
     traj = walk(model, duration=duration, params=params,
                 progress=lambda t: print(f"reflex-walk: {t:.0f}/{duration:.0f} s", file=sys.stderr, flush=True))
@@ -183,14 +153,15 @@ def run(args: argparse.Namespace) -> dict:
     metrics = analyse(traj, body_weight=body_weight, x_index=model.joint("x").qposadr[0],
                       settle=min(5.0, 0.3 * walked))
     write_solution(out / "solution.npz", t=traj["t"], qpos=traj["qpos"], qvel=traj["qvel"], act=traj["act"],
-                   ctrl=traj["ctrl"], timestep=model.opt.timestep, model=MODEL_FILE, grf=traj["grf"],
+                   ctrl=traj["ctrl"], timestep=model.opt.timestep, model=MUSCULO_BIPED, grf=traj["grf"],
                    activation=traj["activation"])
     figures = []
     strikes = stance_starts(traj["t"][:-1], traj["grf"][:, 1, 1], body_weight)
     if len(strikes) >= 2:
         figures = [str(p) for p in plot_cycle(traj, (strikes[-2], strikes[-1]), model=model,
                                               body_weight=body_weight, out=out)]
-    applied = impulse_grf(traj, body_mass=body_weight / GRAVITY, gravity=GRAVITY)
+    gravity = -float(model.opt.gravity[2])
+    applied = impulse_grf(traj, body_mass=body_weight / gravity, gravity=gravity)
     sampled = traj["grf"].sum(axis=1)
     summary = {
         "study": "reflex-walk",
@@ -214,6 +185,9 @@ def run(args: argparse.Namespace) -> dict:
         "figures": figures,
     }
     if args.video is not None:
-        summary["video"] = str(write_video(Path(args.video), model, traj["qpos"], traj["t"]))
+        from gait_envs.video import write_video
+
+        summary["video"] = str(write_video(Path(args.video), model, traj["t"], traj["qpos"], fps=VIDEO_FPS,
+                                           width=640, height=480))
     write_json(out / "summary.json", summary)
     return summary
