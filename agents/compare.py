@@ -15,16 +15,14 @@ the optimum and the jog drawn as lines).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from gait_envs.agents.metrics import gait_metrics, replay
 from gait_envs.commandline import Parser, check_writable_folder, fail
-from gait_envs.io import read_json, read_solution, write_json
+from gait_envs.io import atomic_path, atomic_write, read_json, read_solution, write_json
 
 DISTANCE = 20.0  # m, Sprint20m-v0
 SOURCES = ("jog", "optimum", "ppo", "sac")
@@ -123,21 +121,9 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(text)
 
 
-def _write_atomic(path: Path, write) -> None:
-    """Runs ``write(tmp)`` on a temp file beside ``path`` (same suffix), then renames it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def _savefig(fig, path: Path) -> None:
-    _write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
 
 
 def plot_trajectories(rows: list[dict], path: Path) -> None:
@@ -206,7 +192,7 @@ def compare(folders: dict[str, Path | None], out: Path) -> dict:
     plot_trajectories(rows, out / "compare.png")
     plot_learning_curves(curves, {r["source"]: r for r in rows}, out / "learning_curve.png")
     table = markdown_table(rows)
-    _write_atomic(out / "compare.md", lambda tmp: Path(tmp).write_text(table))
+    atomic_write(out / "compare.md", lambda fh: fh.write(table.encode()))
     result = {"distance": DISTANCE, "rows": [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows],
               "learning_curves": curves}
     write_json(out / "compare.json", result)

@@ -83,20 +83,10 @@ def evaluate(folder: Path, *, episodes: int = 10, seed: int = 0, out: Path | Non
     write_solution(out / "solution.npz", model=model_file, **first)
     write_json(out / "eval.json", result)
     if video is not None:
-        write_video(Path(video), runs[0].frames, fps)
+        from gait_envs.video import write_frames
+
+        write_frames(Path(video), runs[0].frames, fps)
     return result
-
-
-def write_video(path: Path, frames: list, fps: float) -> Path:
-    import imageio.v2 as imageio
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    with imageio.get_writer(tmp, fps=fps, macro_block_size=8) as writer:
-        for frame in frames:
-            writer.append_data(frame)
-    tmp.replace(path)
-    return path
 
 
 def build_parser() -> argparse.ArgumentParser:

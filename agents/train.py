@@ -20,7 +20,6 @@ import dataclasses
 import importlib.util
 import json
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -36,22 +35,16 @@ from stable_baselines3.common.vec_env import VecNormalize
 from gait_envs.agents.config import EnvConfig, check_algorithm, config_for
 from gait_envs.agents.rollout import EVAL_SEED_OFFSET, make_vec_env, run_episode, summarize
 from gait_envs.commandline import Parser, fail
-from gait_envs.io import read_json, write_json
+from gait_envs.io import atomic_path, read_json, write_json
 
 ALGO_CLASSES = {"ppo": PPO, "sac": SAC}
 TORCH_THREADS = 1  # the machine's cores are shared; one BLAS thread is fastest for these small nets
 
 
 def _save_atomic(path: Path, save) -> None:
-    """Runs ``save(tmp)`` into a temp file next to ``path`` (same suffix), then renames it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    Path(tmp).unlink()
-    try:
-        save(tmp)
-        Path(tmp).replace(path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    """``save(file_name)`` through ``gait_envs.io.atomic_path``."""
+    with atomic_path(path) as tmp:
+        save(str(tmp))
 
 
 def save_agent(model, folder: Path, stem: str, *, replay_buffer: bool = False) -> None:

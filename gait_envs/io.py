@@ -28,15 +28,17 @@ def _umask() -> int:
 
 
 @contextlib.contextmanager
-def atomic_path(path: Path, suffix: str = ".tmp"):
-    """Yields a temporary path beside ``path``; renames it into place if the block succeeds.
+def atomic_path(path: Path, suffix: str | None = None):
+    """Yields a temporary path beside ``path`` (with ``path``'s suffix unless ``suffix`` is
+    given); renames it into place if the block succeeds.
 
     Readers see the old file or the complete new one, never a partial write; on an
-    error the temporary file is removed.  For writers that need a file name (ffmpeg).
+    error the temporary file is removed.  For writers that need a file name (ffmpeg,
+    matplotlib, stable-baselines3); the one atomic writer of the package.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix if suffix is None else suffix)
     os.close(fd)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would make results unreadable to others
     try:

@@ -5,6 +5,7 @@ Headless machines need an offscreen GL: ``MUJOCO_GL=egl`` (libegl1) or
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -21,13 +22,28 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     return np.clip(np.searchsorted(t, clock - 1e-9), 0, len(t) - 1)
 
 
+def _check_fps(fps: float) -> None:
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+
+
+def write_frames(path: Path, frames: Iterable[np.ndarray], fps: float) -> Path:
+    """Writes RGB frames (H x W x 3 uint8) as an H.264 MP4 atomically: the package's one video writer."""
+    _check_fps(fps)
+    with atomic_path(Path(path), suffix=".mp4") as tmp, imageio.get_writer(
+        tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=8, ffmpeg_log_level="error"
+    ) as writer:
+        for frame in frames:
+            writer.append_data(frame)
+    return Path(path)
+
+
 def write_video(path: Path, model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarray, *, fps: float = 40.0,
                 width: int = 640, height: int = 360, camera: str | int = "track") -> Path:
     """Renders ``qpos`` (MuJoCo order, at times ``t`` [s]) at ``fps`` frames per second
     from ``camera`` and writes an H.264 MP4 atomically.  Raises ``RuntimeError`` with a hint
     when no offscreen GL context can be made."""
-    if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    _check_fps(fps)
     if len(t) != len(qpos):
         raise ValueError(f"t and qpos must have the same length, got {len(t)} and {len(qpos)}")
     path = Path(path)
@@ -40,12 +56,13 @@ def write_video(path: Path, model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarr
         raise RuntimeError(f"cannot render offscreen ({err}); on a headless machine set MUJOCO_GL=egl "
                            "(libegl1) or MUJOCO_GL=osmesa (libosmesa6) before importing mujoco") from err
     data = mujoco.MjData(model)
-    with atomic_path(path, suffix=".mp4") as tmp, renderer, imageio.get_writer(
-        tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=8, ffmpeg_log_level="error"
-    ) as writer:
+
+    def frames():
         for i in frame_indices(t, fps):
             data.qpos[:] = qpos[i]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
-            writer.append_data(renderer.render())
-    return path
+            yield renderer.render()
+
+    with renderer:
+        return write_frames(path, frames(), fps)

@@ -35,3 +35,18 @@ def test_solution_roundtrip_and_shape_checks(tmp_path):
     with pytest.raises(ValueError, match="ctrl"):
         write_solution(tmp_path / "bad.npz", t=t, qpos=qpos, qvel=qvel, ctrl=np.ones((5, 4)), timestep=5e-4)
     assert not (tmp_path / "bad.npz").exists()
+
+
+def test_failed_video_leaves_no_file(tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    from gait_envs.video import write_frames
+
+    def frames():
+        yield np.zeros((16, 16, 3), dtype=np.uint8)
+        raise RuntimeError("renderer lost")
+
+    with pytest.raises(RuntimeError, match="renderer lost"):
+        write_frames(tmp_path / "ep.mp4", frames(), fps=10)
+    assert list(tmp_path.iterdir()) == []
+    path = write_frames(tmp_path / "ok.mp4", [np.zeros((16, 16, 3), dtype=np.uint8)] * 3, fps=10)
+    assert [p.name for p in tmp_path.iterdir()] == ["ok.mp4"] and path.stat().st_size > 0
