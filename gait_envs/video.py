@@ -30,11 +30,14 @@ def _check_fps(fps: float) -> None:
 def write_frames(path: Path, frames: Iterable[np.ndarray], fps: float) -> Path:
     """Writes RGB frames (H x W x 3 uint8) as an H.264 MP4 atomically: the package's one video writer."""
     _check_fps(fps)
-    with atomic_path(Path(path), suffix=".mp4") as tmp, imageio.get_writer(
-        tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=8, ffmpeg_log_level="error"
-    ) as writer:
-        for frame in frames:
-            writer.append_data(frame)
+    with atomic_path(Path(path), suffix=".mp4") as tmp:
+        writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=8,
+                                    ffmpeg_log_level="error")
+        try:
+            for frame in frames:
+                writer.append_data(frame)
+        finally:
+            writer.close()  # waits for ffmpeg, so that a failed file is removed after ffmpeg is done with it
     return Path(path)
 
 
