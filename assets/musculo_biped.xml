@@ -164,7 +164,7 @@
       <body name="thigh_L">
         <joint name="hip_L" class="hinge" range="-0.610865238198 1.83259571459" user="1 1 5000"/>
         <inertial pos="0 0 -0.191" mass="7.5" diaginertia="0.1522 0.1522 0.1522"/>
-        <geom name="thigh_L" class="bone" fromto="0 0 0 0 0 -0.441" rgba="0.55 0.6 0.8 1"/>
+        <geom name="thigh_L" class="bone" fromto="0 0 0 0 0 -0.441" rgba="0.85 0.55 0.3 1"/>
         <geom name="hip_pulley8_L" class="pulley" size="8e-05 0.01"/>
         <geom name="hip_pulley10_L" class="pulley" size="0.0001 0.01"/>
         <site name="GAS_L_knee_origin" class="path" pos="6.123234e-17 0 1"/>
@@ -178,7 +178,7 @@
         <body name="shank_L" pos="0 0 -0.441">
           <joint name="knee_L" class="hinge" range="-2.70526034059 0.0872664625997" user="1 1 5000"/>
           <inertial pos="0 0 -0.1917" mass="3.4875" diaginertia="0.0624 0.0624 0.0624"/>
-          <geom name="shank_L" class="bone" fromto="0 0 0 0 0 -0.4428" rgba="0.55 0.6 0.8 1"/>
+          <geom name="shank_L" class="bone" fromto="0 0 0 0 0 -0.4428" rgba="0.85 0.55 0.3 1"/>
           <site name="SOL_L_ankle_origin" class="path" pos="6.123234e-17 0 1"/>
           <site name="TA_L_ankle_origin" class="path" pos="6.123234e-17 0 1"/>
           <site name="GAS_L_knee_insertion" class="path" pos="-3.83022222e-05 0 -3.21393805e-05"/>
@@ -189,7 +189,7 @@
           <body name="foot_L" pos="0 0 -0.4428">
             <joint name="ankle_L" class="hinge" range="-0.785398163397 0.436332312999" user="1 1 5000"/>
             <inertial pos="0.0768 0 -0.0351" mass="1.0875" diaginertia="0.0184 0.0184 0.0184"/>
-            <geom name="foot_L" class="bone" fromto="-0.06 0 -0.06 0.15 0 -0.06" size="0.012" rgba="0.55 0.6 0.8 1"/>
+            <geom name="foot_L" class="bone" fromto="-0.06 0 -0.06 0.15 0 -0.06" size="0.012" rgba="0.85 0.55 0.3 1"/>
             <site name="SOL_L_ankle_insertion" class="path" pos="-4.6984631e-05 0 -1.71010072e-05"/>
             <site name="TA_L_ankle_insertion" class="path" pos="3.93923101e-05 0 -6.94592711e-06"/>
             <site name="GAS_L_ankle_insertion" class="path" pos="-4.6984631e-05 0 -1.71010072e-05"/>

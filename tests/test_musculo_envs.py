@@ -40,7 +40,7 @@ def test_contact_variants():
 
 
 def test_reset_starts_standing_and_from_given_state():
-    env = gym.make("Walk-v0").unwrapped
+    env = gym.make("Walk-v0", reset_noise_scale=0.0).unwrapped
     obs, _ = env.reset(seed=1)
     b = env.biped
     # standing still: the feet carry the body weight, muscles at the initial activation

@@ -145,7 +145,7 @@ def test_bad_arguments_raise_value_error(kwargs, name):
 
 def test_finish_time_is_interpolated_within_the_last_step():
     distance = 0.05  # m
-    env = make(distance=distance)
+    env = make(distance=distance, reset_noise_scale=0.0)
     env.reset(seed=0)
     x_before, t_before = 0.0, 0.0
     for _ in range(40):

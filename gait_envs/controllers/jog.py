@@ -199,7 +199,7 @@ def run_jog(distance: float = 20.0, config: JogConfig = JogConfig(), time_limit:
     Deterministic (no reset noise).  Stops at the finish, a fall or ``time_limit`` seconds;
     ``JogResult.finish_time`` is None unless the finish was reached.
     """
-    env = gym.make("Sprint20m-v0", distance=distance, time_limit=time_limit)
+    env = gym.make("Sprint20m-v0", distance=distance, time_limit=time_limit, reset_noise_scale=0.0)
     try:
         sim = env.unwrapped
         obs, _ = env.reset(seed=0)

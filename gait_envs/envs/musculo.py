@@ -7,6 +7,7 @@ from gymnasium import spaces
 
 from gait_envs import energy
 from gait_envs.envs.base import BipedEnv
+from gait_envs.envs.muscle_lines import muscle_markers
 from gait_envs.models.musculo import JOINTS, MUSCULO_BIPED, SIDES, MusculoBiped, set_contact_points, standing_state
 
 LEG_JOINTS = JOINTS[3:]
@@ -14,6 +15,7 @@ OBS_SIZE = 2 + 6 + 9 + 3 * 16 + 4
 # Saturation limits of the observation (docstring table), so the space is bounded.
 OBS_LIMIT = np.array([3.0] + [np.pi] * 7 + [100.0] * 9 + [1.0] * 16 + [3.0] * 16 + [5.0] * 16 + [100.0] * 4)
 EFFORTS = ("activation", "mechanical", "metabolic")
+RESET_NOISE_SCALE = 0.005  # rad, uniform noise on the trunk and leg angles at reset (0: standing exactly still)
 
 
 class MusculoEnv(BipedEnv):
@@ -22,30 +24,28 @@ class MusculoEnv(BipedEnv):
     model_file = MUSCULO_BIPED
     contact_variant = "walk"
 
-    def __init__(self, control_dt: float, time_limit: float, fall_penalty: float, alive_bonus: float,
+    def __init__(self, *, control_dt: float, time_limit: float, fall_penalty: float, alive_bonus: float,
                  reset_noise_scale: float, initial_activation: float, min_hip_height: float,
                  max_trunk_angle: float, render_mode: str | None, width: int, height: int):
-        for name, value in (("time_limit", time_limit), ("min_hip_height", min_hip_height),
-                            ("max_trunk_angle", max_trunk_angle)):
+        for name, value in (("min_hip_height", min_hip_height), ("max_trunk_angle", max_trunk_angle)):
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if not np.isfinite(reset_noise_scale) or reset_noise_scale < 0:
-            raise ValueError(f"reset_noise_scale must be >= 0, got {reset_noise_scale!r}")
         if not 0.01 <= initial_activation <= 1:
             raise ValueError(f"initial_activation must lie in [0.01, 1], got {initial_activation!r}")
-        self.time_limit = float(time_limit)
+        self.reset_noise_scale = self.check_reset_noise(reset_noise_scale)
         self.fall_penalty = float(fall_penalty)
         self.alive_bonus = float(alive_bonus)
-        self.reset_noise_scale = float(reset_noise_scale)
         self.initial_activation = float(initial_activation)
         self.min_hip_height = float(min_hip_height)
         self.max_trunk_angle = float(max_trunk_angle)
         self.initial_state: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        obs_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, dtype=np.float64)
-        super().__init__(control_dt, obs_space, render_mode, width, height, camera_name="track")
+        super().__init__(control_dt=control_dt, time_limit=time_limit,
+                         observation_space=spaces.Box(-OBS_LIMIT, OBS_LIMIT, dtype=np.float64),
+                         render_mode=render_mode, width=width, height=height, camera_name="track")
         self.biped = MusculoBiped(self.model, self.data)
         self._leg_dofs = np.array([self.model.joint(n).dofadr[0] for n in LEG_JOINTS])
         self._leg_qpos = np.array([self.model.joint(n).qposadr[0] for n in LEG_JOINTS])
+        self._hip_x = self.model.joint("x").qposadr[0]
 
     def edit_model(self, model: mujoco.MjModel) -> None:
         set_contact_points(model, self.contact_variant)
@@ -98,14 +98,9 @@ class MusculoEnv(BipedEnv):
         ])
         return np.clip(obs, -OBS_LIMIT, OBS_LIMIT)
 
-    # dynamics -------------------------------------------------------------------------
-    def _advance(self, action) -> tuple[np.ndarray, float]:
-        a = self.check_action(action)
-        x_before = float(self.biped.hip_position[0])
-        self.data.ctrl[:] = self.action_to_ctrl(a)
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        mujoco.mj_forward(self.model, self.data)
-        return a, float(self.biped.hip_position[0]) - x_before
+    # step hooks (the loop is BipedEnv.step) ---------------------------------------------
+    def _forward_position(self) -> float:
+        return float(self.data.qpos[self._hip_x])
 
     def _fell(self) -> bool:
         if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
@@ -113,26 +108,24 @@ class MusculoEnv(BipedEnv):
             return True
         return bool(self.biped.hip_position[1] < self.min_hip_height or abs(self.biped.trunk_angle) > self.max_trunk_angle)
 
-    def _finish(self, terms: dict, fell: bool, advance: float) -> tuple:
-        obs = self._get_obs()
-        if fell:
-            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
-        elapsed = float(self.data.time)
-        hip_x = float(self.biped.hip_position[0])
-        info = {
-            "reward_terms": terms,
-            "time": elapsed,
-            "fell": bool(fell),
+    def _step_info(self, advance: float) -> dict:
+        elapsed, hip_x = float(self.data.time), self._forward_position()
+        return {
             "speed": advance / self.dt if np.isfinite(advance) else float("nan"),
             "average_speed": (hip_x - self._start_x) / elapsed if elapsed > 0 and np.isfinite(hip_x) else 0.0,
         }
-        truncated = not fell and elapsed >= self.time_limit - 1e-9
-        if self.render_mode == "human":
-            self.render()
-        return obs, float(sum(terms.values())), bool(fell), truncated, info
 
     def _get_reset_info(self):
         return {"time": 0.0, "fell": False, "speed": 0.0, "average_speed": 0.0}
+
+    # rendering ------------------------------------------------------------------------
+    def render(self):
+        """The scene plus a visual-only line per muscle, coloured by activation (``muscle_lines``)."""
+        if self.render_mode is not None:
+            viewer = self.mujoco_renderer._get_viewer(self.render_mode)  # Gymnasium's only hook for extra geoms
+            for marker in muscle_markers(self.model, self.data, self.biped.muscle_names, self.biped.activations):
+                viewer.add_marker(**marker)
+        return super().render()
 
 
 _COMMON_DOC = """
@@ -161,12 +154,15 @@ _COMMON_DOC = """
     (e.g. one of a reflex-controlled gait; act = [l_CE, a] per muscle) and keeps it for
     later resets.  By default: standing still, legs straight and feet flat at their
     static penetration, every muscle at ``initial_activation`` and its equilibrium fibre
-    length, with uniform noise of ``reset_noise_scale`` rad on the trunk and leg angles.
+    length, with uniform noise in ±``reset_noise_scale`` rad on the trunk and leg angles
+    (0.005 by default, so that seeds give different starts; 0 stands exactly still).
 
     ## Episode end
     Terminates on a fall: a non-finite state, hip height below ``min_hip_height`` or
     |trunk angle| above ``max_trunk_angle`` (``info["fell"]``).  Truncates at
-    ``time_limit`` seconds.  ``info`` also has ``time``, ``speed`` (hip speed over the
+    ``time_limit`` seconds (registered as ``max_episode_steps`` at the default 10 ms
+    period: with another ``time_limit`` or ``control_dt`` pass ``max_episode_steps`` to
+    ``gym.make`` too).  ``info`` also has ``time``, ``speed`` (hip speed over the
     step) and ``average_speed`` (since the reset) in m/s.
 """
 
@@ -198,25 +194,24 @@ class MaxSpeedEnv(MusculoEnv):
 
     def __init__(self, control_dt: float = 0.01, time_limit: float = 5.0, forward_reward_weight: float = 1.0,
                  alive_bonus: float = 0.0, ctrl_cost_weight: float = 0.01, fall_penalty: float = 10.0,
-                 reset_noise_scale: float = 0.0, initial_activation: float = 0.05,
+                 reset_noise_scale: float = RESET_NOISE_SCALE, initial_activation: float = 0.05,
                  min_hip_height: float = 0.6, max_trunk_angle: float = 1.0,
                  render_mode: str | None = None, width: int = 640, height: int = 480):
         self.forward_reward_weight = float(forward_reward_weight)
         self.ctrl_cost_weight = float(ctrl_cost_weight)
-        super().__init__(control_dt, time_limit, fall_penalty, alive_bonus, reset_noise_scale, initial_activation,
-                         min_hip_height, max_trunk_angle, render_mode, width, height)
+        super().__init__(control_dt=control_dt, time_limit=time_limit, fall_penalty=fall_penalty,
+                         alive_bonus=alive_bonus, reset_noise_scale=reset_noise_scale,
+                         initial_activation=initial_activation, min_hip_height=min_hip_height,
+                         max_trunk_angle=max_trunk_angle, render_mode=render_mode, width=width, height=height)
 
-    def step(self, action):
-        a, advance = self._advance(action)
-        fell = self._fell()
-        u = self.action_to_ctrl(a)
-        terms = {
+    def _reward_terms(self, action: np.ndarray, advance: float, fell: bool) -> dict[str, float]:
+        u = self.action_to_ctrl(action)
+        return {
             "forward": self.forward_reward_weight * (advance if np.isfinite(advance) else 0.0),
             "alive": 0.0 if fell else self.alive_bonus * self.dt,
             "ctrl": -self.ctrl_cost_weight * float(np.mean(u**2)) * self.dt,
             "fall": -self.fall_penalty if fell else 0.0,
         }
-        return self._finish(terms, fell, advance)
 
 
 class WalkEnv(MusculoEnv):
@@ -252,7 +247,7 @@ class WalkEnv(MusculoEnv):
 
     def __init__(self, target_speed: float = 1.306, effort: str = "activation", w1: float = 1.0, w2: float = 0.0,
                  w3: float = 0.0, speed_weight: float = 1.0, control_dt: float = 0.01, time_limit: float = 10.0,
-                 alive_bonus: float = 1.0, fall_penalty: float = 10.0, reset_noise_scale: float = 0.0,
+                 alive_bonus: float = 1.0, fall_penalty: float = 10.0, reset_noise_scale: float = RESET_NOISE_SCALE,
                  initial_activation: float = 0.05, min_hip_height: float = 0.6, max_trunk_angle: float = 1.0,
                  render_mode: str | None = None, width: int = 640, height: int = 480):
         if effort not in EFFORTS:
@@ -266,8 +261,11 @@ class WalkEnv(MusculoEnv):
         self.effort = effort
         self.w1, self.w2, self.w3 = float(w1), float(w2), float(w3)
         self.speed_weight = float(speed_weight)
-        super().__init__(control_dt, time_limit, fall_penalty, alive_bonus, reset_noise_scale, initial_activation,
-                         min_hip_height, max_trunk_angle, render_mode, width, height)
+        self._efforts: dict[str, float] = {}
+        super().__init__(control_dt=control_dt, time_limit=time_limit, fall_penalty=fall_penalty,
+                         alive_bonus=alive_bonus, reset_noise_scale=reset_noise_scale,
+                         initial_activation=initial_activation, min_hip_height=min_hip_height,
+                         max_trunk_angle=max_trunk_angle, render_mode=render_mode, width=width, height=height)
 
     def efforts(self) -> dict[str, float]:
         """The three effort integrands of eqs. 4.4, 4.5, 4.7 at the current state."""
@@ -281,9 +279,7 @@ class WalkEnv(MusculoEnv):
             "metabolic_rate": metabolic,
         }
 
-    def step(self, action):
-        _, advance = self._advance(action)
-        fell = self._fell()
+    def _reward_terms(self, action: np.ndarray, advance: float, fell: bool) -> dict[str, float]:
         dt = self.dt
         if fell:
             efforts = dict.fromkeys(("activation", "mechanical", "metabolic", "metabolic_rate"), 0.0)
@@ -292,8 +288,9 @@ class WalkEnv(MusculoEnv):
             efforts = self.efforts()
             trunk_deg = np.degrees(self.biped.trunk_angle)
             grf = np.array([self.biped.contact_force(s)[1] for s in SIDES]) / self.biped.body_weight
+        self._efforts = efforts  # for _step_info
         speed = advance / dt if np.isfinite(advance) else 0.0
-        terms = {
+        return {
             "speed": -self.speed_weight * (speed - self.target_speed) ** 2 * dt,
             "effort": -self.w1 * efforts[self.effort] * dt,
             "trunk": -self.w2 * float(trunk_deg) ** 2 * dt,
@@ -301,7 +298,8 @@ class WalkEnv(MusculoEnv):
             "alive": 0.0 if fell else self.alive_bonus * dt,
             "fall": -self.fall_penalty if fell else 0.0,
         }
-        obs, reward, terminated, truncated, info = self._finish(terms, fell, advance)
-        info["metabolic_rate"] = efforts["metabolic_rate"]
-        info["efforts"] = {k: efforts[k] for k in EFFORTS}
-        return obs, reward, terminated, truncated, info
+
+    def _step_info(self, advance: float) -> dict:
+        efforts = self._efforts
+        return {**super()._step_info(advance), "metabolic_rate": efforts["metabolic_rate"],
+                "efforts": {k: efforts[k] for k in EFFORTS}}

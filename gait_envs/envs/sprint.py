@@ -11,6 +11,9 @@ from gait_envs.models import SLIP_BIPED
 from gait_envs.models.slip import SIDES, SlipBiped
 
 OBS_SIZE = 20
+TIME_LIMIT = 15.0  # s, the default episode length
+CONTROL_DT = 0.025  # s, the thesis' 40 Hz nodes
+RESET_NOISE_SCALE = 0.005  # rad, uniform noise on the three angles at reset (0: the deterministic rest state)
 # Saturation of each observation: far beyond any state short of a fall (which ends the episode),
 # finite so that the space is a proper Box.  m, m, m, rad x3, m/s | rad/s x7, m x2, body weights x4, m
 OBS_LIMIT = np.array([3.0] * 3 + [np.pi] * 3 + [100.0] * 7 + [3.0] * 2 + [100.0] * 4 + [1000.0])
@@ -61,15 +64,19 @@ class SprintEnv(BipedEnv):
     ``fall`` = −``fall_penalty`` on the step that falls.
 
     ## Starting state
-    Rest: zero velocities, leg lengths 1.0 m, trunk upright and legs vertical (plus
-    uniform noise of ``reset_noise_scale`` rad on the three angles), both feet at the
-    floor's static penetration, trunk COM at x = 0.
+    Rest: zero velocities, leg lengths 1.0 m, trunk upright and legs vertical, plus
+    uniform noise in ±``reset_noise_scale`` rad (0.005 by default, so that seeds give
+    different starts; 0 gives the thesis' exact rest state, which the jog and the
+    optimiser use) on the three angles; both feet at the floor's static penetration,
+    trunk COM at x = 0.
 
     ## Episode end
     Terminates when the trunk COM passes ``distance`` (``info["finish_time"]`` is
     interpolated within the step to the crossing instant) or on a fall: a NaN state,
     hip height outside [0.7, 1.3] m or an angle outside ±π/2 (Appendix A bounds)
-    sets ``info["fell"] = True``.  Truncates at ``time_limit`` seconds.
+    sets ``info["fell"] = True``.  Truncates at ``time_limit`` seconds (15 s; registered
+    as ``max_episode_steps=600`` at the default 25 ms period: with another ``time_limit``
+    or ``control_dt`` pass ``max_episode_steps`` to ``gym.make`` too).
 
     ## Arguments
     ``distance`` [m], ``control_dt`` [s], ``bounds_scale`` (scales the actuator
@@ -84,33 +91,31 @@ class SprintEnv(BipedEnv):
     def __init__(
         self,
         distance: float = 20.0,
-        control_dt: float = 0.025,
+        control_dt: float = CONTROL_DT,
         bounds_scale: float = 1.0,
-        time_limit: float = 15.0,
+        time_limit: float = TIME_LIMIT,
         forward_reward_weight: float = 1.0,
         time_cost: float = 1.0,
         ctrl_cost_weight: float = 0.01,
         fall_penalty: float = 10.0,
-        reset_noise_scale: float = 0.0,
+        reset_noise_scale: float = RESET_NOISE_SCALE,
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
     ):
-        for name, value in (("distance", distance), ("bounds_scale", bounds_scale), ("time_limit", time_limit)):
+        for name, value in (("distance", distance), ("bounds_scale", bounds_scale)):
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if not np.isfinite(reset_noise_scale) or reset_noise_scale < 0:
-            raise ValueError(f"reset_noise_scale must be >= 0, got {reset_noise_scale!r}")
+        self.reset_noise_scale = self.check_reset_noise(reset_noise_scale)
         self.distance = float(distance)
         self.bounds_scale = float(bounds_scale)
-        self.time_limit = float(time_limit)
         self.forward_reward_weight = forward_reward_weight
         self.time_cost = time_cost
         self.ctrl_cost_weight = ctrl_cost_weight
         self.fall_penalty = fall_penalty
-        self.reset_noise_scale = reset_noise_scale
-        obs_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, dtype=np.float64)
-        super().__init__(control_dt, obs_space, render_mode, width, height, camera_name="track")
+        super().__init__(control_dt=control_dt, time_limit=time_limit,
+                         observation_space=spaces.Box(-OBS_LIMIT, OBS_LIMIT, dtype=np.float64),
+                         render_mode=render_mode, width=width, height=height, camera_name="track")
         self.biped = SlipBiped(self.model, self.data)
         self._angle_bounds = self.model.jnt_range[[self.model.joint(n).id for n in ("theta_t", "theta_R", "theta_L")]]
         self._height_bounds = self.model.jnt_range[self.model.joint("l_R").id]  # y shares l's [0.7, 1.3]
@@ -165,44 +170,31 @@ class SprintEnv(BipedEnv):
         ])
         return np.clip(obs, -OBS_LIMIT, OBS_LIMIT, out=obs)
 
-    # dynamics -------------------------------------------------------------------------
-    def step(self, action):
-        a = self.check_action(action)
-        trunk = self._idx["trunk"]
-        x_before = self.data.xipos[trunk, 0]
-        t_before = self.data.time
-        self.data.ctrl[:] = self.action_to_ctrl(a)
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        mujoco.mj_forward(self.model, self.data)  # read-outs (contact forces) at the new state
-        x_after = self.data.xipos[trunk, 0]
-        dt = self.dt
+    # step hooks (the loop is BipedEnv.step) ---------------------------------------------
+    def _forward_position(self) -> float:
+        return float(self.data.xipos[self._idx["trunk"], 0])
 
-        fell = self._fell()
-        finished = not fell and x_after >= self.distance
-        if finished:
-            frac = (self.distance - x_before) / (x_after - x_before)
-            self._finish_time = t_before + frac * (self.data.time - t_before)
-        terms = {
-            "forward": self.forward_reward_weight * (x_after - x_before if np.isfinite(x_after) else 0.0),
+    def _finished(self, x_before: float, x_after: float, t_before: float) -> bool:
+        """Past ``distance``: ``finish_time`` is interpolated within the step to the crossing."""
+        if not x_after >= self.distance:
+            return False
+        frac = (self.distance - x_before) / (x_after - x_before)
+        self._finish_time = t_before + frac * (self.data.time - t_before)
+        return True
+
+    def _reward_terms(self, action: np.ndarray, advance: float, fell: bool) -> dict[str, float]:
+        dt = self.dt
+        return {
+            "forward": self.forward_reward_weight * (advance if np.isfinite(advance) else 0.0),
             "time": -self.time_cost * dt,
-            "ctrl": -self.ctrl_cost_weight * float(a @ a) / a.size * dt,
+            "ctrl": -self.ctrl_cost_weight * float(action @ action) / action.size * dt,
             "fall": -self.fall_penalty if fell else 0.0,
         }
-        obs = self._get_obs()
-        if fell:
-            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
-        truncated = not (fell or finished) and self.data.time >= self.time_limit - 1e-9
-        info = {
-            "reward_terms": terms,
-            "trunk_com_x": float(x_after) if np.isfinite(x_after) else float("nan"),
-            "time": float(self.data.time),
-            "fell": bool(fell),
-            "finished": bool(finished),
-            "finish_time": self._finish_time,
-        }
-        if self.render_mode == "human":
-            self.render()
-        return obs, float(sum(terms.values())), bool(fell or finished), truncated, info
+
+    def _step_info(self, advance: float) -> dict:
+        x = self._forward_position()
+        return {"trunk_com_x": x if np.isfinite(x) else float("nan"), "finished": self._finish_time is not None,
+                "finish_time": self._finish_time}
 
     def _fell(self) -> bool:
         """NaN state, or hip height / angles outside Appendix A's bounds."""
