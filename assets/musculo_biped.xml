@@ -23,7 +23,7 @@
 
   Foot contact: eqs. 5.8/5.9 at 11 sites per foot (x = -0.06 + 0.021 i m,
   z = -0.07 m from the ankle), computed natively at sites with site_user[0] = 2:
-    user = "law k1[N/m] k2[N/m^3] b[s/m] mu c[s/m] separation"
+    user = "law k1[N/m] k2[N/m^3] b[s/m] mu c[s/m] separation"  (default class "contact")
   All 11 are on here (the walking model); the sprinting model keeps the heel (0)
   and ball (10) only (gait_envs.models.musculo.set_contact_points).  MuJoCo's own
   collision is disabled.
@@ -41,9 +41,15 @@
   by r0 sin(phi - phi_max) and its moment arm is r0 cos(phi - phi_max); a hip
   crossing wraps a pulley cylinder of radius r0/1000 round the hip (constant
   moment arm r0).  The sites' angular positions come from phi_max and the muscle's
-  side of the joint (docs/model-notes.md).
+  side of the joint (docs/model-notes.md).  So ten_length reads about 1 m for every
+  muscle and actuator_length (= 1000 ten_length) about 1000: neither is a length of
+  the muscle.  Only changes of actuator_length are physical [m]: the musculotendon
+  length is l_MT = l_MT0 + rho (actuator_length - actuator_length0)
+  (gait_envs.muscle.musculotendon_length, MusculoBiped.musculotendon_length), and
+  actuator_moment is the moment arm [m].  Renders draw schematic, visual-only muscle
+  lines instead of these paths (gait_envs.envs.muscle_lines).
 
-  Integrator: RK4 at 0.5 ms; see docs/model-notes.md.
+  Integrator: RK4 at 0.25 ms; see docs/model-notes.md.
 -->
 <mujoco model="musculo_biped">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
@@ -80,7 +86,8 @@
       <tendon group="5" width="0.0001" rgba="0.8 0.2 0.2 1"/>
     </default>
     <default class="contact">
-      <site group="3" size="0.01" rgba="0.9 0.5 0.1 1"/>
+      <!-- eqs. 5.8/5.9: law 2, k1 [N/m], k2 [N/m^3], b [s/m], mu, c [s/m], separation -->
+      <site group="3" size="0.01" rgba="0.9 0.5 0.1 1" user="2 1 5e7 1 1 50 1"/>
     </default>
     <default class="muscle">
       <general dyntype="user" gaintype="user" biastype="user" actdim="2" gear="1000"
@@ -147,17 +154,17 @@
             <site name="SOL_R_ankle_insertion" class="path" pos="-4.6984631e-05 0 -1.71010072e-05"/>
             <site name="TA_R_ankle_insertion" class="path" pos="3.93923101e-05 0 -6.94592711e-06"/>
             <site name="GAS_R_ankle_insertion" class="path" pos="-4.6984631e-05 0 -1.71010072e-05"/>
-            <site name="contact_R0" class="contact" pos="-0.0600 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R1" class="contact" pos="-0.0390 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R2" class="contact" pos="-0.0180 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R3" class="contact" pos="0.0030 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R4" class="contact" pos="0.0240 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R5" class="contact" pos="0.0450 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R6" class="contact" pos="0.0660 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R7" class="contact" pos="0.0870 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R8" class="contact" pos="0.1080 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R9" class="contact" pos="0.1290 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_R10" class="contact" pos="0.1500 0 -0.07" user="2 1 5e7 1 1 50 1"/>
+            <site name="contact_R0" class="contact" pos="-0.0600 0 -0.07"/>
+            <site name="contact_R1" class="contact" pos="-0.0390 0 -0.07"/>
+            <site name="contact_R2" class="contact" pos="-0.0180 0 -0.07"/>
+            <site name="contact_R3" class="contact" pos="0.0030 0 -0.07"/>
+            <site name="contact_R4" class="contact" pos="0.0240 0 -0.07"/>
+            <site name="contact_R5" class="contact" pos="0.0450 0 -0.07"/>
+            <site name="contact_R6" class="contact" pos="0.0660 0 -0.07"/>
+            <site name="contact_R7" class="contact" pos="0.0870 0 -0.07"/>
+            <site name="contact_R8" class="contact" pos="0.1080 0 -0.07"/>
+            <site name="contact_R9" class="contact" pos="0.1290 0 -0.07"/>
+            <site name="contact_R10" class="contact" pos="0.1500 0 -0.07"/>
           </body>
         </body>
       </body>
@@ -193,17 +200,17 @@
             <site name="SOL_L_ankle_insertion" class="path" pos="-4.6984631e-05 0 -1.71010072e-05"/>
             <site name="TA_L_ankle_insertion" class="path" pos="3.93923101e-05 0 -6.94592711e-06"/>
             <site name="GAS_L_ankle_insertion" class="path" pos="-4.6984631e-05 0 -1.71010072e-05"/>
-            <site name="contact_L0" class="contact" pos="-0.0600 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L1" class="contact" pos="-0.0390 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L2" class="contact" pos="-0.0180 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L3" class="contact" pos="0.0030 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L4" class="contact" pos="0.0240 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L5" class="contact" pos="0.0450 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L6" class="contact" pos="0.0660 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L7" class="contact" pos="0.0870 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L8" class="contact" pos="0.1080 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L9" class="contact" pos="0.1290 0 -0.07" user="2 1 5e7 1 1 50 1"/>
-            <site name="contact_L10" class="contact" pos="0.1500 0 -0.07" user="2 1 5e7 1 1 50 1"/>
+            <site name="contact_L0" class="contact" pos="-0.0600 0 -0.07"/>
+            <site name="contact_L1" class="contact" pos="-0.0390 0 -0.07"/>
+            <site name="contact_L2" class="contact" pos="-0.0180 0 -0.07"/>
+            <site name="contact_L3" class="contact" pos="0.0030 0 -0.07"/>
+            <site name="contact_L4" class="contact" pos="0.0240 0 -0.07"/>
+            <site name="contact_L5" class="contact" pos="0.0450 0 -0.07"/>
+            <site name="contact_L6" class="contact" pos="0.0660 0 -0.07"/>
+            <site name="contact_L7" class="contact" pos="0.0870 0 -0.07"/>
+            <site name="contact_L8" class="contact" pos="0.1080 0 -0.07"/>
+            <site name="contact_L9" class="contact" pos="0.1290 0 -0.07"/>
+            <site name="contact_L10" class="contact" pos="0.1500 0 -0.07"/>
           </body>
         </body>
       </body>

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from gait_envs.contact import marhefka_orin
+from gait_envs.contact import ContactParameters, marhefka_orin
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.models.slip import SIDES, SlipBiped
 
@@ -26,8 +26,10 @@ SEED_S = 0.05  # m, the seed's constant read literally
 
 
 def contact_params(model: mujoco.MjModel, s_height: float) -> np.ndarray:
-    params = model.site_user[model.site("foot_R").id, 1:7].copy()
-    params[4] = s_height
+    """The right foot's Marhefka-Orin parameters with ``s_height`` replaced."""
+    foot = ContactParameters(model, "foot_R")
+    params = foot.values.copy()
+    params[foot.names.index("s_height")] = s_height
     return params
 
 
@@ -41,8 +43,9 @@ def max_attraction(params) -> tuple[float, float]:
     return float(res.fun), float(res.x)
 
 
-def static_penetration(params, load: float) -> float:
-    """Depth -y_f [m] at which one foot at rest carries ``load`` newtons."""
+def smoothed_static_penetration(params, load: float) -> float:
+    """Depth -y_f [m] at which one foot at rest carries ``load`` newtons under the full, smoothed
+    law (``ContactParameters.static_penetration`` is the unsmoothed a delta^3 = load)."""
     return -brentq(lambda h: marhefka_orin(params, h, 0.0, 0.0)[1] - load, -0.2, 0.0, xtol=1e-14)
 
 
@@ -116,10 +119,10 @@ def main() -> None:
         force, height = max_attraction(params)
         drag_1cm = -marhefka_orin(params, 0.01, 8.0, 0.0)[0]
         drag_2cm = -marhefka_orin(params, 0.02, 8.0, 0.0)[0]
-        print(f"{s_height:12.3f} {force:19.4g} {height:14.4f} {static_penetration(params, weight / 2):23.5f} "
-              f"{static_penetration(params, weight):11.5f} {drag_1cm:24.4g} {drag_2cm:17.4g}")
+        print(f"{s_height:12.3f} {force:19.4g} {height:14.4f} {smoothed_static_penetration(params, weight / 2):23.5f} "
+              f"{smoothed_static_penetration(params, weight):11.5f} {drag_1cm:24.4g} {drag_2cm:17.4g}")
     print("\nfull model, right foot (the model's s_height); GRF_y < 0 needs a penetration rate < -1/b "
-          f"= {-1 / model.site_user[model.site('foot_R').id, 2]:.3f} m/s")
+          f"= {-1 / ContactParameters(model, 'foot_R').b:.3f} m/s")
     print(f"{'case':>30} {'min GRF_y [N]':>14} {'max GRF_y [N]':>14} {'min d(delta)/dt [m/s]':>22} {'took off':>9}")
     for label, drop, force in (("drop 0.1 m, legs passive", 0.1, 0.0), ("drop 0.3 m, legs passive", 0.3, 0.0),
                                ("hop: stand, legs +400 N", 0.0, 400.0), ("hop: drop 0.3 m, legs +400 N", 0.3, 400.0)):

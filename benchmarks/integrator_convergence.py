@@ -36,8 +36,7 @@ def sliding_stance(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     """Double support at the static penetration, legs loaded to their static length, sliding forward."""
     biped = SlipBiped(model, mujoco.MjData(model))
     k_leg = model.jnt_stiffness[model.joint("l_R").id]
-    a = biped.contact_params("R")[1]
-    penetration = (biped.body_weight / (2 * a)) ** (1 / 3)
+    penetration = biped.static_penetration(feet=2)
     leg = 1.0 - biped.body_weight / (2 * k_leg)
     qpos, qvel = model.qpos0.copy(), np.zeros(model.nv)
     for side, angle in zip(SIDES, (0.15, -0.15)):

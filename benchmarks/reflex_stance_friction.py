@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from gait_envs.controllers.reflex import walk
-from gait_envs.models import load_model
+from gait_envs.models import MUSCULO_BIPED, load_model
 from gait_envs.models.musculo import MusculoBiped
 
 WALK_TIME = 2.2  # s: the state at this time (single stance of the left leg)
@@ -22,7 +22,7 @@ STEPS = (0.0005, 0.00025, 0.0002, 0.0001, 0.00005)  # s; the last is the referen
 
 
 def main() -> None:
-    model = load_model("musculo_biped.xml")
+    model = load_model(MUSCULO_BIPED)
     traj = walk(model, duration=WALK_TIME + 0.01)
     k = int(np.searchsorted(traj["t"], WALK_TIME))
     data = mujoco.MjData(model)

@@ -67,3 +67,39 @@ def contact_point(kind: int, params, height: float, vel_x: float, vel_z: float) 
     if kind not in LAWS:
         return np.zeros(3)
     return LAWS[kind](np.asarray(params, dtype=float), height, vel_x, vel_z)
+
+
+PARAMETER_NAMES = {  # site_user[1:] of each law, in order
+    MARHEFKA_ORIN: ("a", "b", "c", "mu", "s_height", "s_tension"),  # N/m^3, s/m, s/m, -, m, -
+    BOGERT: ("k1", "k2", "b", "mu", "c", "separation"),  # N/m, N/m^3, s/m, -, s/m, flag
+}
+
+
+class ContactParameters:
+    """Named read-out of a contact site's ``site_user`` row: ``law`` and the law's
+    parameters by the names of ``PARAMETER_NAMES`` (e.g. ``params.a``, ``params.mu``)."""
+
+    def __init__(self, model, site: int | str):
+        self.site = model.site(site).id
+        self.law = int(model.site_user[self.site, 0]) if model.nuser_site else 0
+        if self.law not in PARAMETER_NAMES:
+            raise ValueError(f"site {model.site(self.site).name!r} has no contact law (site_user[0] = {self.law})")
+        self.names = PARAMETER_NAMES[self.law]
+        self.values = model.site_user[self.site, 1:1 + len(self.names)].astype(float).copy()
+
+    def __getattr__(self, name: str) -> float:
+        names = self.__dict__.get("names", ())
+        if name in names:
+            return float(self.values[names.index(name)])
+        raise AttributeError(f"{type(self).__name__} of law {self.__dict__.get('law')} has no parameter {name!r}; "
+                             f"parameters: {names}")
+
+    def as_dict(self) -> dict[str, float]:
+        return {n: float(v) for n, v in zip(self.names, self.values)}
+
+    def static_penetration(self, load: float) -> float:
+        """Depth [m] at which the point carries ``load`` newtons at rest, from the law's
+        unsmoothed static part: a delta^3 (eq. 3.9) or k1 delta + k2 delta^3 (eq. 5.8)."""
+        if self.law == MARHEFKA_ORIN:
+            return float((load / self.a) ** (1.0 / 3.0))
+        return float(np.roots([self.k2, 0.0, self.k1, -load]).real.max())

@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 
 from gait_envs.gait import Contact
 from gait_envs.io import atomic_write
-from gait_envs.models.slip import SIDES
+from gait_envs.models import SIDES
 
 SIDE_COLOR = {"R": "black", "L": "0.55"}  # thesis figures: right black, left grey
 

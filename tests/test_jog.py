@@ -14,7 +14,7 @@ from gait_envs.cli import main
 from gait_envs.controllers.jog import JogConfig, run_jog
 from gait_envs.gait import REPLAY_SUBSTEPS, resimulate
 from gait_envs.io import read_solution
-from gait_envs.models import load_model
+from gait_envs.models import SLIP_BIPED, load_model
 
 THESIS_FINISH_TIME = 6.64  # s, §3.3
 SUMMARY_KEYS = {"finish_time", "steps", "mean_contact_time", "top_speed", "thesis", "contacts", "config"}
@@ -126,7 +126,7 @@ def test_video_is_written(tmp_path):
     imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
     from gait_envs.video import write_video
 
-    model = load_model("slip_biped.xml")
+    model = load_model(SLIP_BIPED)
     try:
         mujoco.Renderer(model, height=48, width=64).close()
     except Exception as err:  # no offscreen GL on this machine

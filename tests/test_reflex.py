@@ -205,9 +205,9 @@ def test_gait_measures_of_a_synthetic_walk():
 # --- closed loop on the musculoskeletal biped --------------------------------------------------
 @pytest.fixture(scope="module")
 def musculo_model():
-    from gait_envs.models import load_model
+    from gait_envs.models import MUSCULO_BIPED, load_model
 
-    return load_model("musculo_biped.xml")
+    return load_model(MUSCULO_BIPED)
 
 
 @pytest.fixture(scope="module")
@@ -224,7 +224,7 @@ def test_quick_reflex_walk_moves_forward_without_falling(quick_walk, musculo_mod
     x = traj["qpos"][:, musculo_model.joint("x").qposadr[0]]
     assert (x[-1] - x[0]) / 3.0 > 0.8  # m/s
     # Both feet take turns: each is loaded and unloaded during the walk.
-    bw = musculo_model.body_subtreemass[0] * 9.81
+    bw = musculo_model.body_subtreemass[0] * -musculo_model.opt.gravity[2]
     for side in range(2):
         fz = traj["grf"][:, side, 1] / bw
         assert fz.max() > 0.8 and fz.min() < 0.01
@@ -300,9 +300,9 @@ def test_reflex_walk_study_quick(tmp_path):
     assert summary["metabolic_rate"] > 1.2  # above the basal rate [W/kg]
     sol = read_solution(tmp_path / "solution.npz")
     assert sol["qpos"].shape[0] == sol["ctrl"].shape[0] + 1
-    from gait_envs.models import load_model
+    from gait_envs.models import MUSCULO_BIPED, load_model
 
-    assert sol["timestep"][0] == pytest.approx(load_model("musculo_biped.xml").opt.timestep)
+    assert sol["timestep"][0] == pytest.approx(load_model(MUSCULO_BIPED).opt.timestep)
     assert sorted(p.name for p in tmp_path.glob("*.png")) == ["activations.png", "gait_cycle.png"]
 
 

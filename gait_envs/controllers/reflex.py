@@ -33,9 +33,9 @@ from typing import Mapping
 import numpy as np
 
 from gait_envs._native import CONTACT_OUT
+from gait_envs.models import SIDES, contact_rows
+from gait_envs.models.musculo import MUSCLES
 
-MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "RF", "GLU", "HFL")
-SIDES = ("R", "L")
 SOL, TA, GAS, VAS, HAM, RF, GLU, HFL = range(len(MUSCLES))
 PARAMS_FILE = "reflex_params.json"
 
@@ -100,9 +100,9 @@ class SensorReader:
         # userdata rows (one per active contact site) of each foot, found once: MusculoBiped's
         # contact_force searches them on every call.
         model = biped.model
-        active = [model.site(int(i)).name for i in np.flatnonzero(model.site_user[:, 0] > 0)]
-        self.contact_rows = [np.array([k for k, name in enumerate(active) if name.startswith(f"contact_{s}")], dtype=int)
-                             for s in SIDES]
+        rows = contact_rows(model)
+        self.contact_rows = [np.array([r for i, r in rows.items() if model.site(i).name.startswith(f"contact_{s}")],
+                                      dtype=int) for s in SIDES]
 
     def vertical_grf(self) -> np.ndarray:
         """Vertical GRF of each foot [N] (from the last passive-force evaluation)."""

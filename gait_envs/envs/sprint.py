@@ -7,8 +7,8 @@ from gymnasium import spaces
 
 from gait_envs import _native
 from gait_envs.envs.base import BipedEnv
-from gait_envs.models import SLIP_BIPED
-from gait_envs.models.slip import SIDES, SlipBiped
+from gait_envs.models import SIDES, SLIP_BIPED
+from gait_envs.models.slip import SlipBiped
 
 OBS_SIZE = 20
 TIME_LIMIT = 15.0  # s, the default episode length
@@ -122,7 +122,7 @@ class SprintEnv(BipedEnv):
         self._finish_time: float | None = None
         self._weight = self.biped.body_weight
         m, b = self.model, self.biped
-        grf_slots = [_native.CONTACT_OUT * b._contact_slot[s] + k for s in SIDES for k in (0, 1)]
+        grf_slots = [_native.CONTACT_OUT * b.contact_row[s] + k for s in SIDES for k in (0, 1)]
         self._idx = {  # precomputed read-out indices: the step's hot path avoids name look-ups
             "p_obs": b.thesis_index[1:],
             "v": b.dof_index,
@@ -141,8 +141,7 @@ class SprintEnv(BipedEnv):
         """qpos, qvel at rest: legs 1.0 m, feet at the static penetration, trunk COM at x = 0."""
         m = self.model
         qpos = m.qpos0.copy()
-        a = self.biped.contact_params("R")[1]
-        static_penetration = (self.biped.body_weight / (2.0 * a)) ** (1.0 / 3.0)
+        static_penetration = self.biped.static_penetration(feet=2)
         z_t = m.body_ipos[self.biped.trunk_body][2]
         qpos[m.joint("theta_t").qposadr[0]] = trunk_angle
         for side, angle in zip(SIDES, hip_angles):

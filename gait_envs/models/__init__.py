@@ -1,18 +1,30 @@
-"""Model files and their loading: every env and optimiser goes through here.
+"""Model files and their loading: every env and optimiser goes through here, plus the
+constants and index maps the model family shares.
 
 The MJCF files in ``gait_envs.assets`` hold the physics; loading one also
 installs the native callbacks that compute its contact (and muscle) forces.
+Gravity is ``model.opt.gravity``; no module keeps its own copy.
 """
 from __future__ import annotations
 
 from importlib.resources import as_file, files
 
 import mujoco
+import numpy as np
 
 from gait_envs import _native
 from gait_envs.contact import check_sites
 
-SLIP_BIPED = "slip_biped.xml"
+SLIP_BIPED = "slip_biped.xml"  # Ch. 3, App. A
+MUSCULO_BIPED = "musculo_biped.xml"  # Ch. 4-6, App. B
+SIDES = ("R", "L")  # right, left: every per-leg name ends in _R / _L
+
+
+def contact_rows(model: mujoco.MjModel) -> dict[int, int]:
+    """Row of each active contact site (site_user[0] > 0) in ``data.userdata`` seen as
+    (rows, ``CONTACT_OUT``): the native callback writes the active sites in site order."""
+    laws = model.site_user[:, 0] if model.nuser_site else np.zeros(model.nsite)
+    return {int(site): row for row, site in enumerate(np.flatnonzero(laws > 0))}
 
 
 def asset_text(name: str) -> str:

@@ -11,14 +11,14 @@ import numpy as np
 
 from gait_envs import _native, energy
 from gait_envs import muscle as hill
-from gait_envs.contact import BOGERT
+from gait_envs.contact import BOGERT, ContactParameters
+from gait_envs.models import MUSCULO_BIPED, SIDES, contact_rows
 
-MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "RF", "GLU", "HFL")
-SIDES = ("R", "L")
+MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "RF", "GLU", "HFL")  # per leg, in actuator order
 LEG_JOINTS = ("hip", "knee", "ankle")
 JOINTS = ("x", "y", "theta_t") + tuple(f"{j}_{s}" for s in SIDES for j in LEG_JOINTS)
-MUSCULO_BIPED = "musculo_biped.xml"
-GRAVITY = 9.81  # m/s^2, the model's |opt.gravity|
+__all__ = ["CONTACT_POINTS", "JOINTS", "LEG_JOINTS", "MUSCLES", "MUSCULO_BIPED", "SIDES", "MusculoBiped",
+           "set_contact_points", "standing_state", "static_penetration"]
 CONTACT_POINTS = 11  # per foot: x = -0.06 + 0.021 i m from the ankle, i = 0..10
 SPRINT_POINTS = (0, CONTACT_POINTS - 1)  # heel and ball (Chapter 5)
 # Geyer & Herr inner angle phi = PHI0 + SIGN * joint angle (Table B-2 is written in phi).
@@ -160,8 +160,8 @@ class MusculoBiped:
             raise ValueError(f"side must be one of {SIDES}, got {side!r}")
         key = self.model.site_user[:, 0].tobytes()
         if key != self._slot_key:
-            active = list(np.flatnonzero(self.model.site_user[:, 0] > 0))
-            self._slot_cache = {s: [active.index(i) for i in self._points[s] if i in active] for s in SIDES}
+            rows = contact_rows(self.model)
+            self._slot_cache = {s: [rows[i] for i in self._points[s] if i in rows] for s in SIDES}
             self._slot_key = key
         return self._slot_cache[side]
 
@@ -195,9 +195,8 @@ class MusculoBiped:
 
 def static_penetration(model: mujoco.MjModel, points: int) -> float:
     """Depth [m] at which ``points`` equally loaded contact points carry the body weight."""
-    k1, k2 = model.site_user[model.site("contact_R0").id, 1:3]
     load = model.body_subtreemass[0] * -model.opt.gravity[2] / points
-    return float(np.roots([k2, 0.0, k1, -load]).real.max())
+    return ContactParameters(model, "contact_R0").static_penetration(load)
 
 
 def equilibrium_act(model: mujoco.MjModel, qpos: np.ndarray, activation: float) -> np.ndarray:

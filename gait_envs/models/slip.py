@@ -9,12 +9,13 @@ import mujoco
 import numpy as np
 
 from gait_envs import _native
+from gait_envs.contact import ContactParameters
+from gait_envs.models import SIDES, contact_rows
 
 # The thesis' generalised coordinates p (eq. 3.2), in its order.
 COORDINATES = ("x", "y", "l_R", "l_L", "theta_t", "theta_R", "theta_L")
 ACTUATORS = ("T_R", "T_L", "F_R", "F_L")  # eq. 3.1: hip torques [N m], leg forces [N]
-SIDES = ("R", "L")
-GRAVITY = 9.81  # m/s^2, the model's |opt.gravity|
+__all__ = ["ACTUATORS", "COORDINATES", "SIDES", "SlipBiped"]
 
 
 class SlipBiped:
@@ -27,9 +28,8 @@ class SlipBiped:
         self.thesis_index = np.array([model.joint(n).qposadr[0] for n in COORDINATES])
         self.dof_index = np.array([model.joint(n).dofadr[0] for n in COORDINATES])
         self.foot_site = {s: model.site(f"foot_{s}").id for s in SIDES}
-        law = model.site_user[:, 0] if model.nuser_site else np.zeros(model.nsite)
-        contact_sites = list(np.flatnonzero(law > 0))
-        self._contact_slot = {s: contact_sites.index(self.foot_site[s]) for s in SIDES}
+        rows = contact_rows(model)
+        self.contact_row = {s: rows[self.foot_site[s]] for s in SIDES}  # userdata row of each foot
         self.trunk_body = model.body("trunk").id
 
     # --- generalised coordinates -------------------------------------------------
@@ -91,18 +91,22 @@ class SlipBiped:
     def contact_force(self, side: str) -> np.ndarray:
         """Ground reaction force on the foot (x forward, z up) [N], as the native
         callback computed it in the last passive-force evaluation."""
-        k = _native.CONTACT_OUT * self._contact_slot[side]
+        k = _native.CONTACT_OUT * self.contact_row[side]
         return self.data.userdata[k : k + 2].copy()
 
     def penetration(self, side: str) -> float:
         """Floor penetration delta of eq. 3.10 [m]."""
-        return float(self.data.userdata[_native.CONTACT_OUT * self._contact_slot[side] + 2])
+        return float(self.data.userdata[_native.CONTACT_OUT * self.contact_row[side] + 2])
 
     @property
     def body_weight(self) -> float:
         """m_body g [N]."""
         return float(self.model.body_subtreemass[0] * -self.model.opt.gravity[2])
 
-    def contact_params(self, side: str) -> np.ndarray:
-        """site_user of the foot: law id, then its parameters."""
-        return self.model.site_user[self.foot_site[side]].copy()
+    def contact_params(self, side: str) -> ContactParameters:
+        """The foot's contact law and its named parameters (``.a``, ``.b``, ``.mu`` ...)."""
+        return ContactParameters(self.model, self.foot_site[side])
+
+    def static_penetration(self, feet: int = 2) -> float:
+        """Depth [m] at which ``feet`` equally loaded feet carry the body weight at rest."""
+        return self.contact_params("R").static_penetration(self.body_weight / feet)

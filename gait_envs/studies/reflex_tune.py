@@ -27,7 +27,6 @@ import numpy as np
 from gait_envs.controllers.reflex import PARAMS_FILE, load_params, walk
 from gait_envs.io import read_json, write_json
 
-MODEL_FILE = "musculo_biped.xml"
 MAX_SPEED = 1.5  # m/s, top of the study's 1.1-1.5 m/s walking band
 # Parameters searched, with the initial search step of each (in the parameter's unit).
 TUNED = {
@@ -53,9 +52,9 @@ def score(model, params: dict, eval_time: float) -> dict:
 
 def search(*, budget: int, out: Path, eval_time: float, seed: int) -> dict:
     """Runs (or resumes) the search; returns the best record."""
-    from gait_envs.models import load_model
+    from gait_envs.models import MUSCULO_BIPED, load_model
 
-    model = load_model(MODEL_FILE)
+    model = load_model(MUSCULO_BIPED)
     base = load_params()
     log_path = out / "search.json"
     log = read_json(log_path) if log_path.exists() else {"eval_time": eval_time, "evaluations": []}
