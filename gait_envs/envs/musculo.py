@@ -164,6 +164,15 @@ _COMMON_DOC = """
     period: with another ``time_limit`` or ``control_dt`` pass ``max_episode_steps`` to
     ``gym.make`` too).  ``info`` also has ``time``, ``speed`` (hip speed over the
     step) and ``average_speed`` (since the reset) in m/s.
+
+    ## Rendering
+    Each muscle is drawn as a visual-only line from a schematic origin to its insertion,
+    blue at activation 0 to red at 1 (``gait_envs.envs.muscle_lines``); the right leg is
+    blue, the left orange, its muscle lines fainter.  The MJCF's tendon paths are a
+    computational device at 1/1000 scale (gear 1000): ``data.ten_length`` reads about
+    1 m and ``data.actuator_length`` about 1000 for every muscle; only changes of
+    ``actuator_length`` are physical [m] (l_MT = l_MT0 + rho (actuator_length -
+    actuator_length0), ``MusculoBiped.musculotendon_length``).
 """
 
 
