@@ -45,7 +45,7 @@ CHECK = textwrap.dedent("""
 
 
 def _ignore(directory: str, names: list[str]) -> set[str]:
-    skip = {".git", "build", "dist", "runs", "out", "__pycache__", ".pytest_cache", ".venv", ".venv-ci"}
+    skip = {".git", "build", "dist", "runs", "out", "__pycache__", ".pytest_cache", ".venv", ".venv-ci", ".venv-test"}
     return {n for n in names if n in skip or n.endswith((".egg-info", ".so", ".pyc"))}
 
 
