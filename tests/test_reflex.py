@@ -327,6 +327,7 @@ def test_walking_state_is_a_right_heel_strike_that_maxspeed_accepts(musculo_mode
     env.close()
 
 
+@pytest.mark.slow  # ~35 s; CI runs test_reflex_walk_study_quick (3 s walk) instead
 def test_reflex_walk_study_full_20_s(tmp_path):
     """The issue's criterion in full: 20 s without a fall at 1.1-1.5 m/s (20-60 s of wall time)."""
     import argparse
