@@ -5,7 +5,7 @@ Sprint20m-v0.  Each folder is read as its producer left it (jog and optimum:
 ``summary.json`` + ``solution.npz`` of ``gait-reproduce jog`` / ``sprint20m``;
 RL: ``eval.json`` + ``solution.npz`` of ``gait-eval`` and ``learning_curve.json``
 of ``gait-train``).  Top speed, steps, contact times and GRF impulses are
-recomputed from every ``solution.npz`` by ``agents.metrics`` (``gait_envs.gait``'s one
+recomputed from every ``solution.npz`` by ``gait_envs.agents.metrics`` (``gait_envs.gait``'s one
 definition for all four, at a fifth of the integrator step); a missing folder or file becomes a row with a note, not an error.
 
 Writes ``compare.md``, ``compare.json``, ``compare.png`` (speed and distance
@@ -15,15 +15,14 @@ the optimum and the jog drawn as lines).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from agents.metrics import gait_metrics, replay
-from gait_envs.io import read_json, read_solution, write_json
+from gait_envs.agents.metrics import gait_metrics, replay
+from gait_envs.commandline import Parser, check_writable_folder, fail
+from gait_envs.io import atomic_path, atomic_write, read_json, read_solution, write_json
 
 DISTANCE = 20.0  # m, Sprint20m-v0
 SOURCES = ("jog", "optimum", "ppo", "sac")
@@ -114,7 +113,7 @@ def markdown_table(rows: list[dict]) -> str:
     notes = [f"- **{r['label']}**: {n}" for r in rows for n in r["notes"]]
     text = ["# Sprint20m-v0: PD jog vs optimal control vs PPO vs SAC", "", *lines, ""]
     text += ["Gait metrics are recomputed from each `solution.npz` at a fifth of its integrator step "
-             "(`agents.metrics`); finish time is the producer's own report (RL: median over evaluation "
+             "(`gait_envs.agents.metrics`); finish time is the producer's own report (RL: median over evaluation "
              "episodes; the jog and the optimum are single deterministic runs). "
              f"Thesis: jog {THESIS_FINISH['jog']} s, optimum {THESIS_FINISH['optimum']} s.", ""]
     if notes:
@@ -122,21 +121,9 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(text)
 
 
-def _write_atomic(path: Path, write) -> None:
-    """Runs ``write(tmp)`` on a temp file beside ``path`` (same suffix), then renames it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def _savefig(fig, path: Path) -> None:
-    _write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
 
 
 def plot_trajectories(rows: list[dict], path: Path) -> None:
@@ -205,7 +192,7 @@ def compare(folders: dict[str, Path | None], out: Path) -> dict:
     plot_trajectories(rows, out / "compare.png")
     plot_learning_curves(curves, {r["source"]: r for r in rows}, out / "learning_curve.png")
     table = markdown_table(rows)
-    _write_atomic(out / "compare.md", lambda tmp: Path(tmp).write_text(table))
+    atomic_write(out / "compare.md", lambda fh: fh.write(table.encode()))
     result = {"distance": DISTANCE, "rows": [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows],
               "learning_curves": curves}
     write_json(out / "compare.json", result)
@@ -213,18 +200,22 @@ def compare(folders: dict[str, Path | None], out: Path) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gait-compare", description="PD jog vs optimum vs PPO vs SAC on Sprint20m-v0.")
-    p.add_argument("--jog", type=Path, default=Path("out/jog"))
-    p.add_argument("--optimum", type=Path, default=Path("out/sprint20m"))
-    p.add_argument("--ppo", type=Path, default=Path("results/rl/sprint20m_ppo"))
-    p.add_argument("--sac", type=Path, default=Path("results/rl/sprint20m_sac"))
-    p.add_argument("--out", type=Path, default=Path("results/rl/compare"))
+    p = Parser(prog="gait-compare", description="PD jog vs optimum vs PPO vs SAC on Sprint20m-v0.")
+    p.add_argument("--jog", type=Path, default=Path("out/jog"), help="output folder of gait-reproduce jog")
+    p.add_argument("--optimum", type=Path, default=Path("out/sprint20m"), help="output folder of gait-reproduce sprint20m")
+    p.add_argument("--ppo", type=Path, default=Path("results/rl/sprint20m_ppo"), help="gait-train/gait-eval folder of PPO")
+    p.add_argument("--sac", type=Path, default=Path("results/rl/sprint20m_sac"), help="gait-train/gait-eval folder of SAC")
+    p.add_argument("--out", type=Path, default=Path("results/rl/compare"), help="where the table and figures go")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    result = compare({"jog": args.jog, "optimum": args.optimum, "ppo": args.ppo, "sac": args.sac}, args.out)
+    try:
+        check_writable_folder(args.out, "--out")
+        result = compare({"jog": args.jog, "optimum": args.optimum, "ppo": args.ppo, "sac": args.sac}, args.out)
+    except (ValueError, OSError) as exc:
+        return fail("gait-compare", exc)
     print((args.out / "compare.md").read_text())
     return 0 if result["rows"] else 1
 

@@ -4,7 +4,7 @@ Deterministic evaluation of a ``gait-train`` folder: K episodes reset with seeds
 S, S+1, ... (the config's reset noise makes them differ).  Writes ``eval.json``
 (per-episode totals and their distribution: finish times and the fraction
 finishing on fixed-distance tasks, mean speed and cost terms otherwise; the
-training budget; on the SLIP biped the gait metrics of ``agents.metrics``) and
+training budget; on the SLIP biped the gait metrics of ``gait_envs.agents.metrics``) and
 the first episode as ``solution.npz`` (``gait_envs.io.write_solution``).
 """
 from __future__ import annotations
@@ -18,10 +18,11 @@ from pathlib import Path
 import gymnasium as gym
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from agents.config import check_algorithm, config_for
-from agents.metrics import gait_metrics
-from agents.rollout import run_episode, summarize
-from agents.train import ALGO_CLASSES
+from gait_envs.agents.config import check_algorithm, config_for
+from gait_envs.agents.metrics import gait_metrics
+from gait_envs.agents.rollout import run_episode, summarize
+from gait_envs.agents.train import ALGO_CLASSES
+from gait_envs.commandline import Parser, fail
 from gait_envs.io import read_json, write_json, write_solution
 from gait_envs.models import SLIP_BIPED
 
@@ -82,26 +83,16 @@ def evaluate(folder: Path, *, episodes: int = 10, seed: int = 0, out: Path | Non
     write_solution(out / "solution.npz", model=model_file, **first)
     write_json(out / "eval.json", result)
     if video is not None:
-        write_video(Path(video), runs[0].frames, fps)
+        from gait_envs.video import write_frames
+
+        write_frames(Path(video), runs[0].frames, fps)
     return result
 
 
-def write_video(path: Path, frames: list, fps: float) -> Path:
-    import imageio.v2 as imageio
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    with imageio.get_writer(tmp, fps=fps, macro_block_size=8) as writer:
-        for frame in frames:
-            writer.append_data(frame)
-    tmp.replace(path)
-    return path
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gait-eval", description="Deterministic evaluation of a gait-train folder.")
+    p = Parser(prog="gait-eval", description="Deterministic evaluation of a gait-train folder.")
     p.add_argument("--model", type=Path, required=True, help="gait-train output folder")
-    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--episodes", type=int, default=10, help="deterministic episodes, reset with seeds S, S+1, ...")
     p.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
     p.add_argument("--out", type=Path, default=None, help="where eval.json/solution.npz go (default: --model)")
     p.add_argument("--video", type=Path, default=None, help="MP4 of the first episode")
@@ -112,9 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         result = evaluate(args.model, episodes=args.episodes, seed=args.seed, out=args.out, video=args.video)
-    except ValueError as exc:
-        print(f"gait-eval: error: {exc}", file=sys.stderr)
-        return 2
+    except (ValueError, OSError) as exc:
+        return fail("gait-eval", exc)
     summary = dict(result["summary"])
     if "gait" in result:
         summary.update({k: v for k, v in result["gait"].items() if k != "contacts"})

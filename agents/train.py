@@ -1,7 +1,7 @@
 """``gait-train --env ID --algo {ppo,sac} --timesteps N --seed S --out DIR [--n-envs K] [--resume]``.
 
 Trains a stable-baselines3 agent on a gait_envs environment with the settings of
-``agents.config``.  The output folder holds:
+``gait_envs.agents.config``.  The output folder holds:
 
 - ``run.json``: env id, algorithm, seed, the full config, env steps and wall time;
 - ``model.zip`` (+ ``vecnormalize.pkl``): the final policy and its observation statistics;
@@ -20,7 +20,6 @@ import dataclasses
 import importlib.util
 import json
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -33,24 +32,19 @@ from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.config import EnvConfig, check_algorithm, config_for
-from agents.rollout import EVAL_SEED_OFFSET, make_vec_env, run_episode, summarize
-from gait_envs.io import read_json, write_json
+from gait_envs.agents.config import EnvConfig, check_algorithm, config_for
+from gait_envs.agents.rollout import EVAL_SEED_OFFSET, make_vec_env, run_episode, summarize
+from gait_envs.commandline import Parser, fail
+from gait_envs.io import atomic_path, read_json, write_json
 
 ALGO_CLASSES = {"ppo": PPO, "sac": SAC}
 TORCH_THREADS = 1  # the machine's cores are shared; one BLAS thread is fastest for these small nets
 
 
 def _save_atomic(path: Path, save) -> None:
-    """Runs ``save(tmp)`` into a temp file next to ``path`` (same suffix), then renames it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    Path(tmp).unlink()
-    try:
-        save(tmp)
-        Path(tmp).replace(path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    """``save(file_name)`` through ``gait_envs.io.atomic_path``."""
+    with atomic_path(path) as tmp:
+        save(str(tmp))
 
 
 def save_agent(model, folder: Path, stem: str, *, replay_buffer: bool = False) -> None:
@@ -153,7 +147,7 @@ def train(*, env_id: str, algo: str, timesteps: int, seed: int, out: Path, n_env
           resume: bool = False, subproc: bool = False, config: EnvConfig | None = None) -> dict:
     """Trains (or resumes) to ``timesteps`` total env steps; returns the final ``run.json``.
 
-    ``config`` replaces ``agents.config.config_for(env_id)`` (e.g. tests' tiny rollouts).
+    ``config`` replaces ``gait_envs.agents.config.config_for(env_id)`` (e.g. tests' tiny rollouts).
     """
     cfg = _check_args(env_id, algo, timesteps, seed, n_envs)
     if config is not None:
@@ -223,13 +217,13 @@ def _progress_bar() -> bool:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gait-train", description="Train a PPO or SAC agent on a gait_envs environment.")
+    p = Parser(prog="gait-train", description="Train a PPO or SAC agent on a gait_envs environment.")
     p.add_argument("--env", required=True, help="environment id, e.g. Sprint20m-v0")
     p.add_argument("--algo", required=True, help="ppo or sac")
     p.add_argument("--timesteps", type=int, required=True, help="total env steps")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the algorithm and of the training envs (seed + i)")
     p.add_argument("--out", type=Path, required=True, help="output folder (must be new or empty unless --resume)")
-    p.add_argument("--n-envs", type=int, default=1, help="env copies (default 1: faster on 2 cores)")
+    p.add_argument("--n-envs", type=int, default=1, help="env copies (1 is fastest on 2 cores)")
     p.add_argument("--subproc", action="store_true", help="run the env copies in subprocesses")
     p.add_argument("--resume", action="store_true", help="continue from the folder's latest checkpoint")
     return p
@@ -240,9 +234,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         info = train(env_id=args.env, algo=args.algo, timesteps=args.timesteps, seed=args.seed, out=args.out,
                      n_envs=args.n_envs, resume=args.resume, subproc=args.subproc)
-    except ValueError as exc:
-        print(f"gait-train: error: {exc}", file=sys.stderr)
-        return 2
+    except (ValueError, OSError) as exc:
+        return fail("gait-train", exc)
     print(json.dumps({k: info[k] for k in ("env_id", "algo", "seed", "env_steps", "wall_time_s")}, indent=2))
     return 0
 

@@ -14,7 +14,7 @@ from gait_envs.cli import main
 from gait_envs.controllers.jog import JogConfig, run_jog
 from gait_envs.gait import REPLAY_SUBSTEPS, resimulate
 from gait_envs.io import read_solution
-from gait_envs.models import load_model
+from gait_envs.models import SLIP_BIPED, load_model
 
 THESIS_FINISH_TIME = 6.64  # s, §3.3
 SUMMARY_KEYS = {"finish_time", "steps", "mean_contact_time", "top_speed", "thesis", "contacts", "config"}
@@ -111,22 +111,22 @@ def test_quick_study_writes_consistent_files(quick_study):
         assert (quick_study / name).stat().st_size > 5000
 
 
-def test_config_rejects_bad_values(tmp_path):
+def test_config_rejects_bad_values(tmp_path, capsys):
     with pytest.raises(ValueError, match="trunk_kp"):
         JogConfig(trunk_kp=float("nan"))
     with pytest.raises(ValueError, match="swing_length"):
         JogConfig(swing_length=-0.8)
     bad = tmp_path / "config.json"
     bad.write_text(json.dumps({"trunk_gain": 1.0}))
-    with pytest.raises(ValueError, match="trunk_gain"):
-        main(["jog", "--quick", "--out", str(tmp_path), "--config", str(bad)])
+    assert main(["jog", "--quick", "--out", str(tmp_path / "out"), "--config", str(bad)]) == 2
+    assert "trunk_gain" in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
 def test_video_is_written(tmp_path):
     imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
     from gait_envs.video import write_video
 
-    model = load_model("slip_biped.xml")
+    model = load_model(SLIP_BIPED)
     try:
         mujoco.Renderer(model, height=48, width=64).close()
     except Exception as err:  # no offscreen GL on this machine
