@@ -31,10 +31,10 @@ PRODUCERS = {"jog": "gait-reproduce jog", "optimum": "gait-reproduce sprint20m",
              "ppo": "gait-train --algo ppo + gait-eval", "sac": "gait-train --algo sac + gait-eval"}
 THESIS_FINISH = {"jog": 6.64, "optimum": 2.79}  # s, Celik Ch. 3
 COLUMNS = (("finish_time", "finish time [s]"), ("finish_fraction", "finishing"), ("distance", "distance [m]"), ("top_speed", "top speed [m/s]"),
-           ("steps", "steps"), ("mean_contact_time", "mean contact [s]"),
+           ("foot_contacts", "foot contacts"), ("mean_contact_time", "mean contact [s]"),
            ("net_horizontal_impulse_bw_s", "net GRF_x impulse [BW s]"),
            ("propulsive_impulse_bw_s", "propulsive [BW s]"), ("braking_impulse_bw_s", "braking [BW s]"), ("env_steps", "env steps"), ("wall_time_s", "wall time [s]"))
-SUMMARY_FALLBACK = ("top_speed", "steps", "mean_contact_time", "net_horizontal_impulse_bw_s")
+SUMMARY_FALLBACK = ("top_speed", "foot_contacts", "mean_contact_time", "net_horizontal_impulse_bw_s")
 
 
 def _read(path: Path, reader):
@@ -66,7 +66,7 @@ def load_source(name: str, folder: Path | None) -> dict:
                                 f"(min {ft['min']:.3f}, max {ft['max']:.3f} s)")
         else:
             row["notes"].append(f"no episode of {s['episodes']} finished; mean distance "
-                                f"{s['mean_forward_distance']:.2f} m")
+                                f"{s['mean_distance_covered']:.2f} m")
     else:
         finished = report.get("finished", report.get("finish_time") is not None)
         row.update(finish_time=report.get("finish_time"), wall_time_s=report.get("wall_time"),
@@ -160,7 +160,7 @@ def plot_learning_curves(curves: dict[str, list[dict]], rows: dict[str, dict], p
         steps = np.array([e["env_steps"] for e in evaluations], dtype=float)
         finish = np.array([e["finish_time"]["mean"] if e.get("finish_time") else np.nan for e in evaluations])
         ax_t.plot(steps, finish, "o-", ms=3, label=LABELS[name])
-        ax_d.plot(steps, [e["mean_forward_distance"] for e in evaluations], "o-", ms=3, label=LABELS[name])
+        ax_d.plot(steps, [e["mean_distance_covered"] for e in evaluations], "o-", ms=3, label=LABELS[name])
     for name, style in (("optimum", "--"), ("jog", ":")):
         ft = rows.get(name, {}).get("finish_time")
         if ft is not None:

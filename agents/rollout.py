@@ -49,7 +49,7 @@ class Episode:
     reward_terms: dict[str, float]
     env_steps: int
     duration: float  # s of simulated time
-    forward_distance: float  # m, root (qpos[0]) displacement
+    distance_covered: float  # m, root (qpos[0]) displacement
     fell: bool
     finished: bool
     finish_time: float | None
@@ -61,11 +61,11 @@ class Episode:
     def mean_speed(self) -> float:
         if self.average_speed is not None:
             return self.average_speed
-        return self.forward_distance / self.duration if self.duration > 0 else 0.0
+        return self.distance_covered / self.duration if self.duration > 0 else 0.0
 
     def summary(self) -> dict:
         return {"seed": self.seed, "return": self.env_return, "reward_terms": self.reward_terms,
-                "env_steps": self.env_steps, "duration": self.duration, "forward_distance": self.forward_distance,
+                "env_steps": self.env_steps, "duration": self.duration, "distance_covered": self.distance_covered,
                 "mean_speed": self.mean_speed, "fell": self.fell, "finished": self.finished,
                 "finish_time": self.finish_time}
 
@@ -108,7 +108,7 @@ def run_episode(model, env: gym.Env, *, seed: int, obs_normalizer: VecNormalize 
                       "timestep": np.full(len(rows_u), base.model.opt.timestep)}
     finish = info.get("finish_time")
     return Episode(seed=seed, env_return=total, reward_terms=terms, env_steps=n, duration=float(data.time),
-                   forward_distance=distance, fell=bool(info.get("fell", False)),
+                   distance_covered=distance, fell=bool(info.get("fell", False)),
                    finished=bool(info.get("finished", False)),
                    finish_time=None if finish is None else float(finish), trajectory=trajectory, frames=frames,
                    average_speed=float(info["average_speed"]) if "average_speed" in info else None)
@@ -119,9 +119,9 @@ def summarize(episodes: list[Episode], metric: str) -> dict:
     out: dict = {"episodes": len(episodes),
                  "mean_return": float(np.mean([e.env_return for e in episodes])),
                  "fell_fraction": float(np.mean([e.fell for e in episodes])),
-                 "mean_forward_distance": float(np.mean([e.forward_distance for e in episodes])),
+                 "mean_distance_covered": float(np.mean([e.distance_covered for e in episodes])),
                  "mean_speed": float(np.mean([e.mean_speed for e in episodes])),
-                 "episode_steps": int(sum(e.env_steps for e in episodes))}
+                 "eval_env_steps": int(sum(e.env_steps for e in episodes))}
     if metric == "finish_time":
         times = np.array([e.finish_time for e in episodes if e.finish_time is not None], dtype=float)
         out["finish_fraction"] = len(times) / len(episodes)

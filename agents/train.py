@@ -125,7 +125,7 @@ def progress_line(entry: dict, total: int, steps_this_run: int, seconds: float) 
     fps = steps_this_run / seconds if seconds > 0 else float("nan")
     eta = (total - done) / fps if fps > 0 else float("nan")
     parts = [f"[{done:>9d}/{total} steps {100.0 * done / total:5.1f}%]", f"{fps:6.0f} steps/s", f"eta {eta / 60:5.1f} min",
-             f"return {entry['mean_return']:8.2f}", f"distance {entry['mean_forward_distance']:6.2f} m"]
+             f"return {entry['mean_return']:8.2f}", f"distance {entry['mean_distance_covered']:6.2f} m"]
     if "finish_fraction" in entry:
         ft = entry["finish_time"]
         parts.append(f"finished {entry['finish_fraction']:.0%}" + (f" in {ft['mean']:.2f} s" if ft else ""))

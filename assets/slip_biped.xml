@@ -14,7 +14,8 @@
   z_t = 0.34 m (trunk COM above the hip), z_leg = 0.38 m (upper-leg COM below it).
   Leg spring and damper k_leg = 1000 N/m about l0, b_leg = 100 N s/m.
 
-  Integrator: RK4 at 0.5 ms (50 steps per 25 ms control period); see docs/model-notes.md.
+  Integrator: RK4 at 0.25 ms (100 steps per 25 ms control period): 0.5 ms is beyond RK4's
+  stability for the stance friction tanh(c xdot_f) at 1 BW; see docs/model-notes.md.
 
   Foot-floor contact is the thesis' Marhefka-Orin law (eqs. 3.9-3.13), computed by
   gait_envs' native passive-force callback at the sites with site_user[0] = 1:
@@ -28,7 +29,7 @@
 -->
 <mujoco model="slip_biped">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="0.0005" integrator="RK4" gravity="0 0 -9.81">
+  <option timestep="0.00025" integrator="RK4" gravity="0 0 -9.81">
     <!-- autoreset off: a diverging state shows as NaN (a fall for the env, a rejected step
          for the optimiser) instead of silently jumping back to qpos0. -->
     <flag contact="disable" autoreset="disable"/>

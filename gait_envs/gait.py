@@ -175,7 +175,7 @@ def gait_metrics(model: mujoco.MjModel, fine: dict, body_weight: float, *,
         "duration": float(t[-1] - t[0]),
         "top_speed": float(v[i_top, ix]),
         "time_to_top_speed": float(t[i_top]),
-        "steps": len(contacts),
+        "foot_contacts": len(contacts),
         "mean_contact_time": float(np.mean([c.duration for c in complete])) if complete else None,
         "initial_trunk_lean_deg": float(lean[0]),
         "min_trunk_lean_deg": float(lean[i_min]),
@@ -220,7 +220,7 @@ def contact_audit(model: mujoco.MjModel, fine: dict) -> dict:
     t, grf = fine["t"], fine["grf"]
     excess, beyond = [], 0.0
     for k, side in enumerate(SIDES):
-        mu = float(biped.contact_params(side)[4])
+        mu = biped.contact_params(side).mu
         over = np.abs(grf[:, 2 * k]) - mu * np.maximum(grf[:, 2 * k + 1], 0.0)
         excess.append(float(np.max(over)))
         beyond += float(np.trapezoid(np.maximum(over, 0.0), t) / weight)

@@ -46,6 +46,34 @@ def stick_figure(ax: Axes, model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarra
     ax.set_ylabel("height [m]")
 
 
+def panel_rows(x_end: float, panel_length: float = 5.0) -> int:
+    """Rows of ``stick_figure_panels`` for a track ending at ``x_end`` metres."""
+    return max(int(round(x_end / panel_length)), 1)
+
+
+def stick_figure_panels(fig, model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarray, *, every: float,
+                        color: str = "black", panel_length: float = 5.0, title: str = "") -> None:
+    """Fig. 3-2 readable at equal scale: the track cut into rows of ``panel_length`` metres of hip
+    travel, one stick figure sheet per row, with a legend for the two legs."""
+    x = qpos[:, model.joint("x").qposadr[0]]
+    rows = panel_rows(float(x[-1]), panel_length)
+    edges = panel_length * np.arange(rows + 1.0)
+    edges[-1] = max(edges[-1], float(x[-1]))  # a short remainder joins the last row
+    axes = np.atleast_1d(fig.subplots(rows, 1))
+    for k, ax in enumerate(axes):
+        keep = (x >= edges[k] - 1e-9) & (x <= edges[k + 1] + 1e-9) if rows > 1 else np.ones_like(x, bool)
+        if keep.any():
+            stick_figure(ax, model, t[keep], qpos[keep], every=every, color=color)
+        ax.set_xlim(edges[k] - 0.6, edges[k + 1] + 0.6)
+        ax.set_ylim(-0.1, 1.9)
+        ax.set_title(f"{title} x = {edges[k]:.0f}-{edges[k + 1]:.0f} m" if rows > 1 else title, fontsize=9)
+        if k < len(axes) - 1:
+            ax.set_xlabel("")
+    axes[0].plot([], [], color=color, label="trunk and right leg")
+    axes[0].plot([], [], color=color, alpha=0.45, label="left leg (lighter)")
+    axes[0].legend(frameon=False, fontsize=8, loc="upper right")
+
+
 def hip_velocity(ax: Axes, t: np.ndarray, speed: np.ndarray, *, color: str = "0.55", label: str | None = None) -> None:
     """Fig. 3-3: forward velocity of the hip against time."""
     ax.plot(t, speed, color=color, label=label)

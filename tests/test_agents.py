@@ -152,7 +152,7 @@ def test_standing_feet_carry_body_weight():
     sol = {k: np.array(v) for k, v in rows.items()}
     sol["timestep"] = np.full(len(sol["ctrl"]), base.model.opt.timestep)
     gait = metrics.gait_metrics(sol)
-    assert gait["steps"] == 2 and all(not c["touchdown"] for c in gait["contacts"])
+    assert gait["foot_contacts"] == 2 and all(not c["touchdown"] for c in gait["contacts"])
     assert gait["vertical_impulse_bw_s"] == pytest.approx(sol["t"][-1], rel=0.05)
     assert gait["finish_time"] is None
 
@@ -171,7 +171,7 @@ def test_compare_table_from_saved_results(trained, tmp_path):
     _jog_like_folder(tmp_path / "jog", fake, {"finish_time": 6.5, "wall_time": 1.0})
     result = compare.compare({"jog": tmp_path / "jog", "optimum": tmp_path / "nope", algo: out}, tmp_path / "cmp")
     rows = {r["source"]: r for r in result["rows"]}
-    assert rows["jog"]["finish_time"] == 6.5 and rows["jog"]["steps"] >= 2
+    assert rows["jog"]["finish_time"] == 6.5 and rows["jog"]["foot_contacts"] >= 2
     assert any("missing" in n for n in rows["optimum"]["notes"])
     other = "sac" if algo == "ppo" else "ppo"
     assert any("missing" in n for n in rows[other]["notes"])

@@ -15,9 +15,10 @@ from gait_envs.controllers.jog import JogConfig, run_jog
 from gait_envs.gait import REPLAY_SUBSTEPS, resimulate
 from gait_envs.io import read_solution
 from gait_envs.models import SLIP_BIPED, load_model
+from gait_envs.models.slip import SlipBiped
 
 THESIS_FINISH_TIME = 6.64  # s, §3.3
-SUMMARY_KEYS = {"finish_time", "steps", "mean_contact_time", "top_speed", "thesis", "contacts", "config"}
+SUMMARY_KEYS = {"finish_time", "foot_contacts", "mean_contact_time", "top_speed", "thesis", "contacts", "config"}
 
 
 @pytest.fixture(scope="module")
@@ -35,10 +36,30 @@ def quick_study(tmp_path_factory):
 
 
 def test_jog_finishes_20m_near_the_thesis_time(jog20):
-    result, _ = jog20
+    """Issue 9: the guess is the thesis' jog, 6.64 s within 5 %, its top speed (about 4.3 m/s)
+    reached well before the line, and its 40 Hz grid is the thesis' n = 265 nodes to within 2 %."""
+    result, fine = jog20
     assert not result.fell
     assert result.finish_time is not None
-    assert abs(result.finish_time / THESIS_FINISH_TIME - 1.0) < 0.2
+    assert abs(result.finish_time / THESIS_FINISH_TIME - 1.0) < 0.05
+    metrics, _ = gait.gait_metrics(load_model(result.model_file), fine, result.body_weight)
+    assert metrics["top_speed"] == pytest.approx(4.3, abs=0.3)
+    assert metrics["time_to_top_speed"] < result.finish_time - 1.0
+    assert abs(int(np.floor(result.t[-1] * 40.0 + 1e-6)) + 1 - 265) <= 5
+
+
+def test_jog_respects_the_friction_cone_and_starts_at_rest(jog20):
+    """Loophole audit of the whole 20 m jog: the floor never pulls, never pushes a foot sideways by
+    more than mu times its load (beyond the height smoothing's 1e-4 N residue), and the start is a
+    standing body at rest carrying its weight."""
+    result, fine = jog20
+    audit = gait.contact_audit(load_model(result.model_file), fine)
+    assert audit["min_vertical_grf_n"] > -1e-3
+    assert audit["max_friction_cone_excess_n"] < 1e-3
+    assert audit["impulse_beyond_friction_cone_bw_s"] < 1e-6
+    assert audit["start_max_speed"] == 0.0
+    assert audit["start_vertical_grf_bw"] == pytest.approx(1.0, abs=1e-3)
+    assert audit["start_max_penetration_m"] < 0.0111  # two-foot static depth 10.55 mm
 
 
 def test_feet_alternate_and_every_contact_is_a_step(jog20):
@@ -61,18 +82,39 @@ def test_trunk_is_held_upright(jog20):
     assert np.max(np.abs(trunk[fine["t"] > 2.0])) < np.radians(15.0)
 
 
-def test_horizontal_impulse_equals_the_momentum_gained(jog20):
-    """Impulse-momentum: the summed horizontal GRF impulse is the system's forward momentum
-    at the end (it starts at rest); gravity and leg/hip forces are vertical or internal."""
-    result, fine = jog20
-    model = load_model(result.model_file)
+def _forward_momentum(model, qpos, qvel) -> float:
     data = mujoco.MjData(model)
-    data.qpos[:], data.qvel[:] = fine["qpos"][-1], fine["qvel"][-1]
+    data.qpos[:], data.qvel[:] = qpos, qvel
     mujoco.mj_forward(model, data)
     mujoco.mj_subtreeVel(model, data)
-    momentum = model.body_subtreemass[0] * data.subtree_linvel[0, 0]
-    impulse = np.trapezoid(fine["grf"][:, 0] + fine["grf"][:, 2], fine["t"])
-    assert impulse == pytest.approx(momentum, rel=2e-3)
+    return float(model.body_subtreemass[0] * data.subtree_linvel[0, 0])
+
+
+def test_horizontal_impulse_equals_the_momentum_gained(jog20):
+    """Impulse-momentum, interval by interval: the horizontal GRF read out of the contact
+    callback, integrated over a 0.05 ms replay of each 25 ms interval from its node, is the
+    system's forward momentum change over that replay (gravity and leg/hip forces are vertical
+    or internal).  Over the first 2 s of the jog, to 0.2 %."""
+    result, _ = jog20
+    model = load_model(result.model_file)
+    data = mujoco.MjData(model)
+    biped = SlipBiped(model, data)
+    model.opt.timestep = result.timestep / 10
+    impulse = gained = 0.0
+    for j in range(int(round(2.0 / (result.t[1] - result.t[0])))):
+        data.qpos[:], data.qvel[:], data.ctrl[:] = result.qpos[j], result.qvel[j], result.ctrl[j]
+        start = _forward_momentum(model, data.qpos, data.qvel)
+        forces = []
+        for _ in range(int(round((result.t[j + 1] - result.t[j]) / model.opt.timestep))):
+            mujoco.mj_forward(model, data)
+            forces.append(biped.contact_force("R")[0] + biped.contact_force("L")[0])
+            mujoco.mj_step(model, data)
+        mujoco.mj_forward(model, data)
+        forces.append(biped.contact_force("R")[0] + biped.contact_force("L")[0])
+        impulse += np.trapezoid(forces, dx=model.opt.timestep)
+        gained += _forward_momentum(model, data.qpos, data.qvel) - start
+    assert abs(gained) > 5.0  # N s: the jog accelerates
+    assert impulse == pytest.approx(gained, rel=2e-3)
 
 
 def test_solution_replays_with_plain_mujoco(quick_study):
@@ -93,7 +135,8 @@ def test_solution_replays_with_plain_mujoco(quick_study):
 def test_quick_study_writes_consistent_files(quick_study):
     summary = json.loads((quick_study / "summary.json").read_text())
     assert SUMMARY_KEYS <= set(summary)
-    assert summary["thesis"]["finish_time"] == THESIS_FINISH_TIME
+    assert summary["thesis"] is None  # the thesis' jog values are for its 20 m run, not the 5 m quick one
+    assert summary["units"]["finish_time"].startswith("s")
     assert summary["config"] == asdict(JogConfig())
     sol = read_solution(quick_study / "solution.npz")
     assert np.allclose(np.diff(sol["t"]), 0.025)
@@ -104,7 +147,7 @@ def test_quick_study_writes_consistent_files(quick_study):
     # A 50 ms floor drops only the unloading of the swing foot at t = 0 (one node).
     weight = float(-load_model(str(sol["model"])).opt.gravity[2]) * 11.98
     node_contacts = gait.foot_contacts(sol["t"], sol["grf"], weight, min_duration=0.05)
-    assert len(node_contacts) == summary["steps"] == len(summary["contacts"])
+    assert len(node_contacts) == summary["foot_contacts"] == len(summary["contacts"])
     assert summary["mean_contact_time"] == pytest.approx(
         np.mean([c["duration"] for c in summary["contacts"] if c["complete"]]))
     for name in summary["figures"]:
@@ -150,7 +193,7 @@ def test_gait_metrics_cut_at_the_finish_line(jog20):
     assert cut["finish_time"] == pytest.approx(gait.crossing_time(fine["t"], com, 10.0))
     assert whole["finish_time"] == pytest.approx(fine["t"][-1])
     assert all(c["start"] <= cut["finish_time"] for c in cut["contacts"])
-    assert cut["steps"] < whole["steps"]
+    assert cut["foot_contacts"] < whole["foot_contacts"]
     env_finish, _ = gait.gait_metrics(model, fine, result.body_weight, distance=20.0)
     assert env_finish["finish_time"] == pytest.approx(result.finish_time, abs=2e-4)
     assert gait.crossing_time(np.array([0.0, 1.0, 2.0]), np.array([0.0, 2.0, 4.0]), 3.0) == pytest.approx(1.5)

@@ -15,7 +15,6 @@ from gait_envs.contact import MARHEFKA_ORIN, contact_point
 from gait_envs.models.slip import SlipBiped
 
 S_HEIGHT = 0.001  # m, the model's Heaviside smoothing of eqs. 3.10-3.12 (docs/model-notes.md)
-S_VEL = 0.05  # m/s, the friction smoothing of eq. 3.13
 S_TENSION = 0.01  # smooth max(0, .) on eq. 3.9's damping factor (no tensile GRF, model-notes)
 LEGS = ((2, 5), (3, 6))  # thesis indices (l, theta) of the right and left leg in p (eq. 3.2)
 
@@ -124,10 +123,10 @@ def test_stance_acceleration_is_appendix_a(slip, thesis, rng):
     computed from the thesis' kinematics, so this checks the callback's Jacobian
     mapping and the sign convention force-on-foot_x = -GRF_x.
     """
-    params = [thesis.a, thesis.b, thesis.c, thesis.mu, S_HEIGHT, S_VEL, S_TENSION]
+    params = [thesis.a, thesis.b, thesis.c, thesis.mu, S_HEIGHT, S_TENSION]
     for _ in range(50):
         p, v, u = random_state(rng, thesis)
-        penetration = rng.uniform(0.0, 0.02, 2)
+        penetration = rng.uniform(0.005, 0.02, 2)  # >= 6 N of load on the deeper foot
         p[1] = max(p[il] * np.cos(p[ith]) - d for (il, ith), d in zip(LEGS, penetration))
         v[1] = rng.normal(0.0, 0.3)
         v[[2, 3, 5, 6]] = rng.normal(0.0, 0.3, 4)

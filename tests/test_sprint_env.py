@@ -15,7 +15,9 @@ from gymnasium.utils.env_checker import check_env
 
 import gait_envs  # noqa: F401  (registers the envs)
 
-PUSH = np.array([-1.0, -1.0, 0.0, 0.0], dtype=np.float32)  # full hip extension: the planted legs drive the hip forward
+# 30 % hip extension: the planted legs drive the hip forward (at full torque the trunk pitches
+# back past pi/2 before the COM has moved 5 cm: the cone-bounded floor lets the feet slide)
+PUSH = np.array([-0.3, -0.3, 0.0, 0.0], dtype=np.float32)
 RETRACT = np.array([0.0, 0.0, -1.0, -1.0], dtype=np.float32)  # legs pulled in: 400 N + spring sink the hip
 
 

@@ -40,28 +40,32 @@ class JogConfig:
     speed of about 4.3 m/s well before the line (docs/model-notes.md, "PD jog")."""
 
     # (i) trunk posture, by the stance hip torque
-    trunk_kp: float = 381.6  # N m/rad, trunk angle -> stance hip torque
+    trunk_kp: float = 384.0  # N m/rad, trunk angle -> stance hip torque
     trunk_kd: float = 40.0  # N m s/rad, trunk angular rate -> stance hip torque
     # (ii) swing-leg placement (Raibert): land half a stance ahead of the hip, less a speed correction
-    swing_kp: float = 182.2  # N m/rad, swing hip angle error -> hip torque
-    swing_kd: float = 16.16  # N m s/rad
-    target_speed: float = 4.867  # m/s, the speed the foot placement servoes to
-    speed_gain: float = 0.1616  # m of foot-placement shift per m/s of speed shortfall
-    max_placement_offset: float = 0.1674  # m, cap on that shift (it sets the acceleration)
+    swing_kp: float = 178.8  # N m/rad, swing hip angle error -> hip torque
+    swing_kd: float = 15.92  # N m s/rad
+    target_speed: float = 4.886  # m/s, the speed the foot placement servoes to
+    speed_gain: float = 0.1228  # m of foot-placement shift per m/s of speed shortfall
+    max_placement_offset: float = 0.2021  # m, cap on that shift (it sets the acceleration)
     stance_time_guess: float = 0.2  # s, stance duration assumed before one is measured
-    max_touchdown_angle: float = 0.6  # rad, cap on the touchdown hip angle
+    max_touchdown_angle: float = 0.5773  # rad, cap on the touchdown hip angle
     # (iii) stance-leg sweep and thrust, swing-leg retraction
-    start_sweep: float = 22.0  # N m, stance-hip extension torque of the first stance (falls forward from rest)
-    start_sweep_time: float = 0.1751  # s, how long the first stance sweeps
-    stance_kp: float = 2347.0  # N/m, virtual stance-leg stiffness added to the leg spring
-    stance_length: float = 0.9797  # m, rest length of that virtual spring
-    thrust: float = 298.2  # N, extra stance-leg force for the push-off
-    thrust_angle: float = 0.1451  # rad, the push-off starts once the extending stance leg is behind this hip angle
-    swing_length: float = 0.8004  # m, retracted swing-leg length (foot clearance)
-    touchdown_length: float = 0.9719  # m, swing-leg length for the landing
-    extend_angle: float = 0.2312  # rad, hip flexion past which the swing leg re-extends
+    start_sweep: float = 21.46  # N m, stance-hip extension torque of the first stance (falls forward from rest)
+    start_sweep_time: float = 0.1924  # s, how long the first stance sweeps
+    stance_kp: float = 2262.0  # N/m, virtual stance-leg stiffness added to the leg spring
+    stance_length: float = 0.975  # m, rest length of that virtual spring
+    thrust: float = 301.5  # N, extra stance-leg force for the push-off
+    thrust_angle: float = 0.1144  # rad, the push-off starts once the extending stance leg is behind this hip angle
+    swing_length: float = 0.8119  # m, retracted swing-leg length (foot clearance)
+    touchdown_length: float = 0.9734  # m, swing-leg length for the landing
+    extend_angle: float = 0.2461  # rad, hip flexion past which the swing leg re-extends
     swing_leg_kp: float = 800.0  # N/m, swing-leg length feedback on top of the spring feedforward
     # phase detection
+    # output: commands stay this fraction inside the actuator ranges, so the jog, as the optimiser's
+    # initial guess, has no control on a bound (an interior-point solver moves such a variable
+    # only by tiny steps; with 7-9 % of leg forces saturated IPOPT barely shortened t_f)
+    ctrl_margin: float = 0.97  # of the actuator range
     contact_threshold: float = 0.02  # body weights, vertical GRF that marks a contact
     min_swing_time: float = 0.1  # s, a swing shorter than this cannot end in a touchdown
 
@@ -69,6 +73,8 @@ class JogConfig:
         for name, value in asdict(self).items():
             if not np.isfinite(value):
                 raise ValueError(f"JogConfig.{name} must be finite, got {value!r}")
+        if not 0 < self.ctrl_margin <= 1:
+            raise ValueError(f"JogConfig.ctrl_margin must be in (0, 1], got {self.ctrl_margin!r}")
         for name in ("stance_time_guess", "min_swing_time", "swing_length", "touchdown_length", "stance_length"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"JogConfig.{name} must be positive, got {getattr(self, name)!r}")
@@ -165,7 +171,9 @@ class JogController:
                 torque[side] = (trunk - swing_reaction) / len(stance)
             if self.time <= c.start_sweep_time and "R" in stance:
                 torque["R"] -= c.start_sweep
-        return np.clip(np.array([torque["R"], torque["L"], force["R"], force["L"]]), self.ctrl_low, self.ctrl_high)
+        margin = c.ctrl_margin
+        return np.clip(np.array([torque["R"], torque["L"], force["R"], force["L"]]), margin * self.ctrl_low,
+                       margin * self.ctrl_high)
 
 
 def _other(side: str) -> str:

@@ -23,14 +23,14 @@ from gait_envs.io import write_json, write_solution
 from gait_envs.models import load_model
 
 THESIS = {  # §3.2.5, §3.3, §3.4, Fig. 3-3
-    "finish_time": 6.64, "steps": 22, "mean_contact_time": 0.210, "top_speed": 4.3,
+    "finish_time": 6.64, "foot_contacts": 22, "mean_contact_time": 0.210, "top_speed": 4.3,
     "time_to_top_speed": 4.3, "net_horizontal_impulse_bw_s": 0.447, "fourth_step_propulsive_impulse_bw_s": 0.043,
 }
 QUICK_DISTANCE = 5.0  # m, the CI variant
 UNITS = {
     "distance": "m", "finish_time": "s (trunk COM crossing the line, interpolated)", "duration": "s",
     "top_speed": "m/s (hip, forward)", "time_to_top_speed": "s",
-    "steps": "foot contacts (vertical GRF > 0.01 BW for > 10 ms)", "mean_contact_time": "s",
+    "foot_contacts": "count (vertical GRF > 0.01 BW for > 10 ms)", "mean_contact_time": "s",
     "*_trunk_lean_deg": "deg, -theta_t: positive = trunk leaning forward", "min_trunk_lean_time": "s",
     "*_impulse_bw_s": "body weight x s; horizontal: + forward", "min_vertical_grf_n": "N (negative = floor pulls)",
     "mean_speed_last_second": "m/s", "control_period": "s", "nodes": "control nodes of the jog",
@@ -78,9 +78,10 @@ def write_figures(out: Path, model, result, fine: dict, contacts: list) -> list[
     """Figs. 3-2 (stick figure), 3-3 (hip velocity), 3-4 (GRFs), 3-5 (step impulses), 3-7 (contacts)."""
     ix = model.joint("x").dofadr[0]
     paths = []
-    fig, ax = plotting.new_figure(10.0, 2.4)
-    plotting.stick_figure(ax, model, result.t, result.qpos, every=0.125, color="0.35")
-    ax.set_title("PD jog, frames every 125 ms (cf. Fig. 3-2, top)")
+    x_end = float(result.qpos[-1, model.joint("x").qposadr[0]])
+    fig = plotting.Figure(figsize=(8.0, 1.9 * plotting.panel_rows(x_end)), layout="constrained")
+    plotting.stick_figure_panels(fig, model, result.t, result.qpos, every=0.125, color="0.35",
+                                 title="PD jog, frames every 125 ms (cf. Fig. 3-2, top):")
     paths.append(plotting.save_figure(fig, out / "fig3-2_stick_figure.png"))
     fig, ax = plotting.new_figure()
     plotting.hip_velocity(ax, fine["t"], fine["qvel"][:, ix], label="PD jog")

@@ -22,7 +22,7 @@ import numpy as np
 from gait_envs.controllers.jog import JogConfig, run_jog
 from gait_envs.io import read_json, write_json
 
-TARGET = {"finish_time": 6.64, "steps": 22, "top_speed": 4.3}  # thesis §3.2.5, Fig. 3-3
+TARGET = {"finish_time": 6.64, "foot_contacts": 22, "top_speed": 4.3}  # thesis §3.2.5, Fig. 3-3
 LATEST_TOP_SPEED = 5.0  # s: the top speed must come well before the line
 # Fields searched, with the initial search step of each (in the field's unit).
 TUNED = {
@@ -43,11 +43,11 @@ def _steps(grf_z: np.ndarray, weight: float, threshold: float) -> int:
 
 
 def objective(record: dict, distance: float = 20.0) -> float:
-    """|t_f - 6.64| / 0.05 s + |steps - 22| + |v_top - 4.3| / 0.05 m/s + (t_top - 5 s)^+ / 0.1 s;
+    """|t_f - 6.64| / 0.05 s + |foot contacts - 22| + |v_top - 4.3| / 0.05 m/s + (t_top - 5 s)^+ / 0.1 s;
     a fall or no finish: 100 + metres short."""
     if record["finish_time"] is None:
         return 100.0 + distance - record["distance_covered"]
-    return (abs(record["finish_time"] - TARGET["finish_time"]) / 0.05 + abs(record["steps"] - TARGET["steps"])
+    return (abs(record["finish_time"] - TARGET["finish_time"]) / 0.05 + abs(record["foot_contacts"] - TARGET["foot_contacts"])
             + abs(record["top_speed"] - TARGET["top_speed"]) / 0.05
             + max(record["time_to_top_speed"] - LATEST_TOP_SPEED, 0.0) / 0.1)
 
@@ -61,7 +61,7 @@ def score(config: JogConfig, distance: float = 20.0) -> dict:
     steps = _steps(result.grf[:, 1], weight, config.contact_threshold) + _steps(result.grf[:, 3], weight,
                                                                                config.contact_threshold)
     record = {"finish_time": result.finish_time, "fell": result.fell, "top_speed": float(speed[k]),
-              "time_to_top_speed": float(result.t[k]), "steps": steps,
+              "time_to_top_speed": float(result.t[k]), "foot_contacts": steps,
               "distance_covered": float(result.qpos[-1, 0])}
     record["score"] = objective(record, distance)
     return record
@@ -99,7 +99,7 @@ def search(*, budget: int, out: Path, seed: int, start: JogConfig = JogConfig(),
         scale *= GROW if improved else SHRINK
         top = min(log, key=lambda r: r["score"])
         print(f"[jog-tune] {len(log):4d} jogs  best score {top['score']:.3f}: t_f {top['finish_time']}, "
-              f"{top['steps']} steps, top speed {top['top_speed']:.2f} m/s at {top['time_to_top_speed']:.2f} s; "
+              f"{top['foot_contacts']} foot contacts, top speed {top['top_speed']:.2f} m/s at {top['time_to_top_speed']:.2f} s; "
               f"step scale {scale:.2f}", flush=True)
     best = min(log, key=lambda r: r["score"])
     write_json(out / "best_config.json", best["config"])

@@ -2,12 +2,15 @@
 
 Minimise t_f subject to the model's dynamics (multiple shooting, 40 Hz nodes on the PD
 jog's clock), the actuator bounds (x ``--bounds-scale``), Appendix A's coordinate bounds,
-zero initial velocities and leg lengths 1.0 m, and the trunk COM at x = 0 at the start
-and at x >= ``--distance`` at t_f.  The initial guess is the PD jog at its own control
-nodes (so it starts dynamically consistent).  The solve runs in stages: each stage
-bounds t_f by 1.02 x the previous stage's t_f and takes just enough RK4 substeps per
-interval for dt <= the MJCF's 0.5 ms there.  Writes summary.json, solution.npz (the
-sprint), jog.npz and figures mirroring Figs. 3-2..3-8 to ``--out``.
+a standing start at rest (zero velocities, leg lengths 1.0 m, the feet carrying 0.9-1.1 body
+weights, neither deeper than one foot standing alone), and the trunk COM at x = 0 at the
+start and at x >= ``--distance`` at t_f.  The initial guess is the PD jog at its own control
+nodes (so it starts dynamically consistent), or ``--warm-start`` a saved solution.  The solve
+runs in stages: each stage bounds t_f by its feasible start's t_f and takes just enough RK4
+substeps per interval for dt <= the MJCF's step there; ``--max-wall-time`` caps the solving.
+Writes summary.json, solution.npz (the sprint), solution_verified.npz (the same t_f at
+``--verify-timestep``), jog.npz and figures mirroring Figs. 3-2..3-8 to ``--out``;
+``--variants`` runs the thesis' three variants from the base optimum.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from gait_envs.contact import MARHEFKA_ORIN, tension_free
+from gait_envs.contact import MARHEFKA_ORIN, ContactParameters, tension_free
 from gait_envs.controllers.jog import JogResult, run_jog
 from gait_envs.gait import REPLAY_SUBSTEPS, contact_audit, gait_metrics, resimulate, step_table
 from gait_envs.gait import trunk_com_x as trunk_com_x_np
@@ -35,7 +38,7 @@ from gait_envs.optimizers.shooting import solution_arrays
 from gait_envs.studies.jog import load_config
 
 THESIS = {  # Ch. 3 results (§3.3, §3.4)
-    "finish_time": 2.79, "jog_finish_time": 6.64, "top_speed": 8.5, "steps": 21, "mean_contact_time": 0.065,
+    "finish_time": 2.79, "jog_finish_time": 6.64, "top_speed": 8.5, "foot_contacts": 21, "mean_contact_time": 0.065,
     "initial_trunk_lean_deg": 90.0, "min_trunk_lean_deg": 35.0, "min_trunk_lean_time": 1.97,
     "net_horizontal_impulse_bw_s": 1.011, "fourth_step_propulsive_impulse_bw_s": 0.167,
     "finish_time_bounds_plus_10pct": 2.65, "finish_time_bounds_minus_10pct": 2.93, "finish_time_15m": 2.23,
@@ -50,7 +53,8 @@ STALL = 1e-3  # a stage that shortens t_f by less than this fraction ends the so
 MIN_STAGE_ITERATIONS = 2  # a stage this short whose end does not project ends the solve
 SHRINK = 0.97  # t_f factor of the time-scaled start tried when IPOPT's iterate does not project
 QUICK = {"distance": 1.0, "max_iterations": 30, "stage_iterations": 15}
-MAX_WALL_TIME = 600.0  # s: the default run starts no new stage after this (issue 9: <= 15 min in all)
+MAX_WALL_TIME = 660.0  # s of solving: IPOPT stops and no new stage starts after this (issue 9: <= 15 min in all)
+MIN_STAGE_WALL_TIME = 30.0  # s: a stage started near the budget still gets this much
 VARIANTS = {  # name: (bounds scale, distance [m], thesis finish time [s]) (§3.4)
     "sprint20m_bounds110": (1.1, 20.0, 2.65),
     "sprint20m_bounds090": (0.9, 20.0, 2.93),
@@ -59,7 +63,7 @@ VARIANTS = {  # name: (bounds scale, distance [m], thesis finish time [s]) (§3.
 SLOW_DOWN = (1.0, 1.03, 1.06, 1.1, 1.15, 1.2, 1.3)  # time factors tried on a warm start that does not project
 UNITS = {
     "finish_time": "s", "duration": "s", "top_speed": "m/s (hip, forward)", "time_to_top_speed": "s",
-    "steps": "foot contacts (vertical GRF > 0.01 BW for > 10 ms)", "mean_contact_time": "s",
+    "foot_contacts": "count (vertical GRF > 0.01 BW for > 10 ms)", "mean_contact_time": "s",
     "initial_trunk_lean_deg": "deg, -theta_t: positive = trunk leaning forward",
     "min_trunk_lean_deg": "deg, -theta_t: positive = trunk leaning forward", "min_trunk_lean_time": "s",
     "*_impulse_bw_s": "body weight x s; horizontal: + forward", "min_vertical_grf_n": "N (negative = floor pulls)",
@@ -83,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage-iterations", type=int, default=250,
                         help="IPOPT iterations per stage, between Newton projections (0: one stage)")
     parser.add_argument("--max-wall-time", type=float, default=MAX_WALL_TIME,
-                        help="no new stage after this many seconds of solving [s] (inf: no limit)")
+                        help="seconds of solving after which IPOPT stops and no new stage starts (inf: no limit)")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
     parser.add_argument("--hessian", choices=("limited-memory", "block-bfgs"), default=SOLVER.hessian,
                         help="IPOPT's Hessian approximation (optimizers.SolverOptions.hessian)")
@@ -125,26 +129,24 @@ def foot_height(model: mujoco.MjModel, side: str):
 
 def resting_grf(model: mujoco.MjModel, side: str):
     """(penetration delta [m], vertical GRF [N]) of a foot at rest, eqs. 3.9-3.12 with
-    delta' = 0 and the foot's own ``site_user`` parameters, as functions of the state vector."""
-    site = model.site(f"foot_{side}").id
-    if int(model.site_user[site, 0]) != MARHEFKA_ORIN:
-        raise ValueError(f"foot_{side} does not use the Marhefka-Orin law (site_user[0] = {model.site_user[site, 0]})")
-    a, _, _, _, s_height, s_tension = model.site_user[site, 1:7]
-    rest_factor = float(tension_free(1.0, s_tension))  # eq. 3.9's (1 + b delta') at delta' = 0
+    delta' = 0 and the foot's own contact parameters, as functions of the state vector."""
+    params = ContactParameters(model, f"foot_{side}")
+    if params.law != MARHEFKA_ORIN:
+        raise ValueError(f"foot_{side} does not use the Marhefka-Orin law (law {params.law})")
+    rest_factor = float(tension_free(1.0, params.s_tension))  # eq. 3.9's (1 + b delta') at delta' = 0
     height = foot_height(model, side)
 
     def delta(s):
         h = height(s)
-        return -h * (0.5 + 0.5 * ca.tanh(-h / s_height))
+        return -h * (0.5 + 0.5 * ca.tanh(-h / params.s_height))
 
-    return delta, lambda s: a * delta(s) ** 3 * rest_factor
+    return delta, lambda s: params.a * delta(s) ** 3 * rest_factor
 
 
 def static_depth(model: mujoco.MjModel, load: float) -> float:
     """Penetration [m] at which one foot at rest carries ``load`` [N] (eq. 3.9 with delta' = 0)."""
-    site = model.site("foot_R").id
-    a, s_tension = model.site_user[site, 1], model.site_user[site, 6]
-    return float((load / (a * tension_free(1.0, s_tension))) ** (1.0 / 3.0))
+    params = ContactParameters(model, "foot_R")
+    return float((load / (params.a * tension_free(1.0, params.s_tension))) ** (1.0 / 3.0))
 
 
 def add_standing_start(problem: ShootingProblem, model: mujoco.MjModel) -> None:
@@ -272,7 +274,11 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
               flush=True)
         stage_start = time.perf_counter()
         tf_start, st0, u0 = shooting.unpack(shooting.unscale(first.w))
-        result = solve(shooting, Guess(tf_start, st0, u0), replace(options, max_iterations=max(limit, 1)),
+        # IPOPT stops at the wall-time budget too, so that a stage cannot overrun it
+        remaining = max(max_wall_time - (time.perf_counter() - start), MIN_STAGE_WALL_TIME)
+        result = solve(shooting, Guess(tf_start, st0, u0),
+                       replace(options, max_iterations=max(limit, 1),
+                               max_wall_time=float(min(options.max_wall_time, remaining))),
                        out_dir=stage_out)
         # IPOPT's last iterate, else its lowest-t_f iterates near the constraints
         # (SolverOptions.candidate_violations), projected with t_f held.
@@ -478,15 +484,16 @@ def run_variants(args) -> dict:
     warm-started from it (continuation in the bound scale or the distance) into its own folder."""
     root = Path(args.out)
     base_dir = root / "sprint20m"
-    if args.resume and (base_dir / "summary.json").is_file():
-        base = read_json(base_dir / "summary.json")
+    base = read_json(base_dir / "summary.json") if (base_dir / "summary.json").is_file() else {}
+    if args.resume and _is_result_of(base, 1.0, 20.0):
         print(f"base: reusing {base_dir} (t_f {base['finish_time']:.4f} s)", flush=True)
     else:
         base = run_one(argparse.Namespace(**{**vars(args), "variants": False, "out": base_dir}))
     rows = {"sprint20m": _variant_row(base, 1.0, 20.0, THESIS["finish_time"], base["finish_time"])}
     for name, (scale, distance, thesis) in VARIANTS.items():
-        if args.resume and (root / name / "summary.json").is_file():
-            summary = read_json(root / name / "summary.json")
+        previous = read_json(root / name / "summary.json") if (root / name / "summary.json").is_file() else {}
+        if args.resume and _is_result_of(previous, scale, distance):
+            summary = previous
         else:
             print(f"variant {name}: bounds x{scale:g}, {distance:g} m, warm start {base_dir / 'solution.npz'}",
                   flush=True)
@@ -497,6 +504,13 @@ def run_variants(args) -> dict:
     table = {"variants": rows, "units": {"finish_time": "s", "thesis_finish_time": "s", "error_percent": "%"}}
     write_json(root / "sprint_variants.json", table)
     return {k: v["finish_time"] for k, v in rows.items()}
+
+
+def _is_result_of(summary: dict, scale: float, distance: float) -> bool:
+    """Whether a summary is this version's result for the bound scale and distance (a folder
+    written by an older version, without ``feasible``, is solved again)."""
+    return ("feasible" in summary and summary.get("bounds_scale") == scale and summary.get("distance") == distance
+           )
 
 
 def _variant_row(summary: dict, scale: float, distance: float, thesis: float, base_time: float) -> dict:

@@ -24,16 +24,14 @@ def write_all(out: Path, *, model: mujoco.MjModel, body_weight: float, jog: dict
     it, ir = (model.joint(n).qposadr[0] for n in ("theta_t", "theta_R"))
     paths = []
 
-    fig = plotting.Figure(figsize=(10.0, 6.0), layout="constrained")
-    top, middle, bottom = fig.subplots(3, 1)
-    plotting.stick_figure(top, model, jog["t"], jog["qpos"], every=0.125, color=JOG)
-    top.set_title(f"PD jog, {jog['t'][-1]:.2f} s, frames every 125 ms")
-    plotting.stick_figure(middle, model, sprint["t"], sprint["qpos"], every=0.053)
-    middle.set_title(f"optimised sprint, {sprint['t'][-1]:.2f} s, frames every 53 ms")
-    first = np.flatnonzero(sprint["qpos"][:, model.joint("x").qposadr[0]] > 5.0)
-    end = first[0] + 1 if first.size else len(sprint["t"])
-    plotting.stick_figure(bottom, model, sprint["t"][:end], sprint["qpos"][:end], every=0.053)
-    bottom.set_title("sprint, first 5 m (cf. Fig. 3-2)")
+    for name, sim, every, color in (("jog", jog, 0.125, JOG), ("sprint", sprint, 0.053, SPRINT)):
+        x_end = float(sim["qpos"][-1, model.joint("x").qposadr[0]])
+        fig = plotting.Figure(figsize=(8.0, 1.9 * plotting.panel_rows(x_end)), layout="constrained")
+        label = "PD jog" if name == "jog" else "optimised sprint"
+        plotting.stick_figure_panels(fig, model, sim["t"], sim["qpos"], every=every, color=color,
+                                     title=f"{label}, {sim['t'][-1]:.2f} s, frames every {every * 1e3:.0f} ms:")
+        if name == "jog":
+            paths.append(plotting.save_figure(fig, out / "fig3-2_stick_figures_jog.png", dpi=100))
     paths.append(plotting.save_figure(fig, out / "fig3-2_stick_figures.png", dpi=100))
 
     fig, ax = plotting.new_figure(6.0, 3.5)
