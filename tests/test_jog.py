@@ -198,3 +198,14 @@ def test_gait_metrics_cut_at_the_finish_line(jog20):
     assert env_finish["finish_time"] == pytest.approx(result.finish_time, abs=2e-4)
     assert gait.crossing_time(np.array([0.0, 1.0, 2.0]), np.array([0.0, 2.0, 4.0]), 3.0) == pytest.approx(1.5)
     assert gait.crossing_time(np.array([0.0, 1.0]), np.array([0.0, 1.0]), 5.0) is None
+
+
+def test_jog_commands_stay_inside_the_actuator_ranges():
+    """The jog's commands keep ``ctrl_margin`` inside the ranges, also for a weaker model (the
+    sprint's x0.9 variant starts from such a jog): no control of the guess sits on a bound."""
+    for scale in (1.0, 0.5):
+        result = run_jog(distance=0.5, bounds_scale=scale)
+        limit = JogConfig().ctrl_margin * scale * np.array([140.0, 140.0, 400.0, 400.0])
+        assert np.all(np.abs(result.ctrl) <= limit + 1e-9)
+        if scale < 1.0:  # the weak model's leg forces saturate: the margin is what bounds them
+            assert np.any(np.isclose(np.abs(result.ctrl), limit))

@@ -91,6 +91,9 @@ def test_quick_sprint_beats_the_jog(tmp_path):
     assert audit["start_max_speed"] == 0.0 and 0.9 - 1e-6 <= audit["start_vertical_grf_bw"] <= 1.1 + 1e-6
     assert audit["start_max_penetration_m"] <= sprint20m.static_depth(load_model(SLIP_BIPED), 11.98 * 9.81) + 1e-7
     assert summary["n_variables"] == 1 + summary["n_nodes"] * 14 + (summary["n_nodes"] - 1) * 4
+    # active limits are listed: the load constraint is reported when the start sits on it
+    at_light_start = abs(audit["start_vertical_grf_bw"] - 0.9) < 1e-6
+    assert at_light_start == any("total vertical GRF" in c and "lower" in c for c in summary["active_constraints"])
     assert summary["steps_table"] and all(r["contact_time"] > 0 for r in summary["steps_table"])
     timesteps = np.load(tmp_path / "solution.npz")["timestep"]
     assert np.all(timesteps <= load_model(SLIP_BIPED).opt.timestep + 1e-12)  # RK4 never above the MJCF's 0.25 ms

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from gait_envs.models import SLIP_BIPED
-from gait_envs.models.slip import SIDES, SlipBiped
+from gait_envs.models.slip import SIDES
 
 # Sprint20m-v0 observation indices (see SprintEnv's docstring).
 _OBS_LEG_LENGTH = {"R": 1, "L": 2}
@@ -203,13 +203,16 @@ class JogResult:
                 "timestep": np.full(n - 1, self.timestep), "model": self.model_file, "grf": self.grf}
 
 
-def run_jog(distance: float = 20.0, config: JogConfig = JogConfig(), time_limit: float = 15.0) -> JogResult:
+def run_jog(distance: float = 20.0, config: JogConfig = JogConfig(), time_limit: float = 15.0,
+            bounds_scale: float = 1.0) -> JogResult:
     """Runs the PD jog from rest over ``distance`` metres as a ``Sprint20m-v0`` episode.
 
-    Deterministic (no reset noise).  Stops at the finish, a fall or ``time_limit`` seconds;
+    Deterministic (no reset noise).  ``bounds_scale`` scales the actuator ranges (the env's, so the
+    controller's commands stay inside them).  Stops at the finish, a fall or ``time_limit`` seconds;
     ``JogResult.finish_time`` is None unless the finish was reached.
     """
-    env = gym.make("Sprint20m-v0", distance=distance, time_limit=time_limit, reset_noise_scale=0.0)
+    env = gym.make("Sprint20m-v0", distance=distance, time_limit=time_limit, reset_noise_scale=0.0,
+                   bounds_scale=bounds_scale)
     try:
         sim = env.unwrapped
         obs, _ = env.reset(seed=0)

@@ -446,6 +446,18 @@ def warm_start_guess(model: mujoco.MjModel, path: Path, distance: float) -> Gues
     return Guess(float(sol["t"][last]), states[:last + 1].copy(), sol["ctrl"][:last].copy())
 
 
+def _projects(model: mujoco.MjModel, guess: Guess, distance: float, threads: int) -> bool:
+    """Whether ``guess`` (controls clipped) projects onto the constraints, up to ``SLOW_DOWN``."""
+    try:
+        start = _feasible_start(model, guess, distance=distance, previous_substeps=None, threads=threads,
+                                slow_down=SLOW_DOWN, label="warm start")
+    except RuntimeError as err:
+        print(f"{err}", flush=True)
+        return False
+    start.shooting.close()
+    return True
+
+
 def check_args(args) -> dict:
     """ValueError naming the first bad option; the effective settings otherwise."""
     s = _settings(args)
@@ -497,9 +509,15 @@ def run_variants(args) -> dict:
         else:
             print(f"variant {name}: bounds x{scale:g}, {distance:g} m, warm start {base_dir / 'solution.npz'}",
                   flush=True)
-            summary = run_one(argparse.Namespace(**{**vars(args), "variants": False, "out": root / name,
-                                                    "bounds_scale": scale, "distance": distance,
-                                                    "warm_start": base_dir / "solution.npz", "resume": False}))
+            try:
+                summary = run_one(argparse.Namespace(**{**vars(args), "variants": False, "out": root / name,
+                                                        "bounds_scale": scale, "distance": distance,
+                                                        "warm_start": base_dir / "solution.npz", "resume": False}))
+            except (RuntimeError, ValueError) as err:  # one variant's failure does not stop the others
+                print(f"variant {name} failed: {err}", flush=True)
+                rows[name] = {"bounds_scale": scale, "distance": distance, "finish_time": None,
+                              "thesis_finish_time": thesis, "error": str(err)}
+                continue
         rows[name] = _variant_row(summary, scale, distance, thesis, base["finish_time"])
     table = {"variants": rows, "units": {"finish_time": "s", "thesis_finish_time": "s", "error_percent": "%"}}
     write_json(root / "sprint_variants.json", table)
@@ -539,6 +557,16 @@ def run_one(args) -> dict:
     if args.warm_start is not None:
         guess = warm_start_guess(model, Path(args.warm_start), s["distance"])
         source = str(args.warm_start)
+        if args.bounds_scale < 1.0 and not _projects(model, guess, s["distance"], args.threads):
+            # A weaker model cannot follow the stronger one's optimum: start from the PD jog run
+            # with the weaker actuators instead (its commands stay inside their ranges).
+            weak_jog = run_jog(distance=s["distance"], config=load_config(args.jog_config),
+                               bounds_scale=args.bounds_scale)
+            if weak_jog.finish_time is None:
+                raise RuntimeError(f"neither {args.warm_start} nor the PD jog with bounds x{args.bounds_scale:g} "
+                                   f"gives a feasible start")
+            guess = jog_guess(weak_jog, args.nodes_per_second)
+            source = f"PD jog with bounds x{args.bounds_scale:g} ({args.warm_start} does not project)"
     else:
         guess = jog_guess(jog, args.nodes_per_second)
         source = "PD jog"
@@ -614,6 +642,7 @@ def run_one(args) -> dict:
         "bounds_scale": args.bounds_scale,
         "threads": args.threads,
         "active_bounds": active_bounds(shooting, w),
+        "active_constraints": active_node_constraints(shooting.problem, np.hstack([sol["qpos"], sol["qvel"]])),
         "multistart": multistart,
         "multistart_spread": spread,
         "verified": verified,
@@ -637,6 +666,22 @@ def run_one(args) -> dict:
     write_json(out / "summary.json", summary)
     shooting.close()
     return summary
+
+
+def active_node_constraints(problem: ShootingProblem, states: np.ndarray, tolerance: float = 1e-6) -> list[str]:
+    """Inequality node constraints at one of their bounds at the optimum (relative ``tolerance``),
+    e.g. the standing start's load at 0.9 body weights."""
+    active = []
+    for c in problem.node_constraints:
+        value = np.asarray(c.fun(ca.DM(states[c.node]))).ravel()
+        for k, v in enumerate(value):
+            lo, hi = c.lower[k], c.upper[k]
+            if lo == hi:
+                continue
+            for bound, side in ((lo, "lower"), (hi, "upper")):
+                if np.isfinite(bound) and abs(v - bound) <= tolerance * max(1.0, abs(bound)):
+                    active.append(f"{c.name}[{k}] {side}")
+    return active
 
 
 def active_bounds(shooting: MultipleShooting, w: np.ndarray, tolerance: float = 1e-4) -> dict:
