@@ -18,7 +18,7 @@ import argparse
 import json
 import re
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
@@ -318,11 +318,13 @@ def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, opt
         k += 1
 
 
+@dataclass
 class _Start:
     """A projected start: its transcription, substeps and projection."""
 
-    def __init__(self, shooting, substeps, projection):
-        self.shooting, self.substeps, self.projection = shooting, substeps, projection
+    shooting: MultipleShooting
+    substeps: int
+    projection: object
 
 
 def _feasible_start(model: mujoco.MjModel, guess: Guess, *, distance: float, previous_substeps: int | None,
@@ -500,7 +502,8 @@ def run_variants(args) -> dict:
     if args.resume and _is_result_of(base, 1.0, 20.0):
         print(f"base: reusing {base_dir} (t_f {base['finish_time']:.4f} s)", flush=True)
     else:
-        base = run_one(argparse.Namespace(**{**vars(args), "variants": False, "out": base_dir}))
+        base = run_one(argparse.Namespace(**{**vars(args), "variants": False, "out": base_dir, "bounds_scale": 1.0,
+                                              "distance": 20.0}))
     rows = {"sprint20m": _variant_row(base, 1.0, 20.0, THESIS["finish_time"], base["finish_time"])}
     for name, (scale, distance, thesis) in VARIANTS.items():
         previous = read_json(root / name / "summary.json") if (root / name / "summary.json").is_file() else {}
