@@ -146,7 +146,7 @@ def resting_grf(model: mujoco.MjModel, side: str):
 def static_depth(model: mujoco.MjModel, load: float) -> float:
     """Penetration [m] at which one foot at rest carries ``load`` [N] (eq. 3.9 with delta' = 0)."""
     params = ContactParameters(model, "foot_R")
-    return float((load / (params.a * tension_free(1.0, params.s_tension))) ** (1.0 / 3.0))
+    return params.static_penetration(load / tension_free(1.0, params.s_tension))  # a delta^3 smax(1) = load
 
 
 def add_standing_start(problem: ShootingProblem, model: mujoco.MjModel) -> None:
@@ -530,8 +530,7 @@ def run_variants(args) -> dict:
 def _is_result_of(summary: dict, scale: float, distance: float) -> bool:
     """Whether a summary is this version's result for the bound scale and distance (a folder
     written by an older version, without ``feasible``, is solved again)."""
-    return ("feasible" in summary and summary.get("bounds_scale") == scale and summary.get("distance") == distance
-           )
+    return "feasible" in summary and summary.get("bounds_scale") == scale and summary.get("distance") == distance
 
 
 def _variant_row(summary: dict, scale: float, distance: float, thesis: float, base_time: float) -> dict:
