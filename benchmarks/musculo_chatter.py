@@ -3,7 +3,8 @@
 0.5 s of open-loop standing at excitation 0.05 (the scene of
 ``tests/test_musculo_model.py::test_quiet_stance_bounded_and_smooth``), per integrator and
 step: the number of steps on which the change of total vertical GRF flips sign (chatter
-flips on nearly every step), the largest change per step [BW], and mj_step/s of each.
+flips on nearly every step), the largest change per step [BW], and mj_step/s of each;
+"+ filter" rows run the native stiffness filter (``load_filtered_model``, limit z0).
 
     python benchmarks/musculo_chatter.py
 """
@@ -14,15 +15,21 @@ import time
 import mujoco
 import numpy as np
 
-from gait_envs.models import load_model
+from gait_envs.models import load_filtered_model, load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped, standing_state
 
 DURATION = 0.5  # s
 EXCITATION = 0.05
 
 
-def stance(integrator: str, timestep: float) -> tuple[int, int, float, float]:
-    model = load_model(MUSCULO_BIPED)
+SCHEMES = (  # integrator, step [s], stiffness limit z0 or None
+    ("RK4", 5e-4, None), ("RK4", 2.5e-4, None), ("EULER", 5e-4, None), ("EULER", 2.5e-4, None),
+    ("EULER", 6.25e-5, None), ("RK4", 5e-4, 2.0), ("EULER", 2.5e-4, 1.0), ("EULER", 1.25e-4, 1.0),
+)
+
+
+def stance(integrator: str, timestep: float, z0: float | None = None) -> tuple[int, int, float, float]:
+    model = load_model(MUSCULO_BIPED) if z0 is None else load_filtered_model(MUSCULO_BIPED, z0)
     model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator}")
     model.opt.timestep = timestep
     data = mujoco.MjData(model)
@@ -43,11 +50,11 @@ def stance(integrator: str, timestep: float) -> tuple[int, int, float, float]:
 
 
 def main() -> None:
-    print(f"{'integrator':<12} {'step [ms]':>9} {'dGRF sign flips':>16} {'max |dGRF| [BW]':>16} {'mj_step/s':>10}")
-    for integrator in ("RK4", "EULER"):
-        for timestep in (5e-4, 2.5e-4):
-            flips, steps, largest, rate = stance(integrator, timestep)
-            print(f"{integrator:<12} {timestep * 1e3:9.2f} {flips:>7}/{steps:<8} {largest:16.4f} {rate:10.0f}")
+    print(f"{'integrator':<21} {'step [ms]':>9} {'dGRF sign flips':>16} {'max |dGRF| [BW]':>16} {'mj_step/s':>10}")
+    for integrator, timestep, z0 in SCHEMES:
+        flips, steps, largest, rate = stance(integrator, timestep, z0)
+        label = integrator + (f" + filter z0={z0:g}" if z0 else "")
+        print(f"{label:<21} {timestep * 1e3:9.4g} {flips:>7}/{steps:<8} {largest:16.4f} {rate:10.0f}")
 
 
 if __name__ == "__main__":

@@ -46,3 +46,20 @@ def load_model(name: str) -> mujoco.MjModel:
         model = mujoco.MjModel.from_xml_path(str(path))
     check_sites(model)
     return model
+
+
+STIFFNESS_LIMIT = "gait_stiffness_limit"  # custom numeric read by the native callbacks
+
+
+def load_filtered_model(name: str, stiffness_limit: float) -> mujoco.MjModel:
+    """A packaged model with the native stiffness filter on: its contact-damping and
+    fibre-length modes are seen by the integrator with h*lambda below ``stiffness_limit``
+    (gait_envs/native/stiffness.c; docs/model-notes.md).  No model file sets it by default."""
+    if not np.isfinite(stiffness_limit) or stiffness_limit <= 0:
+        raise ValueError(f"stiffness_limit must be a positive number, got {stiffness_limit!r}")
+    _native.install()
+    spec = mujoco.MjSpec.from_string(asset_text(name))
+    spec.add_numeric(name=STIFFNESS_LIMIT, data=[float(stiffness_limit)])
+    model = spec.compile()
+    check_sites(model)
+    return model

@@ -24,6 +24,24 @@
 void gait_contact_point(int kind, const mjtNum* params, mjtNum height,
                         mjtNum vel_x, mjtNum vel_z, mjtNum out[GAIT_CONTACT_OUT]);
 
+/* Same, plus the velocity derivatives of the force on the foot, d[0] = dF_x/dv_x and
+ * d[1] = dF_z/dv_z, for the stiffness filter. */
+void gait_contact_point_deriv(int kind, const mjtNum* params, mjtNum height, mjtNum vel_x,
+                              mjtNum vel_z, mjtNum out[GAIT_CONTACT_OUT], mjtNum deriv[2]);
+
+/* Stiffness filter (stiffness.c).  The custom numeric GAIT_STIFFNESS_LIMIT holds z0, the
+ * largest h*lambda RK4 is to see from a contact-damping or fibre-length mode; 0 if the
+ * model has none (no filter: the thesis' vector field as it is). */
+#define GAIT_STIFFNESS_LIMIT "gait_stiffness_limit"
+mjtNum gait_stiffness_limit(const mjModel* m);
+/* g(z) = (1 + u^3) / (1 + u^3 + u^4), u = z / z0: the factor on a mode of rate lambda, z = h lambda. */
+mjtNum gait_filter_gain(mjtNum z, mjtNum z0);
+/* Correction to nrow contact-force rows (Jacobian rows jac, nrow x nv) whose velocity
+ * parts force_d have damping coefficients damping (>= 0, N s/m): each generalised
+ * eigenmode of (h J' diag(damping) J, M) gets its damping force scaled by g. */
+void gait_filter_damping(const mjModel* m, mjData* d, mjtNum z0, int nrow, const mjtNum* jac,
+                         const mjtNum* damping, const mjtNum* force_d, mjtNum* correction);
+
 /* Adds all contact-site forces of the model to qfrc_passive. */
 void gait_contact_passive(const mjModel* m, mjData* d);
 

@@ -87,21 +87,37 @@ static mjtNum muscle_activation(const mjModel* m, const mjData* d, int id) {
   return clamp(d->act[m->actuator_actadr[id] + 1], m->actuator_dynprm[id * mjNDYN + 2], 1.0);
 }
 
-static void evaluate(const mjModel* m, const mjData* d, int id, mjtNum out[GAIT_MUSCLE_OUT]) {
+/* Muscle state of actuator id with fibre length l_ce (the state's own, or a probe). */
+static void evaluate_at(const mjModel* m, const mjData* d, int id, mjtNum l_ce, mjtNum out[GAIT_MUSCLE_OUT]) {
   gait_muscle_state(m->actuator_gainprm + id * mjNGAIN, m->actuator_biasprm + id * mjNBIAS,
-                    gait_muscle_length(m, d, id), d->act[m->actuator_actadr[id]],
-                    muscle_activation(m, d, id), out);
+                    gait_muscle_length(m, d, id), l_ce, muscle_activation(m, d, id), out);
+}
+
+static void evaluate(const mjModel* m, const mjData* d, int id, mjtNum out[GAIT_MUSCLE_OUT]) {
+  evaluate_at(m, d, id, d->act[m->actuator_actadr[id]], out);
 }
 
 /* With two activation states MuJoCo uses no return value: the derivatives of
- * l_CE and a are written into act_dot here. */
+ * l_CE and a are written into act_dot here.  With the model's stiffness limit set, the
+ * fibre rate is scaled by g(h lambda), lambda = -d(v_CE)/d(l_CE) by central differences
+ * (stiffness.c). */
 mjtNum gait_act_dyn(const mjModel* m, const mjData* d, int id) {
   if (!gait_is_muscle(m, id)) return 0;
   mjtNum out[GAIT_MUSCLE_OUT];
   evaluate(m, d, id, out);
   int adr = m->actuator_actadr[id];
   mjtNum* act_dot = ((mjData*)d)->act_dot;
-  act_dot[adr] = out[2];
+  mjtNum rate = out[2];
+  mjtNum z0 = gait_stiffness_limit(m);
+  if (z0 > 0) {
+    mjtNum l_ce = d->act[adr], eps = 1e-6 * m->actuator_gainprm[id * mjNGAIN + 1];
+    mjtNum ahead[GAIT_MUSCLE_OUT], behind[GAIT_MUSCLE_OUT];
+    evaluate_at(m, d, id, l_ce + eps, ahead);
+    evaluate_at(m, d, id, l_ce - eps, behind);
+    mjtNum slope = (ahead[2] - behind[2]) / (2 * eps);
+    if (slope < 0) rate *= gait_filter_gain(-slope * m->opt.timestep, z0);
+  }
+  act_dot[adr] = rate;
   act_dot[adr + 1] = gait_activation_rate(m->actuator_dynprm + id * mjNDYN,
                                           d->ctrl[m->actuator_ctrladr[id]], d->act[adr + 1]);
   return 0;
