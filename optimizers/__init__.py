@@ -1,15 +1,20 @@
 """Direct multiple-shooting trajectory optimisation on gait_envs' MuJoCo models.
 
 Declare a ``ShootingProblem`` (model, nodes, bounds, objective, constraints),
-transcribe it with ``MultipleShooting`` and ``solve`` it with IPOPT.
+transcribe it with ``MultipleShooting`` and ``solve`` it with IPOPT; or give a factory of
+such problems to a ``StageDriver``, which solves it in stages that shrink t_f, each ended
+by a Newton projection onto the constraints (``optimizers.driver``).
 """
+from gait_envs.optimizers.driver import (ProblemFactory, ProjectedStart, StagedSolution, StageDriver, StageSettings,
+                                         Verification, project_result, substeps_for)
 from gait_envs.optimizers.ipopt import SolveResult, SolverOptions, solve
 from gait_envs.optimizers.objectives import AverageSpeed, ControlEffort, Displacement, FinalTime
 from gait_envs.optimizers.problem import ShootingProblem, StateLayout, SymmetryMapping
-from gait_envs.optimizers.shooting import Guess, MultipleShooting, resample, solution_arrays
+from gait_envs.optimizers.shooting import Guess, MultipleShooting, resample, solution_arrays, solution_guess
 
 __all__ = [
     "AverageSpeed", "ControlEffort", "Displacement", "FinalTime", "Guess", "MultipleShooting",
-    "ShootingProblem", "SolveResult", "SolverOptions", "StateLayout", "SymmetryMapping",
-    "resample", "solution_arrays", "solve",
+    "ProblemFactory", "ProjectedStart", "ShootingProblem", "SolveResult", "SolverOptions", "StageDriver",
+    "StageSettings", "StagedSolution", "StateLayout", "SymmetryMapping", "Verification", "project_result",
+    "resample", "solution_arrays", "solution_guess", "solve", "substeps_for",
 ]

@@ -294,3 +294,10 @@ def solution_arrays(shooting: MultipleShooting, w: np.ndarray) -> dict[str, np.n
     nq, nv = shooting.problem.layout.nq, shooting.problem.layout.nv
     return {"t": np.linspace(0.0, tf, shooting.n), "qpos": s[:, :nq], "qvel": s[:, nq:nq + nv],
             "act": s[:, nq + nv:], "ctrl": u, "timestep": np.full(shooting.m, shooting.timestep(tf))}
+
+
+def solution_guess(sol: dict) -> Guess:
+    """The guess of a ``solution_arrays`` (or ``gait_envs.io.read_solution``) dict at its own
+    nodes: the inverse of ``solution_arrays``."""
+    act = sol.get("act", np.zeros((len(sol["t"]), 0)))
+    return Guess(float(sol["t"][-1]), np.hstack([sol["qpos"], sol["qvel"], act]), sol["ctrl"])

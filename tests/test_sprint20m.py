@@ -12,7 +12,7 @@ from gait_envs.io import read_solution
 
 from gait_envs.models import SLIP_BIPED, load_model
 from gait_envs.studies import sprint20m
-from gait_envs.optimizers import MultipleShooting
+from gait_envs.optimizers import MultipleShooting, substeps_for
 
 
 def test_trunk_com_expression_matches_mujoco(slip_model, rng):
@@ -55,7 +55,7 @@ def test_jog_guess_is_the_jog_at_its_own_nodes():
     model = load_model(SLIP_BIPED)
     n = len(guess.states)
     assert n == len(jog.t)
-    substeps = sprint20m.substeps_for(guess.final_time, n, model.opt.timestep)
+    substeps = substeps_for(guess.final_time, n, model.opt.timestep)
     assert substeps == 100
     p = sprint20m.sprint_problem(model, n_nodes=n, distance=0.5, substeps=substeps, final_time_max=guess.final_time)
     shooting = MultipleShooting(p)

@@ -5,9 +5,10 @@ jog's clock), the actuator bounds (x ``--bounds-scale``), Appendix A's coordinat
 a standing start at rest (zero velocities, leg lengths 1.0 m, the feet carrying 0.9-1.1 body
 weights, neither deeper than one foot standing alone), and the trunk COM at x = 0 at the
 start and at x >= ``--distance`` at t_f.  The initial guess is the PD jog at its own control
-nodes (so it starts dynamically consistent), or ``--warm-start`` a saved solution.  The solve
-runs in stages: each stage bounds t_f by its feasible start's t_f and takes just enough RK4
-substeps per interval for dt <= the MJCF's step there; ``--max-wall-time`` caps the solving.
+nodes (so it starts dynamically consistent), or ``--warm-start`` a saved solution.
+``optimizers.driver.StageDriver`` solves it in stages: each stage bounds t_f by its feasible
+start's t_f and takes just enough RK4 substeps per interval for dt <= the MJCF's step there;
+``--max-wall-time`` caps the solving.  This module is the declaration and its report.
 Writes summary.json, solution.npz (the sprint), solution_verified.npz (the same t_f at
 ``--verify-timestep``), jog.npz and figures mirroring Figs. 3-2..3-8 to ``--out``;
 ``--variants`` runs the thesis' three variants from the base optimum.
@@ -15,10 +16,9 @@ Writes summary.json, solution.npz (the sprint), solution_verified.npz (the same 
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import casadi as ca
@@ -31,10 +31,10 @@ from gait_envs.gait import REPLAY_SUBSTEPS, contact_audit, gait_metrics, resimul
 from gait_envs.gait import trunk_com_x as trunk_com_x_np
 from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import SLIP_BIPED, load_model
-from gait_envs.optimizers import FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, resample, solve
-from gait_envs.optimizers.feasibility import project
+from gait_envs.optimizers import (FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, StageDriver,
+                                  StageSettings, project_result, resample, solution_arrays, solution_guess, solve)
+from gait_envs.optimizers.diagnostics import active_bounds, active_node_constraints, replay_defects
 from gait_envs.optimizers.ipopt import default_threads
-from gait_envs.optimizers.shooting import solution_arrays
 from gait_envs.studies.jog import load_config
 
 THESIS = {  # Ch. 3 results (§3.3, §3.4)
@@ -49,12 +49,8 @@ HIP_HEIGHT = (0.7, 1.3)  # m, Appendix A bounds on y
 SPEED_BOUNDS = {"x": (-3.0, 15.0), "y": (-5.0, 5.0), "l_R": (-10.0, 10.0), "l_L": (-10.0, 10.0),
                 "theta_t": (-20.0, 20.0), "theta_R": (-40.0, 40.0), "theta_L": (-40.0, 40.0)}  # m/s, rad/s
 PROJECTION_TOLERANCE = 1e-7  # max violation after a Newton projection [m, rad, m/s, rad/s]: FD Jacobians stall near 5e-9 on a 20 m jog
-STALL = 1e-3  # a stage that shortens t_f by less than this fraction ends the solve
-MIN_STAGE_ITERATIONS = 2  # a stage this short whose end does not project ends the solve
-SHRINK = 0.97  # t_f factor of the time-scaled start tried when IPOPT's iterate does not project
 QUICK = {"distance": 1.0, "max_iterations": 30, "stage_iterations": 15}
 MAX_WALL_TIME = 660.0  # s of solving: IPOPT stops and no new stage starts after this (issue 9: <= 15 min in all)
-MIN_STAGE_WALL_TIME = 30.0  # s: a stage started near the budget still gets this much
 VARIANTS = {  # name: (bounds scale, distance [m], thesis finish time [s]) (§3.4)
     "sprint20m_bounds110": (1.1, 20.0, 2.65),
     "sprint20m_bounds090": (0.9, 20.0, 2.93),
@@ -189,11 +185,6 @@ def sprint_problem(model: mujoco.MjModel, *, n_nodes: int, distance: float, subs
     return p
 
 
-def substeps_for(final_time: float, n_nodes: int, max_timestep: float) -> int:
-    """Fewest RK4 steps per interval that keep dt <= ``max_timestep`` up to ``final_time``."""
-    return max(1, int(np.ceil(final_time / ((n_nodes - 1) * max_timestep) - 1e-9)))
-
-
 def jog_guess(jog: JogResult, nodes_per_second: float) -> Guess:
     """The jog at nodes every 1/``nodes_per_second`` s of its clock, up to its last node
     (the first control step past the finish).  At 40 Hz these are the jog's own 25 ms
@@ -208,224 +199,42 @@ def jog_guess(jog: JogResult, nodes_per_second: float) -> Guess:
                     final_time=min(intervals / nodes_per_second, jog.t[-1]))
 
 
-# --- solve in stages --------------------------------------------------------------------
-def _stage_dir(out: Path, k: int) -> Path:
-    return out / f"stage{k}"
+# --- solve ----------------------------------------------------------------------------
+def sprint_driver(model: mujoco.MjModel, distance: float, threads: int) -> StageDriver:
+    """The staged solve of ``sprint_problem`` over ``distance``, RK4 never above the MJCF's step."""
+    return StageDriver(partial(sprint_problem, model, distance=distance), max_timestep=float(model.opt.timestep),
+                       threads=threads, projection_tolerance=PROJECTION_TOLERANCE)
 
 
-def finished_stages(out: Path) -> list[int]:
-    """Numbers of the stages in ``out`` that wrote their feasible result (``stageK/end.npz``)."""
-    return sorted(int(p.name[5:]) for p in out.glob("stage*") if (p / "end.npz").is_file())
-
-
-def solve_in_stages(model: mujoco.MjModel, guess: Guess, *, distance: float, options: SolverOptions,
-                    stage_iterations: int, threads: int, out: Path, resume: bool, max_wall_time: float = np.inf):
-    """IPOPT bursts, each followed by a Newton projection onto the constraints.
-
-    A stage bounds t_f by its feasible start's t_f, takes the fewest substeps for
-    dt <= the MJCF's timestep there, projects its start (the substeps changed), runs IPOPT
-    for ``stage_iterations`` (0: the whole budget) and projects, with t_f held
-    (``optimizers.feasibility``), IPOPT's last iterate or else its lowest-t_f iterates within
-    ``SolverOptions.candidate_violations`` of the constraints (IPOPT's iterates on the stiff
-    contact cycle near them without converging).  If all fail or gain < 0.1 %, the start run 3 %
-    faster (speeds scaled, t_f x 0.97) is projected instead; if that fails too, the stage is repeated with
-    half the iterations.  Stops when IPOPT converges, t_f improves by < 0.1 %, or the iteration or
-    wall-time budget is spent.  Each stage writes ``stageK/end.npz`` (its feasible result)
-    and ``stageK/stage.json``; ``resume`` continues from the last one.
-    Returns (shooting, w, stages, last IPOPT result) of the best stage; the result is None
-    when ``resume`` finds the iteration budget already spent."""
-    n_nodes = len(guess.states)
-    stages: list[dict] = []
-    k, done, start = 0, 0, time.perf_counter()
-    if resume:
-        finished = finished_stages(out)
-        if finished:
-            k = finished[-1] + 1
-            stages = [json.loads((_stage_dir(out, j) / "stage.json").read_text()) for j in finished]
-            with np.load(_stage_dir(out, finished[-1]) / "end.npz") as z:
-                guess = Guess(float(z["final_time"]), z["states"], z["controls"])
-            done = sum(st["iterations"] for st in stages)
-            print(f"resuming after stage {finished[-1]}: t_f {guess.final_time:.4f} s, {done} iterations done",
-                  flush=True)
-    if stages and done >= options.max_iterations:
-        # Nothing left to solve (e.g. --resume to add a multi-start): the last stage's result.
-        last = stages[-1]
-        problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=last["substeps"],
-                                 final_time_max=last["start_final_time"])
-        shooting = MultipleShooting(problem, threads=threads)
-        print(f"iteration budget spent ({done}): keeping stage {len(stages) - 1}'s t_f {guess.final_time:.4f} s",
+def multistart(shooting: MultipleShooting, w: np.ndarray, options: SolverOptions, *, starts: int, noise: float,
+               iterations: int) -> list[dict]:
+    """Re-optimisations from the optimum perturbed by uniform ``noise`` (scaled units, seeds
+    0..starts-1), each projected onto the constraints (thesis §3.4: is the optimum local?)."""
+    runs = []
+    for k in range(starts):
+        rng = np.random.default_rng(k)
+        noisy = np.clip(w + rng.uniform(-noise, noise, size=w.shape), shooting.scaled_lower, shooting.scaled_upper)
+        tf, st, u = shooting.unpack(shooting.unscale(noisy))
+        r = solve(shooting, Guess(tf, st, u), replace(options, checkpoint_every=0, max_iterations=iterations))
+        end = project_result(shooting, r, tolerance=PROJECTION_TOLERANCE, label=f"multi-start {k}")
+        tf_end = None if end is None else shooting.unpack(shooting.unscale(end.w))[0]
+        runs.append({"seed": k, "noise": noise, "start_final_time": tf, "finish_time": tf_end,
+                     "max_defect": None if end is None else end.max_defect, "status": r.status,
+                     "iterations": r.iterations, "wall_time": r.wall_time})
+        print(f"multi-start {k}: {r.status}, " + (f"t_f = {tf_end:.4f} s" if end else "did not project"),
               flush=True)
-        return shooting, shooting.check_guess(guess), stages, None
-    iterations = stage_iterations or options.max_iterations
-    previous = stages[-1]["substeps"] if stages else None
-    while True:
-        # Fewer substeps as t_f falls; if the start then diverges or does not project (a hard
-        # contact needs dt below 0.5 ms), keep the previous stage's substeps.
-        first = _feasible_start(model, guess, distance=distance, previous_substeps=previous, threads=threads,
-                                slow_down=SLOW_DOWN if k == 0 else (1.0,), label=f"stage {k}")
-        shooting, substeps = first.shooting, first.substeps
-        first = first.projection
-        previous = substeps
-        limit = min(iterations, options.max_iterations - done)
-        stage_out = _stage_dir(out, k)
-        stage_out.mkdir(parents=True, exist_ok=True)
-        print(f"stage {k}: t_f {guess.final_time:.4f} s, {substeps} substeps "
-              f"(dt {guess.final_time / ((n_nodes - 1) * substeps) * 1e3:.3f} ms), {limit} IPOPT iterations",
-              flush=True)
-        stage_start = time.perf_counter()
-        tf_start, st0, u0 = shooting.unpack(shooting.unscale(first.w))
-        # IPOPT stops at the wall-time budget too, so that a stage cannot overrun it
-        remaining = max(max_wall_time - (time.perf_counter() - start), MIN_STAGE_WALL_TIME)
-        result = solve(shooting, Guess(tf_start, st0, u0),
-                       replace(options, max_iterations=max(limit, 1),
-                               max_wall_time=float(min(options.max_wall_time, remaining))),
-                       out_dir=stage_out)
-        # IPOPT's last iterate, else its lowest-t_f iterates near the constraints
-        # (SolverOptions.candidate_violations), projected with t_f held.
-        end = project_result(shooting, result, final_time_limit=(1 - STALL) * tf_start, label=f"stage {k}")
-        method = "ipopt"
-        if end is None:
-            # IPOPT ran beyond the linearisation or made no progress: shrink t_f instead
-            # (the start, time-scaled).
-            faster = shooting.pack(SHRINK * tf_start, _time_scaled(st0, SHRINK, shooting.problem), u0)
-            shrunk = project(shooting, shooting.scale(faster), tolerance=PROJECTION_TOLERANCE, verbose=False)
-            if shrunk.converged:
-                end, method = shrunk, "shrink"
-        projected = end is not None
-        if not projected:
-            end = first
-        tf, states, controls = shooting.unpack(shooting.unscale(end.w))
-        done += result.iterations
-        info = {"stage": k, "start_final_time": tf_start, "substeps": substeps, "iterations": result.iterations,
-                "ipopt_final_time": float(shooting.unscale(result.last_w)[0]),
-                "ipopt_max_defect": float(np.max(np.abs(shooting.defects(result.last_w)))),
-                "status": result.status, "ipopt_converged": result.success, "projected": projected, "method": method,
-                "final_time": tf, "max_defect": end.max_defect, "wall_time": result.wall_time,
-                "stage_wall_time": time.perf_counter() - stage_start}
-        np.savez(stage_out / "end.npz", final_time=tf, states=states, controls=controls)
-        write_json(stage_out / "stage.json", info)
-        stages.append(info)
-        print(f"stage {k} done: {result.status}, projected {projected} ({method}), t_f {tf_start:.4f} -> {tf:.4f} s, "
-              f"{done} iterations, {time.perf_counter() - start:.0f} s", flush=True)
-        converged = result.success and projected
-        stalled = projected and tf > (1 - STALL) * tf_start or not projected and iterations <= MIN_STAGE_ITERATIONS
-        out_of_budget = done >= options.max_iterations or time.perf_counter() - start >= max_wall_time
-        if converged or stalled or out_of_budget:
-            return shooting, end.w, stages, result
-        iterations = iterations if projected else max(MIN_STAGE_ITERATIONS, iterations // 2)
-        shooting.close()
-        guess = Guess(tf, states, controls)
-        k += 1
+    return runs
 
 
-@dataclass
-class _Start:
-    """A projected start: its transcription, substeps and projection."""
-
-    shooting: MultipleShooting
-    substeps: int
-    projection: object
-
-
-def _feasible_start(model: mujoco.MjModel, guess: Guess, *, distance: float, previous_substeps: int | None,
-                    threads: int, slow_down: tuple[float, ...], label: str) -> _Start:
-    """Projects ``guess`` (controls clipped to the bounds) onto the constraints with t_f held, at
-    the substeps for dt <= the MJCF's step (else the previous stage's); a warm start from a
-    stronger model or another distance that does not project is retried run ``slow_down``
-    times slower (speeds scaled, t_f x factor), which weaker actuators can follow."""
-    n_nodes = len(guess.states)
-    max_dt = float(model.opt.timestep)
-    worst = np.inf
-    for factor in slow_down:
-        tf = guess.final_time * factor
-        for substeps in dict.fromkeys(s for s in (substeps_for(tf, n_nodes, max_dt), previous_substeps) if s):
-            problem = sprint_problem(model, n_nodes=n_nodes, distance=distance, substeps=substeps,
-                                     final_time_max=tf)
-            shooting = MultipleShooting(problem, threads=threads)
-            states = _time_scaled(guess.states, factor, problem) if factor != 1.0 else guess.states
-            controls = np.clip(guess.controls, problem.control_lower, problem.control_upper)
-            w = shooting.scale(shooting.pack(tf, np.clip(states, problem.state_lower, problem.state_upper), controls))
-            first = project(shooting, w, tolerance=PROJECTION_TOLERANCE, verbose=False)
-            if first.converged:
-                if factor != 1.0:
-                    print(f"{label}: start projected run {factor:g} x slower (t_f {tf:.4f} s)", flush=True)
-                return _Start(shooting, substeps, first)
-            worst = min(worst, first.max_defect)
-            shooting.close()
-    raise RuntimeError(f"{label}: its start does not project onto the constraints (max defect {worst:.2e}), "
-                       f"also run up to {max(slow_down):g} x slower")
-
-
-def project_result(shooting: MultipleShooting, result, *, final_time_limit: float, label: str):
-    """The first of IPOPT's last iterate and its near-feasible candidates (``solve`` sorts them,
-    lowest t_f first) that projects onto the constraints with t_f held and t_f <=
-    ``final_time_limit``; None if none does."""
-    for w_try in [result.last_w] + [c.w for c in result.candidates]:
-        tf = shooting.unscale(w_try)[0]
-        if tf > final_time_limit:
-            continue
-        trial = project(shooting, w_try, tolerance=PROJECTION_TOLERANCE, verbose=False)
-        print(f"{label}: projecting an iterate at t_f {tf:.4f} s: "
-              f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
-        if trial.converged:
-            return trial
-    return None
-
-
-def verify_fine(model: mujoco.MjModel, sol: dict, *, distance: float, max_timestep: float, threads: int,
-                out: Path) -> dict:
-    """Is the optimum's t_f feasible for well-resolved dynamics?  Newton-projects the
-    solution, t_f held, onto RK4 at <= ``max_timestep`` (the model's own step does not
-    resolve stance at sprint loads, ``benchmarks/interval_convergence.py``) and writes
-    ``solution_verified.npz`` if that converges."""
-    tf, n = float(sol["t"][-1]), len(sol["t"])
-    substeps = substeps_for(tf, n, max_timestep)
-    problem = sprint_problem(model, n_nodes=n, distance=distance, substeps=substeps, final_time_max=tf)
-    shooting = MultipleShooting(problem, threads=threads)
-    start = time.perf_counter()
-    try:
-        w = shooting.check_guess(Guess(tf, np.hstack([sol["qpos"], sol["qvel"]]), sol["ctrl"]))
-        initial = float(np.max(np.abs(shooting.defects(w))))
-        result = project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=20, verbose=False)
-        if result.converged:
-            write_solution(out / "solution_verified.npz", **solution_arrays(shooting, result.w), model=SLIP_BIPED,
-                           substeps=np.array(substeps))
-    finally:
-        shooting.close()
-    print(f"verification at {shooting.timestep(tf) * 1e3:.3f} ms: defect {initial:.2e} -> {result.max_defect:.2e} "
-          f"({'feasible' if result.converged else 'not feasible'}, t_f {tf:.4f} s held)", flush=True)
-    return {"timestep": shooting.timestep(tf), "substeps": substeps, "initial_max_defect": initial,
-            "converged": bool(result.converged), "max_defect": float(result.max_defect),
-            "iterations": int(result.iterations), "wall_time": time.perf_counter() - start}
-
-
-def _time_scaled(states: np.ndarray, factor: float, problem: ShootingProblem) -> np.ndarray:
-    """Node states of the same path run in ``factor`` times the time: speeds / factor
-    (the first node's speeds stay fixed at rest)."""
-    scaled = states.copy()
-    nq = problem.layout.nq
-    scaled[1:, nq:nq + problem.layout.nv] /= factor
-    return np.clip(scaled, problem.state_lower, problem.state_upper)
-
-
-# --- analysis --------------------------------------------------------------------------
-def replay_defects(model: mujoco.MjModel, sol: dict) -> np.ndarray:
-    """Max |state - node| at each interval's end when stepped with plain mj_step from its
-    start node: an independent check of the rollout-based defects."""
-    data = mujoco.MjData(model)
-    out = np.empty(len(sol["t"]) - 1)
-    saved = model.opt.timestep
-    try:
-        for j in range(len(out)):
-            data.qpos[:], data.qvel[:], data.time = sol["qpos"][j], sol["qvel"][j], sol["t"][j]
-            data.ctrl[:] = sol["ctrl"][j]
-            model.opt.timestep = float(sol["timestep"][j])
-            for _ in range(int(round((sol["t"][j + 1] - sol["t"][j]) / sol["timestep"][j]))):
-                mujoco.mj_step(model, data)
-            out[j] = np.max(np.abs(np.concatenate([data.qpos - sol["qpos"][j + 1], data.qvel - sol["qvel"][j + 1]])))
-    finally:
-        model.opt.timestep = saved
-    return out
+def verify_fine(driver: StageDriver, sol: dict, *, max_timestep: float, out: Path) -> dict:
+    """Is the optimum's t_f feasible for well-resolved dynamics?  ``StageDriver.verify`` at
+    <= ``max_timestep`` (the model's own step does not resolve stance at sprint loads,
+    ``benchmarks/interval_convergence.py``); writes ``solution_verified.npz`` if it projects."""
+    check = driver.verify(sol, max_timestep=max_timestep)
+    if check.solution is not None:
+        write_solution(out / "solution_verified.npz", **check.solution, model=SLIP_BIPED,
+                       substeps=np.array(check.report["substeps"]))
+    return check.report
 
 
 # --- study -----------------------------------------------------------------------------
@@ -448,11 +257,28 @@ def warm_start_guess(model: mujoco.MjModel, path: Path, distance: float) -> Gues
     return Guess(float(sol["t"][last]), states[:last + 1].copy(), sol["ctrl"][:last].copy())
 
 
-def _projects(model: mujoco.MjModel, guess: Guess, distance: float, threads: int) -> bool:
+def initial_guess(args, distance: float, model: mujoco.MjModel, jog: JogResult,
+                  driver: StageDriver) -> tuple[Guess, str]:
+    """The PD jog at its nodes, or ``--warm-start``'s solution; a weaker model whose warm
+    start does not project starts from the PD jog run with its own, weaker actuators."""
+    if args.warm_start is None:
+        return jog_guess(jog, args.nodes_per_second), "PD jog"
+    guess = warm_start_guess(model, Path(args.warm_start), distance)
+    if args.bounds_scale >= 1.0 or _projects(driver, guess):
+        return guess, str(args.warm_start)
+    # A weaker model cannot follow the stronger one's optimum; the jog's commands stay inside its ranges.
+    weak_jog = run_jog(distance=distance, config=load_config(args.jog_config), bounds_scale=args.bounds_scale)
+    if weak_jog.finish_time is None:
+        raise RuntimeError(f"neither {args.warm_start} nor the PD jog with bounds x{args.bounds_scale:g} "
+                           f"gives a feasible start")
+    return (jog_guess(weak_jog, args.nodes_per_second),
+            f"PD jog with bounds x{args.bounds_scale:g} ({args.warm_start} does not project)")
+
+
+def _projects(driver: StageDriver, guess: Guess) -> bool:
     """Whether ``guess`` (controls clipped) projects onto the constraints, up to ``SLOW_DOWN``."""
     try:
-        start = _feasible_start(model, guess, distance=distance, previous_substeps=None, threads=threads,
-                                slow_down=SLOW_DOWN, label="warm start")
+        start = driver.start(guess, slow_down=SLOW_DOWN, label="warm start")
     except RuntimeError as err:
         print(f"{err}", flush=True)
         return False
@@ -556,57 +382,27 @@ def run_one(args) -> dict:
     write_solution(out / "jog.npz", **jog_solution)
     model = load_model(SLIP_BIPED)
     model.actuator_ctrlrange[:] *= args.bounds_scale
-    if args.warm_start is not None:
-        guess = warm_start_guess(model, Path(args.warm_start), s["distance"])
-        source = str(args.warm_start)
-        if args.bounds_scale < 1.0 and not _projects(model, guess, s["distance"], args.threads):
-            # A weaker model cannot follow the stronger one's optimum: start from the PD jog run
-            # with the weaker actuators instead (its commands stay inside their ranges).
-            weak_jog = run_jog(distance=s["distance"], config=load_config(args.jog_config),
-                               bounds_scale=args.bounds_scale)
-            if weak_jog.finish_time is None:
-                raise RuntimeError(f"neither {args.warm_start} nor the PD jog with bounds x{args.bounds_scale:g} "
-                                   f"gives a feasible start")
-            guess = jog_guess(weak_jog, args.nodes_per_second)
-            source = f"PD jog with bounds x{args.bounds_scale:g} ({args.warm_start} does not project)"
-    else:
-        guess = jog_guess(jog, args.nodes_per_second)
-        source = "PD jog"
+    driver = sprint_driver(model, s["distance"], args.threads)
+    guess, source = initial_guess(args, s["distance"], model, jog, driver)
     n_nodes = len(guess.states)
     jog_wall = time.perf_counter() - start
     print(f"jog: {s['distance']:g} m in {jog.finish_time:.3f} s ({jog_wall:.1f} s wall); guess from {source}: "
           f"{n_nodes} nodes, t_f {guess.final_time:.3f} s", flush=True)
 
     options = replace(SOLVER, max_iterations=s["max_iterations"], hessian=args.hessian)
-    resumed = finished_stages(out) if args.resume else []
-    shooting, w, stages, _ = solve_in_stages(model, guess, distance=s["distance"], options=options,
-                                             stage_iterations=s["stage_iterations"], threads=args.threads,
-                                             out=out, resume=args.resume, max_wall_time=args.max_wall_time)
+    settings = StageSettings(options=options, stage_iterations=s["stage_iterations"],
+                             max_wall_time=args.max_wall_time, slow_down=SLOW_DOWN)
+    solved = driver.solve(guess, settings, out=out, resume=args.resume)
+    shooting, w, stages = solved.shooting, solved.w, solved.stages
     sol = solution_arrays(shooting, w)
     write_solution(out / "solution.npz", **sol, model=SLIP_BIPED, substeps=np.array(shooting.problem.substeps))
-
-    multistart = []
-    for k in range(args.multistart):
-        rng = np.random.default_rng(k)
-        noisy = np.clip(w + rng.uniform(-args.noise, args.noise, size=w.shape),
-                        shooting.scaled_lower, shooting.scaled_upper)
-        tf, st, u = shooting.unpack(shooting.unscale(noisy))
-        r = solve(shooting, Guess(tf, st, u), replace(options, checkpoint_every=0,
-                                                      max_iterations=args.multistart_iterations))
-        end = project_result(shooting, r, final_time_limit=np.inf, label=f"multi-start {k}")
-        tf_end = None if end is None else shooting.unpack(shooting.unscale(end.w))[0]
-        multistart.append({"seed": k, "noise": args.noise, "start_final_time": tf, "finish_time": tf_end,
-                           "max_defect": None if end is None else end.max_defect, "status": r.status,
-                           "iterations": r.iterations, "wall_time": r.wall_time})
-        print(f"multi-start {k}: {r.status}, " + (f"t_f = {tf_end:.4f} s" if end else "did not project"),
-              flush=True)
-
+    runs = multistart(shooting, w, options, starts=args.multistart, noise=args.noise,
+                      iterations=args.multistart_iterations)
     verified = None
     if args.verify_timestep > 0:
-        verified = verify_fine(model, sol, distance=s["distance"], max_timestep=args.verify_timestep,
-                               threads=args.threads, out=out)
-    optima = [m["finish_time"] for m in multistart if m["finish_time"] is not None]
-    spread = {"starts": len(multistart), "projected": len(optima),
+        verified = verify_fine(driver, sol, max_timestep=args.verify_timestep, out=out)
+    optima = [m["finish_time"] for m in runs if m["finish_time"] is not None]
+    spread = {"starts": len(runs), "projected": len(optima),
               **({"min": min(optima), "max": max(optima), "std": float(np.std(optima))} if optima else {})}
     fine = resimulate(model, sol, substeps=REPLAY_SUBSTEPS)
     jog_fine = resimulate(model, jog_solution, substeps=REPLAY_SUBSTEPS)
@@ -618,7 +414,7 @@ def run_one(args) -> dict:
     summary = {
         **{k: v for k, v in metrics.items() if k != "contacts"},
         "feasible": bool(max_defect <= 1e-6),
-        "converged": bool(stages[-1]["ipopt_converged"]) and bool(stages[-1]["projected"]),
+        "converged": solved.converged,
         "max_continuity_violation": max_defect,
         "max_continuity_violation_mj_step": float(np.max(replay_defects(model, sol))),
         "audit": contact_audit(model, fine),
@@ -628,7 +424,7 @@ def run_one(args) -> dict:
         "stages": stages,
         # this process plus the stages an earlier run (--resume) had solved
         "wall_time": time.perf_counter() - start + sum(st.get("stage_wall_time", st["wall_time"])
-                                                       for st in stages[:len(resumed)]),
+                                                       for st in stages[:solved.resumed_stages]),
         "jog_wall_time": jog_wall,
         "solver_wall_time": float(sum(st.get("stage_wall_time", st["wall_time"]) for st in stages)),
         "jog_finish_time": float(jog.finish_time),
@@ -644,8 +440,8 @@ def run_one(args) -> dict:
         "bounds_scale": args.bounds_scale,
         "threads": args.threads,
         "active_bounds": active_bounds(shooting, w),
-        "active_constraints": active_node_constraints(shooting.problem, np.hstack([sol["qpos"], sol["qvel"]])),
-        "multistart": multistart,
+        "active_constraints": active_node_constraints(shooting.problem, solution_guess(sol).states),
+        "multistart": runs,
         "multistart_spread": spread,
         "verified": verified,
         "contacts": metrics["contacts"],
@@ -668,33 +464,3 @@ def run_one(args) -> dict:
     write_json(out / "summary.json", summary)
     shooting.close()
     return summary
-
-
-def active_node_constraints(problem: ShootingProblem, states: np.ndarray, tolerance: float = 1e-6) -> list[str]:
-    """Inequality node constraints at one of their bounds at the optimum (relative ``tolerance``),
-    e.g. the standing start's load at 0.9 body weights."""
-    active = []
-    for c in problem.node_constraints:
-        value = np.asarray(c.fun(ca.DM(states[c.node]))).ravel()
-        for k, v in enumerate(value):
-            lo, hi = c.lower[k], c.upper[k]
-            if lo == hi:
-                continue
-            for bound, side in ((lo, "lower"), (hi, "upper")):
-                if np.isfinite(bound) and abs(v - bound) <= tolerance * max(1.0, abs(bound)):
-                    active.append(f"{c.name}[{k}] {side}")
-    return active
-
-
-def active_bounds(shooting: MultipleShooting, w: np.ndarray, tolerance: float = 1e-4) -> dict:
-    """Variables at a bound at the optimum (scaled distance < ``tolerance``), counted by name,
-    fixed ones (equal bounds: the start at rest) left out: which limits shape the sprint."""
-    lo, hi = shooting.scaled_lower, shooting.scaled_upper
-    free = hi > lo
-    at = free & ((w <= lo + tolerance) | (w >= hi - tolerance))
-    counts: dict[str, int] = {}
-    for i in np.flatnonzero(at):
-        name = re.sub(r" (at node|in interval) \d+$", "", shooting.variable_name(int(i)))
-        side = "upper" if w[i] >= hi[i] - tolerance else "lower"
-        counts[f"{name} {side}"] = counts.get(f"{name} {side}", 0) + 1
-    return dict(sorted(counts.items()))

@@ -1,0 +1,138 @@
+"""The staged driver (``optimizers.driver``) and the solution read-outs on a point mass with a
+known minimum time, independent of the sprint study."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+from test_optimizer import FORCE, MASS, POINT_MASS, line_guess
+
+from gait_envs.optimizers import (FinalTime, ShootingProblem, SolverOptions, StageDriver, StageSettings,
+                                  solution_arrays, substeps_for)
+from gait_envs.optimizers.checkpoint import finished_stages
+from gait_envs.optimizers.diagnostics import active_bounds, active_node_constraints, replay_defects
+
+DISTANCE = 1.5  # m
+OPTIMUM = 2.0 * np.sqrt(DISTANCE * MASS / FORCE)  # s: bang-bang, rest to rest
+MAX_TIMESTEP = 0.01  # s, the MJCF's
+N_NODES = 21
+
+
+def point_mass_driver() -> StageDriver:
+    """Rest to rest past a finish line at ``DISTANCE`` in minimum time, t_f <= ``final_time_max``
+    (a sprint in miniature: the finish is an inequality node constraint)."""
+    model = mujoco.MjModel.from_xml_string(POINT_MASS)
+
+    def build(*, n_nodes: int, substeps: int, final_time_max: float) -> ShootingProblem:
+        p = ShootingProblem(model, n_nodes=n_nodes, substeps=substeps, final_time_bounds=(0.1, final_time_max))
+        p.bound_state("qpos.x", -1.0, 3.0)
+        p.bound_state("qvel.x", -5.0, 5.0)
+        p.fix_state("qpos.x", 0.0, nodes=0)
+        p.fix_state("qvel.x", 0.0, nodes=[0, -1])
+        p.add_node_constraint("finish", lambda s: s[0], node=-1, lower=DISTANCE, upper=np.inf)
+        p.add_objective(FinalTime())
+        return p
+
+    return StageDriver(build, max_timestep=MAX_TIMESTEP, projection_tolerance=1e-9)
+
+
+def settings(max_iterations: int = 80, stage_iterations: int = 10) -> StageSettings:
+    options = SolverOptions(max_iterations=max_iterations, tolerance=1e-10, constraint_tolerance=1e-10,
+                            progress=False, checkpoint_every=0)
+    return StageSettings(options=options, stage_iterations=stage_iterations)
+
+
+def guess(final_time: float = 3.0):
+    driver = point_mass_driver()
+    return line_guess(driver.build(n_nodes=N_NODES, substeps=1, final_time_max=final_time), DISTANCE, final_time)
+
+
+def test_stages_shrink_final_time_to_the_optimum(tmp_path):
+    """Ten-iteration stages from a 3 s guess: each starts at the last one's feasible t_f with the
+    fewest substeps for dt <= 10 ms there and ends feasible; t_f falls to t* = 2 s, where no
+    stage gains (its IPOPT end is below t* and does not project) and, halved down to 2
+    iterations, the solve stops."""
+    solved = point_mass_driver().solve(guess(), settings(), out=tmp_path)
+    stages = solved.stages
+    tf = solved.shooting.unscale(solved.w)[0]
+    assert tf == pytest.approx(OPTIMUM, rel=1e-8) and stages[-1]["final_time"] == tf
+    assert np.max(np.abs(solved.shooting.defects(solved.w))) <= 1e-9
+    assert stages[0]["start_final_time"] == pytest.approx(3.0) and stages[0]["projected"]
+    for before, after in zip(stages, stages[1:]):
+        assert after["start_final_time"] == before["final_time"] <= before["start_final_time"]
+        assert after["iterations"] == (10 if before["projected"] else max(2, before["iterations"] // 2))
+    for st in stages:
+        assert st["max_defect"] <= 1e-9
+        assert st["substeps"] == substeps_for(st["start_final_time"], N_NODES, MAX_TIMESTEP)
+        assert st["projected"] == (st["final_time"] < (1 - 1e-3) * st["start_final_time"])
+    assert (stages[0]["substeps"], stages[-1]["substeps"]) == (15, 10)  # dt <= 10 ms at 3 s, then at 2 s
+    assert not stages[-1]["projected"] and stages[-1]["iterations"] == 2 and not solved.converged
+    assert finished_stages(tmp_path) == list(range(len(stages)))
+    solved.shooting.close()
+
+
+def test_one_stage_ends_when_ipopt_converges(tmp_path):
+    """``stage_iterations=0``: IPOPT (limited-memory: block-BFGS cycles here at 1e-9 of t*) gets
+    the whole budget, converges to t*, and its end projects: one stage."""
+    one = settings(stage_iterations=0)
+    one = replace(one, options=replace(one.options, hessian="limited-memory"))
+    solved = point_mass_driver().solve(guess(), one, out=tmp_path)
+    (stage,) = solved.stages
+    assert solved.converged and stage["ipopt_converged"] and stage["method"] == "ipopt"
+    assert stage["final_time"] == pytest.approx(OPTIMUM, rel=1e-8) and stage["max_defect"] <= 1e-9
+    solved.shooting.close()
+
+
+def test_resume_continues_as_if_never_stopped(tmp_path):
+    """A solve stopped by its iteration budget after stage 0 and resumed from ``stage0/end.npz``
+    ends where an uninterrupted solve does; with the budget spent, resume re-solves nothing."""
+    driver = point_mass_driver()
+    whole = driver.solve(guess(), settings(), out=tmp_path / "whole")
+    first = driver.solve(guess(), settings(max_iterations=10), out=tmp_path / "parts")
+    assert len(first.stages) == 1 and first.result.iterations == 10
+    resumed = driver.solve(guess(), settings(), out=tmp_path / "parts", resume=True)
+    assert resumed.resumed_stages == 1 and len(resumed.stages) == len(whole.stages) > 2
+    np.testing.assert_allclose(resumed.w, whole.w, rtol=0, atol=1e-12)
+    untimed = [{k: v for k, v in st.items() if "wall_time" not in k} for st in resumed.stages]
+    assert untimed == [{k: v for k, v in st.items() if "wall_time" not in k} for st in whole.stages]
+    done = sum(st["iterations"] for st in whole.stages)
+    again = driver.solve(guess(), settings(max_iterations=done), out=tmp_path / "parts", resume=True)
+    assert again.result is None and again.stages == resumed.stages
+    np.testing.assert_allclose(again.w, whole.w, rtol=0, atol=1e-12)
+    for s in (whole, first, resumed, again):
+        s.shooting.close()
+
+
+def test_start_is_retried_slower_when_it_cannot_project():
+    """At 1.8 s < t* no control within 3 N reaches the line; run 1.2 times slower (2.16 s) it
+    projects.  Without the slow-down, RuntimeError."""
+    driver = point_mass_driver()
+    fast = guess(1.8)
+    with pytest.raises(RuntimeError, match="does not project"):
+        driver.start(fast)
+    start = driver.start(fast, slow_down=(1.0, 1.2))
+    assert start.projection.converged and start.projection.max_defect <= 1e-9
+    assert start.shooting.unscale(start.projection.w)[0] == pytest.approx(1.2 * 1.8)
+    assert start.substeps == substeps_for(2.16, N_NODES, MAX_TIMESTEP)
+    start.shooting.close()
+
+
+def test_verification_and_read_outs_of_the_optimum(tmp_path):
+    """The optimum verifies at half the step (RK4 is exact for constant force), replays with
+    plain mj_step, and its active limits are the bang-bang force and the finish line."""
+    driver = point_mass_driver()
+    solved = driver.solve(guess(), settings(), out=tmp_path)
+    sol = solution_arrays(solved.shooting, solved.w)
+    check = driver.verify(sol, max_timestep=MAX_TIMESTEP / 2)
+    assert check.report["converged"] and check.report["substeps"] == 2 * solved.stages[-1]["substeps"]
+    assert check.report["initial_max_defect"] < 1e-9 and check.report["timestep"] <= MAX_TIMESTEP / 2
+    assert check.solution["t"][-1] == pytest.approx(OPTIMUM, rel=1e-6)
+    assert np.max(replay_defects(driver.build(n_nodes=2, substeps=1, final_time_max=1.0).model, sol)) < 1e-9
+    half = (N_NODES - 1) // 2  # t_f is at its bound too: the last stage started at t*
+    assert active_bounds(solved.shooting, solved.w) == {"control F lower": half, "control F upper": half,
+                                                        "t_f upper": 1}
+    assert active_node_constraints(solved.shooting.problem, np.hstack([sol["qpos"], sol["qvel"]])) == [
+        "finish[0] lower"]
+    solved.shooting.close()
