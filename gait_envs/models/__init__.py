@@ -7,6 +7,7 @@ Gravity is ``model.opt.gravity``; no module keeps its own copy.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from importlib.resources import as_file, files
 
 import mujoco
@@ -62,4 +63,43 @@ def load_filtered_model(name: str, stiffness_limit: float) -> mujoco.MjModel:
     spec.add_numeric(name=STIFFNESS_LIMIT, data=[float(stiffness_limit)])
     model = spec.compile()
     check_sites(model)
+    return model
+
+
+EDIT_ELEMENTS = ("actuator", "body", "joint", "site", "tendon", "geom")
+
+
+def apply_edits(model: mujoco.MjModel, edits: Sequence[Mapping]) -> mujoco.MjModel:
+    """Applies plain-data model edits in place, e.g. ``{"element": "actuator", "name": "SOL_R",
+    "field": "gainprm", "index": 0, "scale": 1.2}`` (or ``"value"`` instead of ``"scale"``):
+    how a sweep case changes a muscle or a segment without a code branch.  ValueError names
+    the bad entry; nothing is changed unless every edit is valid."""
+    targets = []
+    for k, edit in enumerate(edits):
+        where = f"edit {k} {dict(edit)}"
+        unknown = set(edit) - {"element", "name", "field", "index", "scale", "value"}
+        if unknown:
+            raise ValueError(f"{where}: unknown keys {sorted(unknown)}")
+        if edit.get("element") not in EDIT_ELEMENTS:
+            raise ValueError(f"{where}: element must be one of {EDIT_ELEMENTS}")
+        try:
+            view = getattr(model, edit["element"])(edit.get("name"))
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"{where}: the model has no {edit['element']} named {edit.get('name')!r}") from err
+        array = getattr(view, str(edit.get("field")), None)
+        if not isinstance(array, np.ndarray):
+            raise ValueError(f"{where}: {edit['element']} has no numeric field {edit.get('field')!r}")
+        index = edit.get("index", 0)
+        if not isinstance(index, int) or not -array.size <= index < array.size:
+            raise ValueError(f"{where}: index {index!r} is outside {edit['field']} (size {array.size})")
+        if ("scale" in edit) == ("value" in edit):
+            raise ValueError(f"{where}: give exactly one of 'scale' and 'value'")
+        number = float(edit.get("scale", edit.get("value")))
+        if not np.isfinite(number):
+            raise ValueError(f"{where}: {number!r} is not a finite number")
+        targets.append((array.reshape(-1), index, number, "scale" in edit))
+    for flat, index, number, is_scale in targets:
+        flat[index] = flat[index] * number if is_scale else number
+    if targets:  # derived constants (the mass matrix's, qpos0 lengths) follow the edited values
+        mujoco.mj_setConst(model, mujoco.MjData(model))
     return model
