@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from gait_envs import muscle as hill
+from gait_envs.models import body_mass
 
 SPECIFIC_TENSION = 0.25e6  # Pa, sigma (Umberger et al. 2003)
 MUSCLE_DENSITY = 1059.7  # kg/m^3
@@ -73,7 +74,7 @@ def whole_body_rate(model: mujoco.MjModel, data: mujoco.MjData, p: hill.MusclePa
                     version: int = 2010) -> float:
     """(m_nonmuscle 1.2 W/kg + sum E_muscle) / m_body [W/kg] (integrand of eq. 4.7)."""
     p = p or hill.parameters(model)
-    body = float(model.body_subtreemass[0])
+    body = body_mass(model)
     nonmuscle = body - float(np.sum(muscle_mass(p.f_max, p.l_opt)))
     return (BASAL_RATE * nonmuscle + float(np.sum(muscle_power(model, data, p, version)))) / body
 

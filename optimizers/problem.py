@@ -87,15 +87,20 @@ class SymmetryMapping:
         """Swaps the states of each (right, left) pair of names; ``negate`` flips signs.
 
         A pair names joints/actuators (``"theta_R", "theta_L"``): their qpos, qvel and
-        act entries are all swapped.
+        act entries (``act.SOL_R[0]``, ``act.SOL_R[1]``, ... for several) are all swapped.
         """
         source = np.arange(layout.nx)
         sign = np.ones(layout.nx)
+        names = set(layout.state_names)
         for right, left in pairs:
             matched = False
             for prefix in ("qpos.", "qvel.", "act."):
-                r, l = prefix + right, prefix + left
-                if r in layout.state_names and l in layout.state_names:
+                for suffix in ("", *(f"[{k}]" for k in range(layout.nx))):
+                    r, l = prefix + right + suffix, prefix + left + suffix
+                    if r not in names or l not in names:
+                        if suffix:
+                            break
+                        continue
                     i, k = layout.state(r), layout.state(l)
                     source[i], source[k] = k, i
                     matched = True

@@ -33,7 +33,7 @@ from typing import Mapping
 import numpy as np
 
 from gait_envs._native import CONTACT_OUT
-from gait_envs.models import SIDES, contact_rows
+from gait_envs.models import SIDES, body_weight, contact_rows
 from gait_envs.models.musculo import MUSCLES
 
 SOL, TA, GAS, VAS, HAM, RF, GLU, HFL = range(len(MUSCLES))
@@ -378,7 +378,7 @@ def walking_state(model, *, settle: float = 4.0, params: Mapping[str, float] | N
     (``reset(options={"initial_state": ...})``).  Raises ``RuntimeError`` if the walk falls first."""
     traj = walk(model, duration=settle + 2.0, params=params)
     t, fz = traj["t"][:-1], traj["grf"][:, 0, 1]
-    loaded = fz > load_params(params)["stance_load_threshold"] * model.body_subtreemass[0] * -model.opt.gravity[2]
+    loaded = fz > load_params(params)["stance_load_threshold"] * body_weight(model)
     strikes = np.flatnonzero(loaded[1:] & ~loaded[:-1] & (t[1:] >= settle)) + 1
     if bool(traj["fell"]) or len(strikes) == 0:
         raise RuntimeError(f"the reflex walk fell or took no step after {settle} s (walked {float(traj['duration']):.2f} s)")

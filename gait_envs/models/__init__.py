@@ -21,6 +21,16 @@ MUSCULO_BIPED = "musculo_biped.xml"  # Ch. 4-6, App. B
 SIDES = ("R", "L")  # right, left: every per-leg name ends in _R / _L
 
 
+def body_mass(model: mujoco.MjModel) -> float:
+    """Whole-body mass m_body [kg] (the world body's subtree)."""
+    return float(model.body_subtreemass[0])
+
+
+def body_weight(model: mujoco.MjModel) -> float:
+    """m_body g [N], with g from ``model.opt.gravity``."""
+    return body_mass(model) * -float(model.opt.gravity[2])
+
+
 def contact_rows(model: mujoco.MjModel) -> dict[int, int]:
     """Row of each active contact site (site_user[0] > 0) in ``data.userdata`` seen as
     (rows, ``CONTACT_OUT``): the native callback writes the active sites in site order."""

@@ -12,7 +12,7 @@ import numpy as np
 from gait_envs import _native, energy
 from gait_envs import muscle as hill
 from gait_envs.contact import BOGERT, ContactParameters
-from gait_envs.models import MUSCULO_BIPED, SIDES, contact_rows
+from gait_envs.models import MUSCULO_BIPED, SIDES, body_mass, body_weight, contact_rows
 
 MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "RF", "GLU", "HFL")  # per leg, in actuator order
 LEG_JOINTS = ("hip", "knee", "ankle")
@@ -181,12 +181,12 @@ class MusculoBiped:
 
     @property
     def body_mass(self) -> float:
-        return float(self.model.body_subtreemass[0])
+        return body_mass(self.model)
 
     @property
     def body_weight(self) -> float:
         """m_body g [N]."""
-        return float(self.model.body_subtreemass[0] * -self.model.opt.gravity[2])
+        return body_weight(self.model)
 
     def metabolic_rate(self) -> float:
         """Whole-body metabolic rate [W/kg] (Umberger 2010, basal 1.2 W/kg for non-muscle tissue)."""
@@ -195,7 +195,7 @@ class MusculoBiped:
 
 def static_penetration(model: mujoco.MjModel, points: int) -> float:
     """Depth [m] at which ``points`` equally loaded contact points carry the body weight."""
-    load = model.body_subtreemass[0] * -model.opt.gravity[2] / points
+    load = body_weight(model) / points
     return ContactParameters(model, "contact_R0").static_penetration(load)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from gait_envs import _native
 from gait_envs.contact import ContactParameters
-from gait_envs.models import SIDES, contact_rows
+from gait_envs.models import SIDES, body_weight, contact_rows
 
 # The thesis' generalised coordinates p (eq. 3.2), in its order.
 COORDINATES = ("x", "y", "l_R", "l_L", "theta_t", "theta_R", "theta_L")
@@ -101,7 +101,7 @@ class SlipBiped:
     @property
     def body_weight(self) -> float:
         """m_body g [N]."""
-        return float(self.model.body_subtreemass[0] * -self.model.opt.gravity[2])
+        return body_weight(self.model)
 
     def contact_params(self, side: str) -> ContactParameters:
         """The foot's contact law and its named parameters (``.a``, ``.b``, ``.mu`` ...)."""

@@ -18,6 +18,7 @@ import numpy as np
 from gait_envs.commandline import json_object, positive_float
 from gait_envs.controllers.reflex import MUSCLES, ReflexController, impulse_grf, load_params, walk
 from gait_envs.io import write_json, write_solution
+from gait_envs.models import body_weight as weight_of
 from gait_envs.models.musculo import MUSCULO_BIPED
 
 DURATION = 20.0  # s, the walk the study asks for
@@ -146,7 +147,7 @@ def run(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     model = load_model(MUSCULO_BIPED)
-    body_weight = float(model.body_subtreemass[0]) * -float(model.opt.gravity[2])
+    body_weight = weight_of(model)
     traj = walk(model, duration=duration, params=params,
                 progress=lambda t: print(f"reflex-walk: {t:.0f}/{duration:.0f} s", file=sys.stderr, flush=True))
     walked = float(traj["duration"])

@@ -30,7 +30,7 @@ from gait_envs.controllers.jog import JogResult, run_jog
 from gait_envs.gait import REPLAY_SUBSTEPS, contact_audit, gait_metrics, resimulate, step_table
 from gait_envs.gait import trunk_com_x as trunk_com_x_np
 from gait_envs.io import read_json, read_solution, write_json, write_solution
-from gait_envs.models import SLIP_BIPED, load_model
+from gait_envs.models import SLIP_BIPED, body_weight, load_model
 from gait_envs.optimizers import (FinalTime, Guess, MultipleShooting, ShootingProblem, SolverOptions, StageDriver,
                                   StageSettings, project_result, resample, solution_arrays, solution_guess, solve)
 from gait_envs.optimizers.diagnostics import active_bounds, active_node_constraints, replay_defects
@@ -150,7 +150,7 @@ def add_standing_start(problem: ShootingProblem, model: mujoco.MjModel) -> None:
     spring): the feet carry 0.9-1.1 body weights between them, and neither is deeper than one
     foot standing alone under the whole body weight.  (Velocities zero and leg lengths 1.0 m
     are bounds of node 0.)"""
-    weight = float(model.body_subtreemass[0] * -model.opt.gravity[2])
+    weight = body_weight(model)
     deepest = static_depth(model, weight)
     feet = [resting_grf(model, side) for side in ("R", "L")]
     problem.add_node_constraint("standing start: total vertical GRF [N]",

@@ -1,0 +1,107 @@
+"""The periodic symmetric step of the muscle model (Ch. 4-6): its mirror map and Appendix B's
+bounds."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from gait_envs.models import MUSCULO_BIPED, load_model
+from gait_envs.models.musculo import MUSCLES, standing_state
+from gait_envs.optimizers import MultipleShooting
+from gait_envs.studies.musculo_step import DEG, step_problem, symmetry
+
+STEP = 1.39  # m, a step length of the guess
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return step_problem(load_model(MUSCULO_BIPED), n_nodes=50, substeps=4, step_length=STEP,
+                        final_time_bounds=(0.2, 0.8))
+
+
+def test_mirror_swaps_the_legs_and_nothing_else(problem, rng):
+    layout = problem.layout
+    mirror = symmetry(layout)
+    s = rng.normal(size=layout.nx)
+    m = mirror(s)
+    np.testing.assert_array_equal(mirror(m), s)  # an involution
+    for name in ("qpos.x", "qpos.y", "qpos.theta_t", "qvel.x", "qvel.theta_t"):
+        assert m[layout.state(name)] == s[layout.state(name)]
+    pairs = [(f"{kind}.{j}_R", f"{kind}.{j}_L") for kind in ("qpos", "qvel") for j in ("hip", "knee", "ankle")]
+    pairs += [(f"act.{mu}_R[{k}]", f"act.{mu}_L[{k}]") for mu in MUSCLES for k in (0, 1)]
+    for right, left in pairs:
+        assert m[layout.state(right)] == s[layout.state(left)]
+        assert m[layout.state(left)] == s[layout.state(right)]
+    assert len(pairs) == (layout.nx - 6) // 2  # every leg state is in a pair
+
+
+def test_a_symmetric_stance_is_its_own_mirror(problem):
+    qpos, qvel, act = standing_state(problem.model, 0.05)
+    s = np.concatenate([qpos, qvel, act])
+    np.testing.assert_allclose(symmetry(problem.layout)(s), s, atol=1e-12)
+
+
+def test_periodicity_rows_of_the_transcription(problem):
+    """The NLP's periodicity rows vanish for a step whose last node is the first mirrored with x
+    advanced (x is free), and show a swap that was not made."""
+    shooting = MultipleShooting(problem)
+    layout = problem.layout
+    qpos, qvel, act = standing_state(problem.model, 0.05)
+    first = np.concatenate([qpos, qvel, act])
+    first[layout.state("qpos.hip_R")], first[layout.state("qpos.hip_L")] = 0.4, -0.2  # legs apart
+    states = np.linspace(first, symmetry(layout)(first), problem.n_nodes)
+    states[:, layout.state("qpos.x")] = np.linspace(0.0, STEP, problem.n_nodes)
+    controls = np.full((problem.n_nodes - 1, layout.nu), 0.05)
+    w = ca.MX.sym("w", shooting.n_var)
+    expr, lower, upper, names = shooting.constraints(w)
+    rows = ca.Function("g", [w], [expr])
+    periodic = [i for i, n in enumerate(names) if n.startswith("periodicity")]
+    assert len(periodic) == layout.nx - 1 and "periodicity qpos.x" not in names
+    scaled = shooting.scale(shooting.pack(0.4, states, controls))
+    np.testing.assert_allclose(np.asarray(rows(scaled)).ravel()[periodic], 0.0, atol=1e-12)
+    states[-1] = first  # not mirrored: the hips' rows see +-0.6 rad
+    states[-1, layout.state("qpos.x")] = STEP
+    g = np.asarray(rows(shooting.scale(shooting.pack(0.4, states, controls)))).ravel()
+    assert g[names.index("periodicity qpos.hip_R")] == pytest.approx(0.6)
+    assert g[names.index("periodicity qpos.hip_L")] == pytest.approx(-0.6)
+    shooting.close()
+
+
+def test_appendix_b_bounds(problem):
+    lo, hi, layout = problem.state_lower, problem.state_upper, problem.layout
+
+    def bounds(name, node=10):
+        k = layout.state(name)
+        return lo[node, k], hi[node, k]
+
+    assert bounds("qpos.x") == (-0.1, pytest.approx(2 * STEP))
+    assert bounds("qpos.x", node=0) == (0.0, 0.0)
+    assert bounds("qpos.y") == (0.85, 1.0)
+    assert bounds("qpos.theta_t") == pytest.approx((-120 * DEG, 120 * DEG))
+    for side in ("R", "L"):  # Appendix B printed in Geyer & Herr's convention, mirrored for ankle and hip
+        assert bounds(f"qpos.ankle_{side}") == pytest.approx((-40 * DEG, 20 * DEG))
+        assert bounds(f"qpos.knee_{side}") == pytest.approx((-150 * DEG, 0.0))
+        assert bounds(f"qpos.hip_{side}") == pytest.approx((-30 * DEG, 100 * DEG))
+    qvel = [layout.state(n) for n in layout.state_names if n.startswith("qvel.")]
+    assert np.all(lo[:, qvel] == -25.0) and np.all(hi[:, qvel] == 25.0)
+    model = problem.model
+    for a in range(model.nu):
+        name, l_opt = model.actuator(a).name, model.actuator_gainprm[a, 1]
+        assert bounds(f"act.{name}[0]") == pytest.approx((0.25 * l_opt, 1.35 * l_opt))
+        assert bounds(f"act.{name}[1]") == (0.01, 1.0)
+    assert np.all(problem.control_lower == 0.01) and np.all(problem.control_upper == 1.0)
+
+
+def test_variable_count(problem):
+    """50 nodes x 50 states + 49 intervals x 16 excitations + t_f.  (The thesis counts
+    3301 = 50*50 + 16*50 + 1: one excitation per node, the last of which acts on no interval.)"""
+    shooting = MultipleShooting(problem)
+    assert shooting.n_var == 50 * 50 + 49 * 16 + 1 == 3285
+    shooting.close()
+
+
+def test_bad_step_length_is_named():
+    with pytest.raises(ValueError, match="step_length"):
+        step_problem(load_model(MUSCULO_BIPED), n_nodes=5, substeps=1, step_length=-1.0,
+                     final_time_bounds=(0.2, 0.8))
