@@ -46,14 +46,25 @@ class AverageSpeed:
 
 
 @dataclass(frozen=True)
-class Displacement:
-    """-(x_n - x_1) / t_f of one coordinate (eq. 5.10): average speed over the motion."""
+class MeanVelocity:
+    """(x_n - x_1) / t_f of one coordinate [its unit per s]: the average speed over the motion,
+    as a constraint term (``ShootingProblem.add_constraint``)."""
 
     state: str = "qpos.x"
 
     def expression(self, v: Variables) -> ca.MX:
         k = v.problem.layout.state(self.state)
-        return -(v.states[-1, k] - v.states[0, k]) / v.final_time
+        return (v.states[-1, k] - v.states[0, k]) / v.final_time
+
+
+@dataclass(frozen=True)
+class Displacement:
+    """-(x_n - x_1) / t_f of one coordinate (eq. 5.10): minimising it maximises the average speed."""
+
+    state: str = "qpos.x"
+
+    def expression(self, v: Variables) -> ca.MX:
+        return -MeanVelocity(self.state).expression(v)
 
 
 class ControlEffort:

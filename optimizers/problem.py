@@ -122,6 +122,18 @@ class SymmetryMapping:
 
 
 @dataclass(frozen=True)
+class TrajectoryConstraint:
+    """lower <= term(t_f, all states, all controls) <= upper; ``term`` is an
+    ``optimizers.objectives``-style term (``expression(Variables)``), e.g. ``MeanVelocity``:
+    a constraint over several nodes and t_f, such as walking's prescribed average speed."""
+
+    name: str
+    term: object
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+@dataclass(frozen=True)
 class NodeConstraint:
     """lower <= fun(s_node) <= upper at one node; ``fun`` maps a CasADi state vector
     (physical units, layout order) to a CasADi expression (exact derivatives by AD)."""
@@ -173,6 +185,7 @@ class ShootingProblem:
                 self.control_lower[:, a], self.control_upper[:, a] = model.actuator_ctrlrange[a]
         self.objectives: list[tuple[float, object]] = []
         self.node_constraints: list[NodeConstraint] = []
+        self.trajectory_constraints: list[TrajectoryConstraint] = []
         self.periodicity: list[Periodicity] = []
 
     # --- bounds -----------------------------------------------------------------------
@@ -223,6 +236,16 @@ class ShootingProblem:
         node = int(self._nodes(node, self.n_nodes))
         self.node_constraints.append(NodeConstraint(name, node, fun, np.atleast_1d(np.asarray(lower, float)),
                                                     np.atleast_1d(np.asarray(upper, float))))
+
+    def add_constraint(self, name: str, term, *, lower, upper=None) -> None:
+        """lower <= term <= upper over the whole trajectory (upper = lower: an equality), e.g.
+        ``add_constraint("average speed [m/s]", MeanVelocity(), lower=1.306)`` (eq. 4.3's speed)."""
+        upper = lower if upper is None else upper
+        self._check_bounds(name, lower, upper)
+        if not callable(getattr(term, "expression", None)):
+            raise ValueError(f"constraint {name!r}: {term!r} has no expression(Variables) method")
+        self.trajectory_constraints.append(TrajectoryConstraint(name, term, np.atleast_1d(np.asarray(lower, float)),
+                                                                np.atleast_1d(np.asarray(upper, float))))
 
     def add_periodicity(self, mapping: SymmetryMapping | None = None, *, exclude: Sequence[str] = ()) -> None:
         """s_last = mirror(s_first) for all states but ``exclude`` (e.g. ``"qpos.x"``)."""

@@ -261,11 +261,19 @@ class MultipleShooting:
         return sum(weight * term.expression(v) for weight, term in self.problem.objectives)
 
     def constraints(self, w: ca.MX) -> tuple[ca.MX, np.ndarray, np.ndarray, list[str]]:
-        """Node constraints and periodicity: expressions, bounds, a name per row."""
+        """Node constraints, trajectory constraints and periodicity: expressions, bounds, a name per row."""
         v = self.variables(w)
         exprs, lower, upper, names = [], [], [], []
         for c in self.problem.node_constraints:
             e = ca.vec(c.fun(v.states[c.node, :].T))
+            if e.numel() != len(c.lower):
+                raise ValueError(f"constraint {c.name!r} has {e.numel()} rows but {len(c.lower)} bounds")
+            exprs.append(e)
+            lower.append(c.lower)
+            upper.append(c.upper)
+            names += [c.name] * e.numel()
+        for c in self.problem.trajectory_constraints:
+            e = ca.vec(c.term.expression(v))
             if e.numel() != len(c.lower):
                 raise ValueError(f"constraint {c.name!r} has {e.numel()} rows but {len(c.lower)} bounds")
             exprs.append(e)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from gait_envs.io import read_solution, write_solution
-from gait_envs.optimizers import (AverageSpeed, ControlEffort, Displacement, FinalTime, Guess, MultipleShooting,
+from gait_envs.optimizers import (AverageSpeed, ControlEffort, Displacement, FinalTime, Guess, MeanVelocity,
+                        MultipleShooting,
                         ShootingProblem, SolverOptions, StateLayout, SymmetryMapping, resample, solution_arrays,
                         solve)
 from gait_envs.optimizers.checkpoint import CHECKPOINT
@@ -65,6 +66,24 @@ def test_minimum_time_point_mass_is_bang_bang():
     np.testing.assert_allclose(u[:10, 0], FORCE, atol=1e-5)
     np.testing.assert_allclose(u[10:, 0], -FORCE, atol=1e-5)
     assert result.max_defect < 1e-8
+
+
+def test_average_speed_constraint_over_the_trajectory():
+    """(x_n - x_1) / t_f <= 0.6 m/s binds a minimum-time motion whose free optimum averages
+    0.75 m/s: t_f = 1.5 m / 0.6 m/s = 2.5 s, with the constraint active; an equality works too."""
+    for lower, upper in ((0.0, 0.6), (0.6, 0.6)):
+        p = point_mass_problem(1.5)
+        p.add_constraint("average speed [m/s]", MeanVelocity(), lower=lower, upper=upper)
+        shooting = MultipleShooting(p)
+        result = solve(shooting, line_guess(p, 1.5, 3.0), QUIET)
+        assert result.success, result.status
+        assert result.objective == pytest.approx(2.5, rel=1e-7)
+        tf, states, _ = shooting.unpack(shooting.unscale(result.w))
+        assert (states[-1, 0] - states[0, 0]) / tf == pytest.approx(0.6, rel=1e-7)
+    with pytest.raises(ValueError, match="lower <= upper"):
+        point_mass_problem().add_constraint("speed", MeanVelocity(), lower=1.0, upper=0.5)
+    with pytest.raises(ValueError, match="expression"):
+        point_mass_problem().add_constraint("speed", 0.5, lower=0.5)
 
 
 def test_solution_replays_with_plain_mj_step(tmp_path):
