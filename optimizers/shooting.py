@@ -264,16 +264,9 @@ class MultipleShooting:
         """Node constraints, trajectory constraints and periodicity: expressions, bounds, a name per row."""
         v = self.variables(w)
         exprs, lower, upper, names = [], [], [], []
-        for c in self.problem.node_constraints:
-            e = ca.vec(c.fun(v.states[c.node, :].T))
-            if e.numel() != len(c.lower):
-                raise ValueError(f"constraint {c.name!r} has {e.numel()} rows but {len(c.lower)} bounds")
-            exprs.append(e)
-            lower.append(c.lower)
-            upper.append(c.upper)
-            names += [c.name] * e.numel()
-        for c in self.problem.trajectory_constraints:
-            e = ca.vec(c.term.expression(v))
+        declared = [(c, ca.vec(c.fun(v.states[c.node, :].T))) for c in self.problem.node_constraints]
+        declared += [(c, ca.vec(c.term.expression(v))) for c in self.problem.trajectory_constraints]
+        for c, e in declared:
             if e.numel() != len(c.lower):
                 raise ValueError(f"constraint {c.name!r} has {e.numel()} rows but {len(c.lower)} bounds")
             exprs.append(e)
