@@ -155,7 +155,9 @@ def _run_local(task: str, cases: list[Case], workers: int, on_record: Callable[[
 
 def _run_ray(task: str, cases: list[Case], workers: int, address: str | None,
              on_record: Callable[[dict], None]) -> None:
-    """Ray tasks of one CPU each; joins the cluster at ``address`` or starts a local one."""
+    """Ray tasks of one CPU each; joins the cluster at ``address`` or starts a local one.  The
+    workers import the task themselves: gait_envs must be installed where they run (from a
+    source checkout, start outside it, or its uninstalled ``gait_envs/`` shadows the package)."""
     try:
         import ray
     except ImportError as err:

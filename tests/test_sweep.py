@@ -46,8 +46,11 @@ def test_local_sweep_reaches_each_closed_form(tmp_path, capsys):
     assert "3/3" in err and "iterations" in err  # one bar across the cases, iterations per case
 
 
-def test_ray_backend_gives_the_local_results(tmp_path):
+def test_ray_backend_gives_the_local_results(tmp_path, monkeypatch):
     ray = pytest.importorskip("ray")
+    # Ray workers import from the driver's working directory first: outside the source tree
+    # they get the installed package (with its compiled callbacks), as a user's would.
+    monkeypatch.chdir(tmp_path)
     local = run_sweep(TASK, CASES, tmp_path / "local", workers=2, progress=False)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
@@ -69,14 +72,17 @@ run_sweep(TASK, CASES, sys.argv[1], workers=1, resume=True, progress=False)
 def test_interrupted_sweep_resumes_to_the_same_table(tmp_path):
     """Kill a sweep after its first case is written; --resume skips it and finishes the rest."""
     folder = tmp_path / "interrupted"
-    proc = subprocess.Popen([sys.executable, "-c", INTERRUPTED, str(folder)], start_new_session=True)
+    # run outside the source tree, whose uninstalled gait_envs would shadow the installed one
+    proc = subprocess.Popen([sys.executable, "-c", INTERRUPTED, str(folder)], start_new_session=True,
+                            cwd=tmp_path, stderr=subprocess.PIPE, text=True)
     first = case_path(folder, CASES[0].name)
     deadline = time.monotonic() + 300
     while not first.is_file() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert first.is_file()
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+    _, err = proc.communicate()
+    assert first.is_file(), err
     recorded = read_json(first)
     unfinished = [c for c in CASES if not case_path(folder, c.name).is_file()]
     assert unfinished  # it really was interrupted
