@@ -12,8 +12,22 @@ import casadi as ca
 import mujoco
 import numpy as np
 
+from gait_envs.optimizers.objectives import Variables
 from gait_envs.optimizers.problem import ShootingProblem
 from gait_envs.optimizers.shooting import MultipleShooting
+
+
+def _at_bounds(name: str, values: np.ndarray, lower: np.ndarray, upper: np.ndarray, tolerance: float) -> list[str]:
+    """``"NAME[row] lower|upper"`` for the inequality rows at a bound (relative ``tolerance``)."""
+    active = []
+    for k, v in enumerate(values):
+        lo, hi = lower[k], upper[k]
+        if lo == hi:
+            continue
+        for bound, side in ((lo, "lower"), (hi, "upper")):
+            if np.isfinite(bound) and abs(v - bound) <= tolerance * max(1.0, abs(bound)):
+                active.append(f"{name}[{k}] {side}")
+    return active
 
 
 def active_node_constraints(problem: ShootingProblem, states: np.ndarray, tolerance: float = 1e-6) -> list[str]:
@@ -21,14 +35,17 @@ def active_node_constraints(problem: ShootingProblem, states: np.ndarray, tolera
     as ``"NAME[row] lower|upper"``; equalities are left out."""
     active = []
     for c in problem.node_constraints:
-        value = np.asarray(c.fun(ca.DM(states[c.node]))).ravel()
-        for k, v in enumerate(value):
-            lo, hi = c.lower[k], c.upper[k]
-            if lo == hi:
-                continue
-            for bound, side in ((lo, "lower"), (hi, "upper")):
-                if np.isfinite(bound) and abs(v - bound) <= tolerance * max(1.0, abs(bound)):
-                    active.append(f"{c.name}[{k}] {side}")
+        active += _at_bounds(c.name, np.asarray(c.fun(ca.DM(states[c.node]))).ravel(), c.lower, c.upper, tolerance)
+    return active
+
+
+def active_trajectory_constraints(problem: ShootingProblem, final_time: float, states: np.ndarray,
+                                  controls: np.ndarray, tolerance: float = 1e-6) -> list[str]:
+    """The same for the constraints over the whole trajectory (``ShootingProblem.add_constraint``)."""
+    v = Variables(final_time=ca.DM(final_time), states=ca.DM(states), controls=ca.DM(controls), problem=problem)
+    active = []
+    for c in problem.trajectory_constraints:
+        active += _at_bounds(c.name, np.asarray(c.term.expression(v)).ravel(), c.lower, c.upper, tolerance)
     return active
 
 

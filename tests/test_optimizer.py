@@ -12,6 +12,7 @@ from gait_envs.optimizers import (AverageSpeed, ControlEffort, Displacement, Fin
                         ShootingProblem, SolverOptions, StateLayout, SymmetryMapping, resample, solution_arrays,
                         solve)
 from gait_envs.optimizers.checkpoint import CHECKPOINT
+from gait_envs.optimizers.diagnostics import active_trajectory_constraints
 
 MASS = 2.0  # kg
 FORCE = 3.0  # N, motor bound
@@ -80,6 +81,9 @@ def test_average_speed_constraint_over_the_trajectory():
         assert result.objective == pytest.approx(2.5, rel=1e-7)
         tf, states, _ = shooting.unpack(shooting.unscale(result.w))
         assert (states[-1, 0] - states[0, 0]) / tf == pytest.approx(0.6, rel=1e-7)
+        _, _, u = shooting.unpack(shooting.unscale(result.w))
+        listed = active_trajectory_constraints(p, tf, states, u)
+        assert listed == ([] if lower == upper else ["average speed [m/s][0] upper"])  # equalities are left out
     with pytest.raises(ValueError, match="lower <= upper"):
         point_mass_problem().add_constraint("speed", MeanVelocity(), lower=1.0, upper=0.5)
     with pytest.raises(ValueError, match="expression"):
