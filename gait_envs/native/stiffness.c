@@ -19,13 +19,11 @@
 #include "gait_native.h"
 
 mjtNum gait_stiffness_limit(const mjModel* m) {
-  for (int i = 0; i < m->nnumeric; i++) {
-    if (m->numeric_size[i] >= 1 && !strcmp(m->names + m->name_numericadr[i], GAIT_STIFFNESS_LIMIT)) {
-      mjtNum z0 = m->numeric_data[m->numeric_adr[i]];
-      return z0 > 0 ? z0 : 0;
-    }
-  }
-  return 0;
+  if (m->nnumeric == 0) return 0;
+  int i = mj_name2id(m, mjOBJ_NUMERIC, GAIT_STIFFNESS_LIMIT);
+  if (i < 0 || m->numeric_size[i] < 1) return 0;
+  mjtNum z0 = m->numeric_data[m->numeric_adr[i]];
+  return z0 > 0 ? z0 : 0;
 }
 
 /* 1 - g(z) = u^4 / (1 + u^3 + u^4), u = z / z0. */
@@ -70,17 +68,6 @@ static void solve_upper(const mjtNum* L, const mjtNum* b, mjtNum* x, int n) {
     mjtNum s = b[i];
     for (int k = i + 1; k < n; k++) s -= L[k * n + i] * x[k];
     x[i] = s / L[i * n + i];
-  }
-}
-
-/* res = A B for dense n x n matrices. */
-static void matmul(const mjtNum* A, const mjtNum* B, mjtNum* res, int n) {
-  for (int i = 0; i < n; i++) {
-    for (int j = 0; j < n; j++) {
-      mjtNum s = 0;
-      for (int k = 0; k < n; k++) s += A[i * n + k] * B[k * n + j];
-      res[i * n + j] = s;
-    }
   }
 }
 
@@ -145,9 +132,9 @@ void gait_filter_damping(const mjModel* m, mjData* d, mjtNum z0, int nrow, const
 
   /* s = L^-T phi(K) L^-1 t with phi(z) = (1 - g(z)) / z^2 = U^2 (I + U^3 + U^4)^-1 / z0^2;
    * correction = -h^2 diag(damping) J s: each mode's damping force scaled by g. */
-  matmul(K, K, K2, nv);
-  matmul(K2, K, B, nv);
-  matmul(K2, K2, M, nv); /* M now holds U^4 */
+  mju_mulMatMat(K2, K, K, nv, nv, nv);
+  mju_mulMatMat(B, K2, K, nv, nv, nv);
+  mju_mulMatMat(M, K2, K2, nv, nv, nv); /* M now holds U^4 */
   for (int i = 0; i < nv * nv; i++) B[i] += M[i];
   for (int i = 0; i < nv; i++) B[i * nv + i] += 1;
   if (!cholesky(B, M, nv)) goto done;
