@@ -26,6 +26,7 @@ import numpy as np
 
 from gait_envs.io import read_solution
 from gait_envs.models import load_filtered_model, load_model
+from interval_convergence import interval_end  # benchmarks/, beside this script
 
 REPO = Path(__file__).resolve().parents[1]
 # (integrator, step as a fraction of the file's step, stiffness limit z0 or None)
@@ -34,18 +35,6 @@ SCHEMES = (
     ("RK4", 1.0, 2.0), ("RK4", 2.0, 2.0), ("RK4", 2.0, 2.5), ("RK4", 4.0, 2.0),
     ("Euler", 0.25, None), ("Euler", 0.5, None), ("Euler", 0.5, 1.0), ("Euler", 1.0, 1.0),
 )
-
-
-def interval_end(model, data, sol, i: int, timestep: float) -> np.ndarray:
-    """State (qpos, qvel, act) at the end of interval i integrated at ``timestep``."""
-    model.opt.timestep = timestep
-    data.time = 0.0
-    data.qpos[:], data.qvel[:] = sol["qpos"][i], sol["qvel"][i]
-    if model.na:
-        data.act[:] = sol["act"][i]
-    data.ctrl[:] = sol["ctrl"][i]
-    mujoco.mj_step(model, data, nstep=int(round((sol["t"][i + 1] - sol["t"][i]) / timestep)))
-    return np.concatenate([data.qpos, data.qvel, data.act])
 
 
 def replay(model, sol, intervals, timestep: float) -> tuple[list[np.ndarray], float]:

@@ -20,12 +20,8 @@ POINT_MASS = """
 </mujoco>"""
 
 
-def point_mass_min_time(params: dict) -> dict:
-    """Sweep task: ``params`` = {"edits": model edits of POINT_MASS (gait_envs.models.apply_edits),
-    "distance": m, "n_nodes": even count of intervals + 1}; returns t_f, the closed form, IPOPT's
-    iterations and the defect."""
-    model = apply_edits(mujoco.MjModel.from_xml_string(POINT_MASS), params.get("edits", []))
-    distance, n_nodes = float(params.get("distance", 1.0)), int(params.get("n_nodes", 21))
+def point_mass_problem(model: mujoco.MjModel, distance: float, n_nodes: int) -> ShootingProblem:
+    """Rest at x = 0 to rest at x = ``distance`` in minimum time."""
     problem = ShootingProblem(model, n_nodes=n_nodes, substeps=4, final_time_bounds=(0.1, 10.0))
     problem.bound_state("qpos.x", -1.0, distance + 1.5)
     problem.bound_state("qvel.x", -5.0, 5.0)
@@ -33,12 +29,27 @@ def point_mass_min_time(params: dict) -> dict:
         problem.fix_state("qpos.x", x, nodes=node)
         problem.fix_state("qvel.x", 0.0, nodes=node)
     problem.add_objective(FinalTime())
-    t = np.linspace(0.0, 1.0, n_nodes)
-    speed = np.full(n_nodes, distance / 3.0)
+    return problem
+
+
+def line_guess(problem: ShootingProblem, distance: float, final_time: float) -> Guess:
+    """Constant speed over ``final_time``, at rest at both ends, no force."""
+    n = problem.n_nodes
+    t = np.linspace(0.0, final_time, n)
+    speed = np.full(n, distance / final_time)
     speed[[0, -1]] = 0.0
-    guess = Guess(3.0, np.column_stack([distance * t, speed]), np.zeros((n_nodes - 1, 1)))
-    result = solve(MultipleShooting(problem), guess, SolverOptions(tolerance=1e-10, constraint_tolerance=1e-10,
-                                                                   progress=False, checkpoint_every=0))
+    return Guess(final_time, np.column_stack([distance * t / final_time, speed]), np.zeros((n - 1, 1)))
+
+
+def point_mass_min_time(params: dict) -> dict:
+    """Sweep task: ``params`` = {"edits": model edits of POINT_MASS (gait_envs.models.apply_edits),
+    "distance": m, "n_nodes": even count of intervals + 1}; returns t_f, the closed form, IPOPT's
+    iterations and the defect."""
+    model = apply_edits(mujoco.MjModel.from_xml_string(POINT_MASS), params.get("edits", []))
+    distance, n_nodes = float(params.get("distance", 1.0)), int(params.get("n_nodes", 21))
+    problem = point_mass_problem(model, distance, n_nodes)
+    result = solve(MultipleShooting(problem), line_guess(problem, distance, 3.0),
+                   SolverOptions(tolerance=1e-10, constraint_tolerance=1e-10, progress=False, checkpoint_every=0))
     force = float(model.actuator_ctrlrange[0, 1] * model.actuator_gear[0, 0])
     return {"final_time": float(result.objective), "iterations": int(result.iterations),
             "max_defect": float(result.max_defect), "converged": bool(result.success),

@@ -94,13 +94,11 @@ class SymmetryMapping:
         names = set(layout.state_names)
         for right, left in pairs:
             matched = False
-            for prefix in ("qpos.", "qvel.", "act."):
-                for suffix in ("", *(f"[{k}]" for k in range(layout.nx))):
-                    r, l = prefix + right + suffix, prefix + left + suffix
-                    if r not in names or l not in names:
-                        if suffix:
-                            break
-                        continue
+            for r in layout.state_names:  # "qpos.NAME", "qvel.NAME", "act.NAME" or "act.NAME[k]"
+                kind, _, entry = r.partition(".")
+                element, bracket, index = entry.partition("[")
+                l = f"{kind}.{left}{bracket}{index}"
+                if element == right and l in names:
                     i, k = layout.state(r), layout.state(l)
                     source[i], source[k] = k, i
                     matched = True

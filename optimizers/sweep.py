@@ -81,6 +81,12 @@ def run_case(task: str, name: str, params: dict) -> dict:
     return {"name": name, "task": task, "params": params, **record, "wall_time": time.perf_counter() - start}
 
 
+def _died(task: str, case: Case, error: str) -> dict:
+    """The record of a case whose worker process died before returning one."""
+    return {"name": case.name, "task": task, "params": case.params, "status": "failed", "error": error,
+            "wall_time": 0.0}
+
+
 def case_path(out: Path, name: str) -> Path:
     return Path(out) / "cases" / f"{name}.json"
 
@@ -149,8 +155,7 @@ def _run_local(task: str, cases: list[Case], workers: int, on_record: Callable[[
                 try:
                     on_record(future.result())
                 except BrokenProcessPool as err:  # the worker died (killed, out of memory)
-                    on_record({"name": case.name, "task": task, "params": case.params, "status": "failed",
-                               "error": f"worker process died: {err}", "wall_time": 0.0})
+                    on_record(_died(task, case, f"worker process died: {err}"))
 
 
 def _run_ray(task: str, cases: list[Case], workers: int, address: str | None,
@@ -175,8 +180,7 @@ def _run_ray(task: str, cases: list[Case], workers: int, address: str | None,
             try:
                 on_record(ray.get(ref))
             except ray.exceptions.RayError as err:  # the worker died
-                on_record({"name": case.name, "task": task, "params": case.params, "status": "failed",
-                           "error": f"ray worker failed: {type(err).__name__}", "wall_time": 0.0})
+                on_record(_died(task, case, f"ray worker failed: {type(err).__name__}"))
 
 
 def run_sweep(task: str, cases: Sequence[Case], out: Path, *, backend: str = "local", workers: int = 1,

@@ -11,8 +11,10 @@ from gait_envs.optimizers import (AverageSpeed, ControlEffort, Displacement, Fin
                         MultipleShooting,
                         ShootingProblem, SolverOptions, StateLayout, SymmetryMapping, resample, solution_arrays,
                         solve)
+from gait_envs.optimizers import examples
 from gait_envs.optimizers.checkpoint import CHECKPOINT
 from gait_envs.optimizers.diagnostics import active_trajectory_constraints
+from gait_envs.optimizers.examples import line_guess
 
 MASS = 2.0  # kg
 FORCE = 3.0  # N, motor bound
@@ -35,22 +37,7 @@ QUIET = SolverOptions(tolerance=1e-10, constraint_tolerance=1e-10, progress=Fals
 
 
 def point_mass_problem(distance: float = 1.5, n_nodes: int = 21) -> ShootingProblem:
-    p = ShootingProblem(mujoco.MjModel.from_xml_string(POINT_MASS), n_nodes=n_nodes, substeps=4,
-                        final_time_bounds=(0.1, 10.0))
-    p.bound_state("qpos.x", -1.0, 3.0)
-    p.bound_state("qvel.x", -5.0, 5.0)
-    for node, x in ((0, 0.0), (-1, distance)):
-        p.fix_state("qpos.x", x, nodes=node)
-        p.fix_state("qvel.x", 0.0, nodes=node)
-    p.add_objective(FinalTime())
-    return p
-
-
-def line_guess(p: ShootingProblem, distance: float, final_time: float) -> Guess:
-    t = np.linspace(0.0, final_time, p.n_nodes)
-    speed = np.full(p.n_nodes, distance / final_time)
-    speed[[0, -1]] = 0.0
-    return Guess(final_time, np.column_stack([distance * t / final_time, speed]), np.zeros((p.n_nodes - 1, 1)))
+    return examples.point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), distance, n_nodes)
 
 
 def test_minimum_time_point_mass_is_bang_bang():

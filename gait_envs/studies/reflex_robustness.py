@@ -18,21 +18,17 @@ import numpy as np
 from gait_envs.controllers.reflex import load_params
 from gait_envs.io import write_json
 from gait_envs.optimizers.sweep import Case, add_arguments, run_sweep
-from gait_envs.studies.reflex_tune import TUNED
+from gait_envs.studies.reflex_tune import TUNED, score
 
 TASK = "gait_envs.studies.reflex_robustness:walk_case"
 
 
 def walk_case(params: dict) -> dict:
-    """Sweep task: walks ``params["duration"]`` s with ``params["overrides"]``."""
-    from gait_envs.controllers.reflex import walk
+    """Sweep task: walks ``params["duration"]`` s with ``params["overrides"]`` (the tuner's walk)."""
     from gait_envs.models import MUSCULO_BIPED, load_model
 
-    model = load_model(MUSCULO_BIPED)
-    traj = walk(model, duration=float(params["duration"]), params=load_params(params["overrides"]), record=False)
-    x = traj["qpos"][:, model.joint("x").qposadr[0]]
-    walked = float(traj["duration"])
-    return {"walked": walked, "fell": bool(traj["fell"]), "speed": float((x[-1] - x[0]) / max(walked, 1e-9))}
+    result = score(load_model(MUSCULO_BIPED), load_params(params["overrides"]), float(params["duration"]))
+    return {k: result[k] for k in ("walked", "fell", "speed")}
 
 
 def cases(change: float, duration: float, names=tuple(TUNED)) -> list[Case]:
