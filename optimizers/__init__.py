@@ -8,13 +8,14 @@ by a Newton projection onto the constraints (``optimizers.driver``).
 from gait_envs.optimizers.driver import (ProblemFactory, ProjectedStart, StagedSolution, StageDriver, StageSettings,
                                          Verification, project_result, substeps_for)
 from gait_envs.optimizers.ipopt import SolveResult, SolverOptions, solve
-from gait_envs.optimizers.objectives import AverageSpeed, ControlEffort, Displacement, FinalTime, MeanVelocity
+from gait_envs.optimizers.objectives import (AverageSpeed, ControlEffort, Displacement, FinalTime, MeanVelocity,
+                                             SquaredStateIntegral)
 from gait_envs.optimizers.problem import ShootingProblem, StateLayout, SymmetryMapping
 from gait_envs.optimizers.shooting import Guess, MultipleShooting, resample, solution_arrays, solution_guess
 
 __all__ = [
     "AverageSpeed", "ControlEffort", "Displacement", "FinalTime", "Guess", "MeanVelocity", "MultipleShooting",
-    "ProblemFactory", "ProjectedStart", "ShootingProblem", "SolveResult", "SolverOptions", "StageDriver",
-    "StageSettings", "StagedSolution", "StateLayout", "SymmetryMapping", "Verification", "project_result",
+    "ProblemFactory", "ProjectedStart", "ShootingProblem", "SolveResult", "SolverOptions", "SquaredStateIntegral",
+    "StageDriver", "StageSettings", "StagedSolution", "StateLayout", "SymmetryMapping", "Verification", "project_result",
     "resample", "solution_arrays", "solution_guess", "solve", "substeps_for",
 ]

@@ -1,4 +1,5 @@
-"""Newton projection of an iterate onto the continuity and node constraints.
+"""Newton projection of an iterate onto the continuity and node constraints (``project``), and
+a Levenberg-Marquardt restoration for guesses far from them (``restore``).
 
 IPOPT's iterates on the SLIP sprint improve t_f long before their continuity defects
 reach 1e-6 (the contact law is stiff, the Hessian a quasi-Newton one).  With t_f held,
@@ -20,6 +21,9 @@ from gait_envs.optimizers.shooting import MultipleShooting
 
 REGULARISATION = 1e-12  # added to A A^T's diagonal (scaled units)
 MAX_HALVINGS = 8  # step halvings before the projection gives up
+LM_DAMPING = 1e-6  # restore: initial Levenberg-Marquardt damping (scaled units)
+LM_RETRIES = 10  # restore: damping increases before it gives up
+ACTIVE_SET_PASSES = 4  # restore: step recomputations holding the variables it pushes through a bound
 
 
 @dataclass
@@ -35,15 +39,7 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
             verbose: bool = True) -> Projection:
     """Newton iterations on the defects and node constraints with t_f fixed, until the
     largest violation is below ``tolerance`` (physical units) or ``max_iterations``."""
-    if not (np.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
-    sym = ca.MX.sym("w", shooting.n_var)
-    expr, lower, upper, _ = shooting.constraints(sym)
-    node_fun = ca.Function("nodes", [sym], [expr, ca.jacobian(expr, sym)])
-    lo, hi = shooting.scaled_lower, shooting.scaled_upper
-    movable = hi > lo
-    movable[0] = False  # t_f held
-    w = np.clip(np.asarray(w, dtype=float).copy(), lo, hi)
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance)
 
     def violations(v):
         d = shooting.defects(v)
@@ -91,3 +87,77 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
             break
         w, d, r_node, je, worst = trial, d_t, r_t, je_t, worst_t
     return best
+
+
+def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-7, max_iterations: int = 60,
+            verbose: bool = True) -> Projection:
+    """Levenberg-Marquardt on the sum of squared violations (defects, node, trajectory and
+    periodicity constraints) with t_f fixed, for a guess far from feasible (e.g. a resampled
+    reflex walk clipped to the bounds), where ``project``'s max-norm step halving stalls:
+    the step dw = -A^T (A A^T + lam I)^-1 r is accepted when the 2-norm falls (lam / 10),
+    else retried with lam x 10.  A variable on a bound that the step would push outwards is held
+    there and the step recomputed without it (an active set); one moved inwards leaves the bound."""
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance)
+    n_defect = shooting.n_defect
+
+    def residual(v):
+        e = np.asarray(node_fun(v)[0]).ravel()
+        return np.concatenate([shooting.defects(v), e - np.clip(e, lower, upper)])
+
+    def result(v, r, iteration, converged):
+        return Projection(v, float(np.max(np.abs(r[:n_defect]))), float(np.max(np.abs(r[n_defect:]), initial=0.0)),
+                          iteration, converged)
+
+    damping, r = LM_DAMPING, residual(w)
+    if not np.all(np.isfinite(r)):
+        return result(w, np.full_like(r, np.inf), 0, False)
+    for iteration in range(max_iterations + 1):
+        if verbose:
+            print(f"restoration {iteration:2d}: max violation {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}",
+                  flush=True)
+        if np.max(np.abs(r)) <= tolerance or iteration == max_iterations:
+            break
+        jac = sp.vstack([shooting.jacobian_matrix(w), sp.csc_matrix(node_fun(w)[1].sparse())]).tocsc()
+        for _ in range(LM_RETRIES):
+            step = _bounded_step(jac, r, w, lo, hi, movable, damping)
+            trial = np.clip(w + step, lo, hi)
+            r_trial = residual(trial)
+            if np.all(np.isfinite(r_trial)) and np.linalg.norm(r_trial) < np.linalg.norm(r):
+                w, r, damping = trial, r_trial, max(damping / 10.0, REGULARISATION)
+                break
+            damping *= 10.0
+        else:
+            break
+    return result(w, r, iteration, bool(np.max(np.abs(r)) <= tolerance))
+
+
+def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float):
+    """What both Newton schemes need: the constraints' function and Jacobian with their bounds,
+    the scaled variable bounds, the movable variables (t_f held) and ``w`` clipped to the bounds."""
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
+    sym = ca.MX.sym("w", shooting.n_var)
+    expr, lower, upper, _ = shooting.constraints(sym)
+    node_fun = ca.Function("constraints", [sym], [expr, ca.jacobian(expr, sym)])
+    lo, hi = shooting.scaled_lower, shooting.scaled_upper
+    movable = hi > lo
+    movable[0] = False  # t_f held
+    return node_fun, lower, upper, lo, hi, movable, np.clip(np.asarray(w, dtype=float).copy(), lo, hi)
+
+
+def _bounded_step(jac: sp.csc_matrix, r: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  movable: np.ndarray, damping: float) -> np.ndarray:
+    """Damped minimum-norm Gauss-Newton step over the movable variables, recomputed without
+    those on a bound that it pushes outwards (at most ``ACTIVE_SET_PASSES`` times)."""
+    free = movable.copy()
+    step = np.zeros_like(w)
+    for _ in range(ACTIVE_SET_PASSES):
+        a = jac[:, free]
+        normal = (a @ a.T + damping * sp.identity(a.shape[0])).tocsc()
+        step = np.zeros_like(w)
+        step[free] = -a.T @ spla.spsolve(normal, r)
+        outward = free & (((w <= lo) & (step < 0)) | ((w >= hi) & (step > 0)))
+        if not outward.any():
+            break
+        free &= ~outward
+    return step

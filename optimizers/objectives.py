@@ -78,3 +78,19 @@ class ControlEffort:
             raise ValueError(f"ControlEffort needs finite nonzero control bounds, got magnitudes {z_max.tolist()}")
         scaled = v.controls / ca.repmat(ca.DM(z_max).T, p.n_nodes - 1, 1)
         return v.interval_duration * ca.sumsqr(scaled)
+
+
+@dataclass(frozen=True)
+class SquaredStateIntegral:
+    """Integral over the motion of sum_k s_k(t)^2 for the named states, by the trapezoid rule
+    over the nodes [state unit^2 s]; over the activations (``act.MUSCLE[1]``) it is the
+    thesis' "sum of the squared muscle activation integrals" (§5.2.3)."""
+
+    states: tuple[str, ...]
+
+    def expression(self, v: Variables) -> ca.MX:
+        if not self.states:
+            raise ValueError("SquaredStateIntegral needs at least one state name")
+        columns = [v.problem.layout.state(name) for name in self.states]
+        squares = ca.sum2(v.states[:, columns] ** 2)
+        return v.interval_duration * (ca.sum1(squares) - 0.5 * (squares[0] + squares[-1]))

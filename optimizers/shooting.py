@@ -174,6 +174,12 @@ class MultipleShooting:
         end[diverged] = np.nan
         return end
 
+    def integrate(self, final_time: float, starts: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """End states (b, nx) of b intervals from ``starts`` (b, nx) under ``controls`` (b, nu)
+        at the timestep of ``final_time``."""
+        self._model.opt.timestep = self.timestep(final_time)
+        return self._integrate(np.atleast_2d(starts), np.atleast_2d(controls), [self._model])
+
     def simulate(self, z: np.ndarray) -> np.ndarray:
         """End states s_hat_j of all intervals (m, nx) from a physical vector."""
         tf, s, u = self.unpack(z)

@@ -17,6 +17,9 @@ STUDIES: dict[str, Study] = {
     "jog": Study("gait_envs.studies.jog", "PD jog of the SLIP biped from rest over 20 m (thesis §3.2.5)"),
     "reflex-walk": Study("gait_envs.studies.reflex_walk",
                          "Geyer & Herr reflex walking of the musculoskeletal biped (thesis §4.2.3)"),
+    "max-speed": Study("gait_envs.studies.max_speed",
+                       "maximum-speed periodic sprint of the musculoskeletal biped by direct multiple shooting "
+                       "(thesis Ch. 5)"),
     "sprint20m": Study("gait_envs.studies.sprint20m",
                        "time-optimal 20 m sprint of the SLIP biped by direct multiple shooting (thesis Ch. 3)"),
 }

@@ -1,5 +1,6 @@
 """One periodic step of the musculoskeletal biped under bilateral symmetry (thesis Ch. 4-6):
-the declaration the max-speed sprint and the walking optimisations share.
+the declaration the max-speed sprint and the walking optimisations share, and the read-outs
+of a solved step (a fine replay, gait measures, loophole checks).
 
 n nodes, piecewise-constant excitations, free t_f; the last node is the first one mirrored
 (right leg's states onto the left's and back), every state but x; Appendix B's bounds.
@@ -7,10 +8,14 @@ A study adds its objective and its own constraints (e.g. an average speed) to th
 """
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
-from gait_envs.models import SIDES
-from gait_envs.models.musculo import MUSCLES
+from gait_envs import muscle as hill
+from gait_envs.contact import ContactParameters
+from gait_envs.gait import CONTACT_THRESHOLD
+from gait_envs.models import SIDES, body_mass, body_weight
+from gait_envs.models.musculo import LEG_JOINTS, MUSCLES
 from gait_envs.optimizers import ShootingProblem, StateLayout, SymmetryMapping
 
 DEG = np.pi / 180.0  # rad per degree (the thesis' d2r)
@@ -66,3 +71,132 @@ def step_problem(model, *, n_nodes: int, substeps: int, step_length: float,
     problem.fix_state("qpos.x", 0.0, nodes=0)
     problem.add_periodicity(symmetry(problem.layout), exclude=("qpos.x",))
     return problem
+
+
+# --- read-outs of a solved step ------------------------------------------------------------
+VBAR_MARGIN = 1e-9  # normalised fibre velocity this close to a clamp counts as at it
+
+
+def replay(model: mujoco.MjModel, solution: dict, substeps: int = 4) -> dict[str, np.ndarray]:
+    """Each interval replayed from its node with ``mj_step`` at timestep / ``substeps``, control
+    held, sampled at every step (the last sample is the final node): ``t``, ``qpos``, ``qvel``,
+    ``act``; ``point_grf`` (samples, points, 2) [N] at every active contact point and ``points``
+    their site names; ``grf`` (samples, side, 2) summed per foot (x forward, z up) [N];
+    ``moment`` (samples, 6) muscle + passive moments of the leg joints (``leg_joints`` order)
+    [N m]; ``leg_velocity`` their angular velocities [rad/s]; ``stop_moment`` the part of the
+    passive moments beyond each joint's range [N m]; ``force_velocity_argument`` the ratio
+    F_SEE - F_HPE + F_LPE over a F_max f_l that muscle.c inverts, and ``vbar`` the normalised
+    fibre velocities (samples, muscles)."""
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    data = mujoco.MjData(model)
+    params = hill.parameters(model)
+    points = [model.site(i).name for i in np.flatnonzero(model.site_user[:, 0] > 0)]
+    leg_joints = [f"{j}_{side}" for side in SIDES for j in LEG_JOINTS]
+    dofs = np.array([model.joint(j).dofadr[0] for j in leg_joints])
+    qadr = np.array([model.joint(j).qposadr[0] for j in leg_joints])
+    ranges = model.jnt_range[[model.joint(j).id for j in leg_joints]]
+    stiff = model.jnt_user[[model.joint(j).id for j in leg_joints], 2]
+    rec = {k: [] for k in ("t", "qpos", "qvel", "act", "point_grf", "moment", "stop_moment", "fv_arg", "vbar")}
+
+    def record():
+        mujoco.mj_forward(model, data)
+        rec["t"].append(data.time)
+        rec["qpos"].append(data.qpos.copy())
+        rec["qvel"].append(data.qvel.copy())
+        rec["act"].append(data.act.copy())
+        rec["point_grf"].append(data.userdata.reshape(-1, 3)[:len(points), :2].copy())
+        rec["moment"].append(data.qfrc_actuator[dofs] + data.qfrc_spring[dofs] + data.qfrc_damper[dofs])
+        theta = data.qpos[qadr]
+        rec["stop_moment"].append(stiff * (np.maximum(ranges[:, 0] - theta, 0) ** 2
+                                           - np.maximum(theta - ranges[:, 1], 0) ** 2))
+        st = hill.state(model, data, params)
+        a = np.clip(data.act[model.actuator_actadr[params.actuator] + 1], params.a_min, 1.0)
+        rec["fv_arg"].append((st[:, 0] - st[:, 5] + st[:, 6]) / (params.f_max * np.maximum(a * st[:, 3], hill.ACTIVE_FLOOR)))
+        rec["vbar"].append(st[:, 2] / (params.gain[:, 2] * params.l_opt))
+
+    t_nodes, timestep = solution["t"], solution["timestep"]
+    saved = model.opt.timestep
+    try:
+        for j in range(len(t_nodes) - 1):
+            data.qpos[:], data.qvel[:], data.act[:] = solution["qpos"][j], solution["qvel"][j], solution["act"][j]
+            data.time = float(t_nodes[j])
+            data.ctrl[:] = solution["ctrl"][j]
+            model.opt.timestep = float(timestep[j]) / substeps
+            for _ in range(int(round((t_nodes[j + 1] - t_nodes[j]) / model.opt.timestep))):
+                record()
+                mujoco.mj_step(model, data)
+        data.qpos[:], data.qvel[:], data.act[:] = solution["qpos"][-1], solution["qvel"][-1], solution["act"][-1]
+        data.time = float(t_nodes[-1])
+        record()
+    finally:
+        model.opt.timestep = saved
+    out = {k: np.asarray(v) for k, v in rec.items()}
+    side_of = np.array([SIDES.index(name.removeprefix("contact_")[0]) for name in points])
+    out["grf"] = np.stack([out["point_grf"][:, side_of == k].sum(axis=1) for k in range(len(SIDES))], axis=1)
+    out["points"] = np.array(points)
+    out["leg_joints"] = np.array(leg_joints)
+    out["leg_velocity"] = out["qvel"][:, dofs]
+    out["force_velocity_argument"] = out.pop("fv_arg")
+    return out
+
+
+def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
+    """What an optimum must not lean on (issue 11): friction beyond the Coulomb cone at any
+    contact point, a floor that pulls, the fibre-velocity clamp of muscle.c (the f_v inverse's
+    argument outside [f_v(-1), f_v(2)]) and the passive joint stops (moments beyond the range),
+    each against the largest muscle moment at that joint.  Forces in N, moments in N m."""
+    t, grf = fine["t"], fine["point_grf"]
+    mu = np.array([ContactParameters(model, name).mu for name in fine["points"]])
+    excess = np.abs(grf[..., 0]) - mu * np.maximum(grf[..., 1], 0.0)
+    params = hill.parameters(model)
+    low = hill.force_velocity(hill.VBAR_MIN, params.gain[:, 5], params.gain[:, 6])
+    high = hill.force_velocity(hill.VBAR_MAX, params.gain[:, 5], params.gain[:, 6])
+    arg = fine["force_velocity_argument"]
+    below, above = arg < low - VBAR_MARGIN, arg > high + VBAR_MARGIN
+    stop = np.abs(fine["stop_moment"]).max(axis=0)
+    muscle_peak = np.abs(fine["moment"]).max(axis=0)
+    weight = body_weight(model)
+    return {
+        "max_friction_cone_excess_n": float(excess.max()),
+        "impulse_beyond_friction_cone_bw_s": float(np.trapezoid(np.maximum(excess, 0.0).sum(axis=1), t) / weight),
+        "min_vertical_grf_n": float(grf[..., 1].min()),
+        "fibre_velocity_clamp_samples": {"shortening": int(below.sum()), "lengthening": int(above.sum()),
+                                         "of": int(arg.size)},
+        "fibre_velocity_clamp_muscles": sorted({str(params.names[k]) for k in np.flatnonzero((below | above).any(axis=0))}),
+        "vbar_range": [float(fine["vbar"].min()), float(fine["vbar"].max())],
+        "max_joint_stop_moment_nm": {str(j): float(v) for j, v in zip(fine["leg_joints"], stop)},
+        "max_joint_moment_nm": {str(j): float(v) for j, v in zip(fine["leg_joints"], muscle_peak)},
+    }
+
+
+def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
+    """Gait measures of one symmetric step (a stride is it and its mirror): speed, stride
+    length and frequency, peak vertical GRF, contact fraction of the cycle, positive joint work
+    in the propulsive phase of support, peak joint powers."""
+    t, x = solution["t"], solution["qpos"][:, 0]
+    tf = float(t[-1] - t[0])
+    weight, mass = body_weight(model), body_mass(model)
+    ft, grf = fine["t"], fine["grf"]
+    loaded = grf[..., 1] > CONTACT_THRESHOLD * weight  # (samples, side)
+    dt = np.diff(ft)
+    contact_time = [float(np.sum(dt * loaded[:-1, k])) for k in range(len(SIDES))]
+    power = fine["moment"] * fine["leg_velocity"]  # (samples, joints) [W]
+    total_power = power.sum(axis=1)
+    propulsive = (loaded & (grf[..., 0] > 0)).any(axis=1)
+    joints = list(fine["leg_joints"])
+    peak = {j: float(max(power[:, joints.index(f"{j}_{s}")].max() for s in SIDES) / mass) for j in LEG_JOINTS}
+    return {
+        "speed": float((x[-1] - x[0]) / tf),
+        "mean_node_hip_speed": float(np.mean(solution["qvel"][:, 0])),
+        "step_length": float(x[-1] - x[0]),
+        "stride_length": float(2 * (x[-1] - x[0])),
+        "stride_frequency": float(0.5 / tf),
+        "step_time": tf,
+        "peak_grf_bw": float(grf[..., 1].max() / weight),
+        "contact_time": float(sum(contact_time)),
+        "contact_fraction": float(sum(contact_time) / (2 * tf)),
+        "propulsive_work": float(np.trapezoid(np.where(propulsive, np.maximum(total_power, 0.0), 0.0), ft)),
+        "peak_ankle_power": peak["ankle"],
+        "peak_joint_power": peak,
+    }

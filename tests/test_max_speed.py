@@ -1,0 +1,245 @@
+"""The max-speed study's pieces (Ch. 5): its objective terms, the guess stretched to the run,
+the problems' declarations, the restoration, and the read-outs and loophole checks of a step."""
+from __future__ import annotations
+
+import casadi as ca
+import mujoco
+import numpy as np
+import pytest
+
+from gait_envs.models import body_weight, load_model
+from gait_envs.models.musculo import MUSCULO_BIPED, set_contact_points, standing_state
+from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral, solution_arrays
+from gait_envs.optimizers.examples import POINT_MASS, line_guess, point_mass_problem
+from gait_envs.optimizers.feasibility import restore
+from gait_envs.optimizers.objectives import Variables
+from gait_envs.studies import max_speed
+from gait_envs.studies.musculo_figures import strides
+from gait_envs.studies.musculo_step import loophole_audit, replay, step_measures, symmetry
+
+
+@pytest.fixture(scope="module")
+def model():
+    m = load_model(MUSCULO_BIPED)
+    set_contact_points(m, "sprint")
+    return m
+
+
+def simulated(model, *, n_nodes=6, interval=0.01, excitation=0.05, vx=0.0):
+    """A standing start simulated with constant excitations, recorded at its nodes: a solution
+    without defects (the replay's and the transcription's reference)."""
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:], data.act[:] = standing_state(model, excitation)
+    data.qvel[0] = vx
+    steps = int(round(interval / model.opt.timestep))
+    q, v, a = [data.qpos.copy()], [data.qvel.copy()], [data.act.copy()]
+    data.ctrl[:] = excitation
+    for _ in range(n_nodes - 1):
+        mujoco.mj_step(model, data, nstep=steps)
+        q.append(data.qpos.copy()), v.append(data.qvel.copy()), a.append(data.act.copy())
+    return {"t": interval * np.arange(n_nodes), "qpos": np.array(q), "qvel": np.array(v), "act": np.array(a),
+            "ctrl": np.full((n_nodes - 1, model.nu), excitation), "timestep": np.full(n_nodes - 1, model.opt.timestep)}
+
+
+def test_squared_state_integral_is_the_trapezoid_rule(model):
+    problem = max_speed.run_problem(model, n_nodes=5, substeps=1)
+    names = max_speed.activation_states()
+    assert len(names) == 16 and all(n.endswith("[1]") for n in names)
+    states = np.zeros((5, problem.layout.nx))
+    cols = [problem.layout.state(n) for n in names]
+    states[:, cols] = np.array([0.1, 0.2, 0.4, 0.2, 0.1])[:, None]  # every muscle alike
+    v = Variables(final_time=ca.DM(0.4), states=ca.DM(states), controls=ca.DM(np.zeros((4, 16))), problem=problem)
+    value = float(SquaredStateIntegral(names).expression(v))
+    per_muscle = 0.1 * (0.5 * 0.01 + 0.04 + 0.16 + 0.04 + 0.5 * 0.01)  # h (f0/2 + f1 + f2 + f3 + f4/2)
+    assert value == pytest.approx(16 * per_muscle, rel=1e-12)
+
+
+def test_run_problem_prescribes_speed_and_stride_frequency(model):
+    p = max_speed.run_problem(model, n_nodes=8, substeps=2)
+    step_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
+    assert p.final_time_bounds == pytest.approx((step_time, step_time))
+    (c,) = p.trajectory_constraints
+    assert c.lower == pytest.approx([max_speed.RUN_SPEED]) and c.upper == pytest.approx([max_speed.RUN_SPEED])
+    assert p.state_upper[1, p.layout.state("qpos.x")] == pytest.approx(2 * max_speed.RUN_SPEED * step_time)
+    sprint = max_speed.sprint_problem(model, n_nodes=8, substeps=2, step_length=1.2)
+    assert not sprint.trajectory_constraints and sprint.final_time_bounds == max_speed.SPRINT_FINAL_TIME
+
+
+def test_run_guess_meets_the_prescribed_speed_and_time():
+    t = np.linspace(0.0, 0.7, 71)
+    nq = 9
+    states = np.zeros((71, 2 * nq + 32))
+    states[:, 0] = 1.1 * t  # 1.1 m/s walk
+    states[:, nq] = 1.1
+    states[:, 3] = np.sin(t)  # some joint
+    states[:, nq + 3] = np.cos(t)
+    g = max_speed.run_guess((t, states, np.zeros((70, 16))), n_nodes=11, nq=nq, speed=3.15, step_time=0.35)
+    assert g.final_time == 0.35
+    assert (g.states[-1, 0] - g.states[0, 0]) / g.final_time == pytest.approx(3.15)
+    assert g.states[:, nq] == pytest.approx(np.full(11, 3.15))
+    np.testing.assert_allclose(g.states[:, nq + 3], np.cos(np.linspace(0, 0.7, 11)) * 2.0)  # time x 1/2
+    np.testing.assert_allclose(g.states[:, 3], np.sin(np.linspace(0, 0.7, 11)))  # positions kept
+
+
+def test_restoration_reaches_the_constraints_from_far_away():
+    """From a guess whose nodes are all shifted (defects ~ 0.3 m), Levenberg-Marquardt lands on
+    the point mass' constraints to 1e-9, t_f held."""
+    problem = point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), 1.0, 11)
+    shooting = MultipleShooting(problem)
+    guess = line_guess(problem, 1.0, 3.0)
+    bumped = guess.states.copy()
+    bumped[1:-1, 0] += 0.3 * np.sin(np.arange(1, 10))
+    w = shooting.check_guess(Guess(3.0, bumped, np.full((10, 1), 0.2)))
+    assert np.max(np.abs(shooting.defects(w))) > 0.2
+    result = restore(shooting, w, tolerance=1e-9, verbose=False)
+    assert result.converged and result.max_defect <= 1e-9
+    assert shooting.unscale(result.w)[0] == 3.0
+
+
+def test_replay_is_the_integrator(model):
+    """Replayed at the solution's own step, each interval ends on the next node; the stance of a
+    standing body carries its weight."""
+    sol = simulated(model)
+    fine = replay(model, sol, substeps=1)
+    steps = int(round(0.01 / model.opt.timestep))
+    np.testing.assert_allclose(fine["qpos"][::steps], sol["qpos"], atol=1e-10)
+    np.testing.assert_allclose(fine["act"][::steps], sol["act"], atol=1e-10)
+    assert fine["point_grf"].shape[1] == 4  # heel and ball of each foot
+    total = fine["grf"][:, :, 1].sum(axis=1) / body_weight(model)
+    assert total[-1] == pytest.approx(1.0, abs=0.1)  # settled: the floor carries the body
+
+
+def test_audit_finds_a_pulling_floor_and_friction_beyond_the_cone(model):
+    fine = replay(model, simulated(model), substeps=1)
+    clean = loophole_audit(model, fine)
+    assert clean["max_friction_cone_excess_n"] <= 1e-9 and clean["min_vertical_grf_n"] >= 0.0
+    assert clean["impulse_beyond_friction_cone_bw_s"] == 0.0
+    forged = {**fine, "point_grf": fine["point_grf"].copy()}
+    forged["point_grf"][3, 0] = [50.0, 10.0]  # 50 N of friction on 10 N of load (mu = 1)
+    forged["point_grf"][4, 1, 1] = -5.0
+    audit = loophole_audit(model, forged)
+    assert audit["max_friction_cone_excess_n"] == pytest.approx(40.0)
+    assert audit["min_vertical_grf_n"] == pytest.approx(-5.0)
+
+
+def test_audit_reports_the_knee_stop_and_the_velocity_clamp(model):
+    sol = simulated(model, n_nodes=3)
+    knee = model.joint("knee_R").qposadr[0]
+    sol["qpos"][:, knee] = 0.3  # 0.21 rad beyond the 5 deg stop
+    fine = replay(model, sol, substeps=1)
+    audit = loophole_audit(model, fine)
+    k4 = float(model.jnt_user[model.joint("knee_R").id, 2])
+    expected = k4 * (0.3 - model.jnt_range[model.joint("knee_R").id, 1]) ** 2
+    assert audit["max_joint_stop_moment_nm"]["knee_R"] == pytest.approx(expected, rel=0.05)
+    assert audit["max_joint_stop_moment_nm"]["knee_L"] == 0.0
+    assert set(audit["fibre_velocity_clamp_samples"]) == {"shortening", "lengthening", "of"}
+
+
+def test_step_measures_of_a_mirrored_stride(model):
+    """Measures of a simulated piece against their definitions; the stride's second half is the
+    first mirrored."""
+    sol = simulated(model, n_nodes=5, vx=0.5)
+    fine = replay(model, sol, substeps=2)
+    m = step_measures(model, sol, fine)
+    tf = sol["t"][-1]
+    assert m["step_time"] == pytest.approx(tf) and m["stride_frequency"] == pytest.approx(0.5 / tf)
+    assert m["speed"] == pytest.approx((sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / tf)
+    assert m["stride_length"] == pytest.approx(2 * m["step_length"])
+    assert m["contact_fraction"] == pytest.approx(1.0)  # standing: each foot loaded all the cycle
+    assert m["peak_grf_bw"] == pytest.approx(fine["grf"][:, :, 1].max() / body_weight(model))
+    cycle = strides(model, fine)
+    n = len(fine["t"])
+    mirror = symmetry(max_speed.MultipleShooting(max_speed.run_problem(model, n_nodes=3, substeps=1)).problem.layout)
+    states = np.hstack([fine["qpos"], fine["qvel"], fine["act"]])
+    second = np.hstack([cycle["qpos"], cycle["qvel"], cycle["act"]])[n - 1:]
+    expected = mirror(states)
+    expected[:, 0] += m["step_length"]
+    np.testing.assert_allclose(second, expected, atol=1e-12)
+    np.testing.assert_allclose(cycle["grf"][n - 1:, 0], fine["grf"][:, 1])
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """The CI variant of ``gait-reproduce max-speed``: the whole chain at 12 nodes with one
+    iteration per stage (not feasible; the report must say so and measure what it got)."""
+    import argparse
+
+    out = tmp_path_factory.mktemp("max-speed")
+    parser = argparse.ArgumentParser()
+    max_speed.add_arguments(parser)
+    args = parser.parse_args(["--threads", "2"])
+    args.out, args.quick, args.video = out, True, None
+    return out, max_speed.run(args)
+
+
+def test_quick_variant_reports_what_it_got(quick_run, model):
+    from gait_envs.io import read_solution
+    from gait_envs.optimizers.diagnostics import replay_defects
+    from gait_envs.optimizers.problem import StateLayout
+
+    out, summary = quick_run
+    assert summary["quick"] is True and summary["thesis"] is None
+    assert summary["n_nodes"] == max_speed.QUICK.nodes
+    assert summary["n_variables"] == 1 + 12 * 50 + 11 * 16
+    for key in ("speed", "stride_length", "stride_frequency", "peak_grf_bw", "contact_fraction", "propulsive_work",
+                "peak_ankle_power", "max_continuity_violation", "periodicity_violation", "wall_time"):
+        assert np.isfinite(summary[key]) and any(u.split(".")[-1] == key for u in summary["units"]), key
+    assert summary["timestep"] <= max_speed.MAX_TIMESTEP * (1 + 1e-9)
+    sol = read_solution(out / "solution.npz")
+    # The report's continuity violation is that of plain mj_step from each node.
+    assert summary["max_continuity_violation"] == pytest.approx(np.max(replay_defects(model, sol)), rel=1e-6)
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    mirrored = symmetry(StateLayout(model))(states[0])
+    assert summary["periodicity_violation"] == pytest.approx(np.max(np.abs(states[-1] - mirrored)[1:]), abs=1e-12)
+    assert summary["feasible"] == (summary["max_continuity_violation"] <= 1e-6)
+    assert summary["stride_frequency"] == pytest.approx(0.5 / sol["t"][-1])
+    audit = summary["audit"]
+    assert audit["min_vertical_grf_n"] > -1.0  # the floor pulls only through eq. 5.8's 1 N/m term
+    assert set(audit["max_joint_stop_moment_nm"]) == {f"{j}_{s}" for s in "RL" for j in ("hip", "knee", "ankle")}
+    for name in ("fig5-1_kinematics_kinetics.png", "fig5-2_activations.png", "fig5-3_energy_power.png",
+                 "stick_figure.png", "walk/solution.npz", "run/solution.npz", "sprint/solution.npz"):
+        assert (out / name).is_file(), name
+
+
+def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
+    """--resume reads the three finished stages back instead of solving them again."""
+    import argparse
+
+    out, first = quick_run
+    parser = argparse.ArgumentParser()
+    max_speed.add_arguments(parser)
+    args = parser.parse_args(["--threads", "2", "--resume"])
+    args.out, args.quick, args.video = out, True, None
+    again = max_speed.run(args)
+    assert capsys.readouterr().out.count("stage read from") == 3
+    assert again["speed"] == first["speed"] and again["max_continuity_violation"] == first["max_continuity_violation"]
+
+
+def test_chain_settings_name_the_bad_value():
+    with pytest.raises(ValueError, match="continuation_steps"):
+        max_speed.ChainSettings(continuation_steps=0)
+    with pytest.raises(ValueError, match="verify_timestep"):
+        max_speed.ChainSettings(verify_timestep=float("nan"))
+
+
+def test_simulated_nodes_have_no_defects_and_relaxed_bounds_hold_them(model):
+    """Re-simulated nodes are continuous by construction; bounds widened by 1 hold states that
+    leave Appendix B's (a hyperextended knee), by 0 they are Appendix B's."""
+    sol = simulated(model, n_nodes=4, interval=0.005)
+    p = max_speed.sprint_problem(model, n_nodes=4, substeps=int(round(0.005 / model.opt.timestep)), step_length=1.0,
+                                 final_time_bounds=(0.015, 0.015))
+    shooting = MultipleShooting(p)
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    knee = p.layout.state("qpos.knee_R")
+    states[1:, knee] += 0.01  # nodes off the trajectory
+    guess = max_speed.simulated_nodes(shooting, Guess(0.015, states, sol["ctrl"]))
+    w = shooting.scale(shooting.pack(0.015, guess.states, guess.controls))
+    assert np.max(np.abs(shooting.defects(w))) <= 1e-12
+    hyper = guess.states.copy()
+    hyper[:, knee] = 0.15  # 8.6 deg past Appendix B's 0 deg
+    lo, hi = max_speed.relaxed_bounds(p, hyper, 1.0)
+    assert np.all(hyper <= hi) and np.all(hyper >= lo) and hi[0, knee] > 0.15
+    lo0, hi0 = max_speed.relaxed_bounds(p, hyper, 0.0)
+    np.testing.assert_array_equal(lo0, p.state_lower)
+    np.testing.assert_array_equal(hi0, p.state_upper)
+    assert max_speed.relaxed_bounds(p, hyper, 0.5)[1][0, knee] == pytest.approx(0.5 * hi[0, knee])
