@@ -375,10 +375,10 @@ def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettin
               label: str, feasible_start: bool) -> tuple[dict, dict]:
     """IPOPT towards the optimum within ``iterations`` and ``settings.max_wall_time``.  From an
     infeasible start, bursts of ``settings.burst`` iterations (``INFEASIBLE_SOLVER``), each
-    restarted from the last one's iterate (a fresh barrier and multipliers gain feasibility
-    several times faster here than one long run), until one's end projects onto the
+    restarted from the previous one's most feasible iterate (a fresh barrier and multipliers gain
+    feasibility several times faster here than one long run), until one's end projects onto the
     constraints; from there (or a feasible start) one run of ``SOLVER`` and its projection.  If
-    nothing projects, the last iterate's restoration is the end (then not feasible)."""
+    nothing projects, the most feasible iterate's restoration is the end (then not feasible)."""
     start = time.perf_counter()
     done, bursts, feasible, end, method = 0, [], None, None, "ipopt"
     w_guess, result = guess, None
@@ -392,14 +392,14 @@ def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettin
                               max_wall_time=remaining())
             result = solve(shooting, w_guess, options, out_dir=folder)
             done += result.iterations
-            violation = float(np.max(np.abs(shooting.defects(result.last_w))))
+            violation = float(np.max(np.abs(shooting.defects(result.w))))  # its most feasible iterate
             bursts.append({"iterations": result.iterations, "max_defect": violation, "objective": result.objective})
             print(f"{label}: burst {len(bursts)}, {done} iterations, max defect {violation:.2e}", flush=True)
             if violation <= max(INFEASIBLE_SOLVER.candidate_violations):  # else Newton steps stall far out
                 feasible = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label)
             if feasible is not None or result.iterations == 0:
                 break
-            w_guess = Guess(*shooting.unpack(shooting.unscale(result.last_w)))
+            w_guess = Guess(*shooting.unpack(shooting.unscale(result.w)))
         if feasible is not None:
             w_guess, method = Guess(*shooting.unpack(shooting.unscale(feasible.w))), "bursts"
     if feasible_start or feasible is not None:
@@ -409,7 +409,7 @@ def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettin
         end = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label) or feasible
         method = "ipopt" if end is not feasible else method
     if end is None:
-        last = result.last_w if result is not None else shooting.check_guess(guess)
+        last = result.w if result is not None else shooting.check_guess(guess)
         end, method = _feasible(shooting, last, settings.restoration_iterations), "restoration"
     converged = result is not None and result.success and method == "ipopt"
     info = {"iterations": done, "status": result.status if result else "no iterations", "ipopt_converged": converged,
