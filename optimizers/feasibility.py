@@ -90,14 +90,16 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
 
 
 def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-7, max_iterations: int = 60,
-            verbose: bool = True) -> Projection:
+            verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> Projection:
     """Levenberg-Marquardt on the sum of squared violations (defects, node, trajectory and
     periodicity constraints) with t_f fixed, for a guess far from feasible (e.g. a resampled
     reflex walk clipped to the bounds), where ``project``'s max-norm step halving stalls:
     the step dw = -A^T (A A^T + lam I)^-1 r is accepted when the 2-norm falls (lam / 10),
     else retried with lam x 10.  A variable on a bound that the step would push outwards is held
-    there and the step recomputed without it (an active set); one moved inwards leaves the bound."""
-    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance)
+    there and the step recomputed without it (an active set); one moved inwards leaves the bound.
+    ``bounds`` (scaled lower, upper) replace the transcription's variable bounds, e.g. wider ones
+    that hold a guess outside them."""
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance, bounds)
     n_defect = shooting.n_defect
 
     def residual(v):
@@ -131,15 +133,17 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     return result(w, r, iteration, bool(np.max(np.abs(r)) <= tolerance))
 
 
-def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float):
+def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,
+           bounds: tuple[np.ndarray, np.ndarray] | None = None):
     """What both Newton schemes need: the constraints' function and Jacobian with their bounds,
-    the scaled variable bounds, the movable variables (t_f held) and ``w`` clipped to the bounds."""
+    the scaled variable bounds (``bounds``, else the transcription's), the movable variables (t_f
+    held) and ``w`` clipped to the bounds."""
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
     sym = ca.MX.sym("w", shooting.n_var)
     expr, lower, upper, _ = shooting.constraints(sym)
     node_fun = ca.Function("constraints", [sym], [expr, ca.jacobian(expr, sym)])
-    lo, hi = shooting.scaled_lower, shooting.scaled_upper
+    lo, hi = (shooting.scaled_lower, shooting.scaled_upper) if bounds is None else bounds
     movable = hi > lo
     movable[0] = False  # t_f held
     return node_fun, lower, upper, lo, hi, movable, np.clip(np.asarray(w, dtype=float).copy(), lo, hi)

@@ -183,8 +183,7 @@ class MultipleShooting:
     def simulate(self, z: np.ndarray) -> np.ndarray:
         """End states s_hat_j of all intervals (m, nx) from a physical vector."""
         tf, s, u = self.unpack(z)
-        self._model.opt.timestep = self.timestep(tf)
-        return self._integrate(s[:-1], u, [self._model])
+        return self.integrate(tf, s[:-1], u)
 
     def defects(self, w: np.ndarray) -> np.ndarray:
         """Continuity defects s_hat_j - s_{j+1}, flattened (m nx,), of a scaled vector (cached)."""

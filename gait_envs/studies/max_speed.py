@@ -42,7 +42,8 @@ from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleSho
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.optimizers.feasibility import project, restore
 from gait_envs.optimizers.ipopt import default_threads
-from gait_envs.studies.musculo_step import loophole_audit, replay, step_measures, step_problem
+from gait_envs.studies.musculo_step import (loophole_audit, periodicity_violation, replay, step_measures,
+                                           step_problem)
 from gait_envs.studies.reflex_walk import stance_starts
 
 N_NODES = 50  # thesis: 50 nodes per step (3301 variables with one excitation per node)
@@ -195,11 +196,8 @@ def walk_nodes(model, step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_node
     guess = Guess(tf, guess.states, np.clip(guess.controls, problem.control_lower + u_margin,
                                             problem.control_upper - u_margin))
     simulated = simulated_nodes(shooting, guess)
-    periodic = problem.periodicity[0]
-    keep = [k for k in range(shooting.nx) if k not in periodic.exclude]
-    mismatch = simulated.states[-1, keep] - periodic.mapping(simulated.states[0])[keep]
     info = {"step_time": tf, "step_length": float(simulated.states[-1, 0] - simulated.states[0, 0]),
-            "periodicity_violation": float(np.max(np.abs(mismatch))),
+            "periodicity_violation": periodicity_violation(problem, simulated.states),
             "bound_excess": _bound_excess(problem, simulated.states), "model": WALK_MODEL_NOTE}
     sol = solution_arrays(shooting, shooting.scale(shooting.pack(tf, simulated.states, simulated.controls)))
     shooting.close()
@@ -219,21 +217,18 @@ def relaxed_bounds(problem: ShootingProblem, states: np.ndarray, fraction: float
 
 def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.ndarray, np.ndarray], *,
                    max_iterations: int = RESTORATION_ITERATIONS):
-    """``restore`` of ``guess`` (clipped inside ``bounds``) with the transcription's state bounds
-    replaced by ``bounds`` meanwhile; the ``Projection``."""
-    own = shooting.scaled_lower.copy(), shooting.scaled_upper.copy()
+    """``restore`` of ``guess`` (clipped inside ``bounds``) under the state bounds ``bounds``
+    instead of the transcription's; the ``Projection``."""
     lo, hi = bounds
     margin = GUESS_MARGIN * (hi - lo)
     _, _, u_lo = shooting.unpack(shooting.lower)
     _, _, u_hi = shooting.unpack(shooting.upper)
-    try:
-        shooting.scaled_lower = shooting.scale(shooting.pack(shooting.lower[0], lo, u_lo))
-        shooting.scaled_upper = shooting.scale(shooting.pack(shooting.upper[0], hi, u_hi))
-        w = shooting.scale(shooting.pack(guess.final_time, np.clip(guess.states, lo + margin, hi - margin),
-                                         np.clip(guess.controls, u_lo, u_hi)))
-        return restore(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=max_iterations, verbose=True)
-    finally:
-        shooting.scaled_lower, shooting.scaled_upper = own
+    scaled = (shooting.scale(shooting.pack(shooting.lower[0], lo, u_lo)),
+              shooting.scale(shooting.pack(shooting.upper[0], hi, u_hi)))
+    w = shooting.scale(shooting.pack(guess.final_time, np.clip(guess.states, lo + margin, hi - margin),
+                                     np.clip(guess.controls, u_lo, u_hi)))
+    return restore(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=max_iterations, verbose=True,
+                   bounds=scaled)
 
 
 def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, float]:
@@ -483,10 +478,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
     w = shooting.check_guess(solution_guess(sol), tolerance=1e-6)
     defects = shooting.defects(w)
     problem = shooting.problem
-    periodic = problem.periodicity[0]
-    keep = [k for k in range(shooting.nx) if k not in periodic.exclude]
-    states = shooting.unpack(shooting.unscale(w))[1]
-    periodicity = float(np.max(np.abs(states[-1, keep] - periodic.mapping(states[0])[keep])))
+    tf, states, controls = shooting.unpack(shooting.unscale(w))
     fine = replay(model, sol, REPLAY_SUBSTEPS)
     measures = step_measures(model, sol, fine)
     audit = loophole_audit(model, fine)
@@ -501,7 +493,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
                                     "contact_fraction", "propulsive_work", "peak_ankle_power")},
         "peak_joint_power": measures["peak_joint_power"],
         "max_continuity_violation": float(np.max(np.abs(defects))),
-        "periodicity_violation": periodicity,
+        "periodicity_violation": periodicity_violation(problem, states),
         "feasible": bool(stages["sprint"]["feasible"]),
         "converged": bool(stages["sprint"]["ipopt_converged"]),
         "verified": None if verification is None else bool(verification.report["converged"]),
@@ -512,8 +504,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "stages": stages,
         "audit": audit,
         "active_bounds": active_bounds(shooting, w),
-        "active_constraints": active_trajectory_constraints(problem, float(sol["t"][-1]), states,
-                                                            shooting.unpack(shooting.unscale(w))[2]),
+        "active_constraints": active_trajectory_constraints(problem, tf, states, controls),
         "thesis": None if quick else THESIS,
         "units": UNITS,
         "figures": figures,

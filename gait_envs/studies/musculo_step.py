@@ -73,6 +73,13 @@ def step_problem(model, *, n_nodes: int, substeps: int, step_length: float,
     return problem
 
 
+def periodicity_violation(problem: ShootingProblem, states: np.ndarray) -> float:
+    """max |s_n - mirror(s_1)| over the states the problem's (first) periodicity constrains."""
+    periodic = problem.periodicity[0]
+    keep = [k for k in range(problem.layout.nx) if k not in periodic.exclude]
+    return float(np.max(np.abs(states[-1, keep] - periodic.mapping(states[0])[keep])))
+
+
 # --- read-outs of a solved step ------------------------------------------------------------
 VBAR_MARGIN = 1e-9  # normalised fibre velocity this close to a clamp counts as at it
 
