@@ -10,6 +10,7 @@ MuJoCo's explicit integrators (README, Throughput).
 
     python benchmarks/contact_stiffness.py results/jog/solution.npz
     python benchmarks/contact_stiffness.py results/reflex-walk/solution.npz --every 20
+    python benchmarks/contact_stiffness.py results/max-speed/run/solution.npz --contact sprint
 """
 from __future__ import annotations
 
@@ -20,10 +21,8 @@ import numpy as np
 
 from gait_envs.io import read_solution
 from gait_envs.models import load_model
-
-RK4_LIMIT = 2.785  # |h lambda| on the negative real axis
-EULER_LIMIT = 2.0
-FD_STEP = 1e-7
+from gait_envs.models.musculo import set_contact_points
+from gait_envs.optimizers.stability import EULER_LIMIT, RK4_LIMIT, linearisation
 
 
 def state_names(model: mujoco.MjModel) -> list[str]:
@@ -37,32 +36,19 @@ def state_names(model: mujoco.MjModel) -> list[str]:
     return names + names + acts
 
 
-def linearisation(model: mujoco.MjModel, data: mujoco.MjData, qpos, qvel, act, ctrl) -> np.ndarray:
-    """d(qvel, qacc, act_dot)/d(qpos, qvel, act) by central differences (hinge/slide joints only)."""
-    nv, na = model.nv, model.na
-    x0 = np.concatenate([qpos, qvel, act])
-
-    def f(x):
-        data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:] = x[:nv], x[nv:2 * nv], x[2 * nv:], ctrl
-        mujoco.mj_forward(model, data)
-        return np.concatenate([data.qvel, data.qacc, data.act_dot])
-
-    jac = np.empty((2 * nv + na, 2 * nv + na))
-    for k in range(len(x0)):
-        dx = np.zeros_like(x0)
-        dx[k] = FD_STEP * max(1.0, abs(x0[k]))
-        jac[:, k] = (f(x0 + dx) - f(x0 - dx)) / (2 * dx[k])
-    return jac
-
-
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("solution", help="a solution.npz (its 'model' field names the MJCF)")
     parser.add_argument("--every", type=int, default=1, help="use every k-th node")
     parser.add_argument("--top", type=int, default=5, help="stiffest nodes to list")
+    parser.add_argument("--contact", choices=("walk", "sprint"), default=None,
+                        help="muscle model's contact points: walk (11 per foot, the file's) or sprint (heel and ball, "
+                             "the max-speed stages')")
     args = parser.parse_args(argv)
     sol = read_solution(args.solution)
     model = load_model(str(sol["model"]))
+    if args.contact is not None:
+        set_contact_points(model, args.contact)
     if np.any((model.jnt_type == mujoco.mjtJoint.mjJNT_FREE) | (model.jnt_type == mujoco.mjtJoint.mjJNT_BALL)):
         raise ValueError("only hinge and slide joints are supported")
     data = mujoco.MjData(model)

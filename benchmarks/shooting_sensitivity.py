@@ -8,12 +8,20 @@ stability region in stance gives 1e6 and more, and then finite-difference Jacobi
 steps on the shooting defects are noise (docs/model-notes.md, "Maximum-speed sprint").
 
     python benchmarks/shooting_sensitivity.py
+    python benchmarks/shooting_sensitivity.py --solution results/max-speed/run/solution.npz
+
+With ``--solution`` the intervals are those of a heel-and-ball step (``gait-reproduce max-speed``'s
+stages), each from its node under its held excitations, and the schemes include the solution's own
+step and half of it.
 """
 from __future__ import annotations
+
+import argparse
 
 import mujoco
 import numpy as np
 
+from gait_envs.io import read_solution
 from gait_envs.models import MUSCULO_BIPED, load_model
 from gait_envs.models.musculo import set_contact_points
 from gait_envs.studies.max_speed import walk_step
@@ -46,9 +54,46 @@ def gains(model: mujoco.MjModel, t: np.ndarray, states: np.ndarray, ctrl: np.nda
     return np.array(out)
 
 
-def main() -> None:
-    step = walk_step(load_model(MUSCULO_BIPED))
+def node_gains(model: mujoco.MjModel, sol: dict) -> np.ndarray:
+    """The gain over each interval of a solution, from its node under its held excitation."""
+    nq, nv = model.nq, model.nv
+    knee = model.joint("knee_R").qposadr[0]
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    data = mujoco.MjData(model)
+    steps = int(round(float(sol["t"][1] - sol["t"][0]) / model.opt.timestep))
+
+    def end(start: np.ndarray, u: np.ndarray) -> np.ndarray:
+        data.qpos[:], data.qvel[:], data.act[:] = start[:nq], start[nq:nq + nv], start[nq + nv:]
+        data.ctrl[:] = u
+        mujoco.mj_step(model, data, nstep=steps)
+        return np.concatenate([data.qpos, data.qvel, data.act])
+
+    out = []
+    for j, u in enumerate(sol["ctrl"]):
+        bumped = states[j].copy()
+        bumped[knee] += PERTURBATION
+        out.append(np.max(np.abs(end(bumped, u) - end(states[j], u))) / PERTURBATION)
+    return np.array(out)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--solution", default=None, help="a heel-and-ball step's solution.npz (max-speed stages)")
+    args = parser.parse_args(argv)
     print(f"{'contact':<8} {'integrator':<10} {'step [ms]':>9} {'median gain':>11} {'max gain':>10} amplifying")
+    if args.solution is not None:
+        sol = read_solution(args.solution)
+        own = float(sol["timestep"][0])
+        interval = float(sol["t"][1] - sol["t"][0])
+        for timestep in sorted({interval / max(1, round(interval / h)) for h in (1e-4, own, own / 2)}, reverse=True):
+            model = load_model(MUSCULO_BIPED)
+            set_contact_points(model, "sprint")
+            model.opt.timestep = timestep
+            g = node_gains(model, sol)
+            print(f"{'sprint':<8} {'RK4':<10} {timestep * 1e3:>9.4f} {np.median(g):>11.3g} {g.max():>10.3g} "
+                  f"{int((g > UNSTABLE).sum())}/{len(g)}", flush=True)
+        return
+    step = walk_step(load_model(MUSCULO_BIPED))
     for contact in ("walk", "sprint"):
         for integrator, timestep in SCHEMES:
             model = load_model(MUSCULO_BIPED)

@@ -90,7 +90,8 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
 
 
 def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-7, max_iterations: int = 60,
-            verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> Projection:
+            verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
+            hold_final_time: bool = True) -> Projection:
     """Levenberg-Marquardt on the sum of squared violations (defects, node, trajectory and
     periodicity constraints) with t_f fixed, for a guess far from feasible (e.g. a resampled
     reflex walk clipped to the bounds), where ``project``'s max-norm step halving stalls:
@@ -98,8 +99,9 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     else retried with lam x 10.  A variable on a bound that the step would push outwards is held
     there and the step recomputed without it (an active set); one moved inwards leaves the bound.
     ``bounds`` (scaled lower, upper) replace the transcription's variable bounds, e.g. wider ones
-    that hold a guess outside them."""
-    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance, bounds)
+    that hold a guess outside them.  ``hold_final_time=False`` lets t_f move within its bounds too
+    (a continuation whose constraints fix no step time)."""
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance, bounds, hold_final_time)
     n_defect = shooting.n_defect
 
     def residual(v):
@@ -134,10 +136,10 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
 
 
 def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,
-           bounds: tuple[np.ndarray, np.ndarray] | None = None):
+           bounds: tuple[np.ndarray, np.ndarray] | None = None, hold_final_time: bool = True):
     """What both Newton schemes need: the constraints' function and Jacobian with their bounds,
     the scaled variable bounds (``bounds``, else the transcription's), the movable variables (t_f
-    held) and ``w`` clipped to the bounds."""
+    held unless ``hold_final_time`` is false) and ``w`` clipped to the bounds."""
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
     sym = ca.MX.sym("w", shooting.n_var)
@@ -145,7 +147,7 @@ def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,
     node_fun = ca.Function("constraints", [sym], [expr, ca.jacobian(expr, sym)])
     lo, hi = (shooting.scaled_lower, shooting.scaled_upper) if bounds is None else bounds
     movable = hi > lo
-    movable[0] = False  # t_f held
+    movable[0] &= not hold_final_time
     return node_fun, lower, upper, lo, hi, movable, np.clip(np.asarray(w, dtype=float).copy(), lo, hi)
 
 

@@ -96,6 +96,23 @@ def test_restoration_reaches_the_constraints_from_far_away():
     assert shooting.unscale(result.w)[0] == 3.0
 
 
+def test_restoration_moves_the_final_time_when_free():
+    """A mean speed of 0.45 m/s over the point mass' 1 m (rest to rest, |F| <= 1 N: at least 2 s)
+    needs t_f <= 2.22 s: from a 3 s guess, Newton steps with t_f held cannot meet it, with t_f free
+    they land on the constraints with t_f in [2, 2.22] s."""
+    from gait_envs.optimizers import MeanVelocity
+
+    problem = point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), 1.0, 11)
+    problem.add_constraint("mean speed", MeanVelocity(), lower=0.45)
+    shooting = MultipleShooting(problem)
+    w = shooting.check_guess(line_guess(problem, 1.0, 3.0))
+    held = restore(shooting, w, tolerance=1e-9, max_iterations=20, verbose=False)
+    free = restore(shooting, w, tolerance=1e-9, max_iterations=40, verbose=False, hold_final_time=False)
+    assert not held.converged and shooting.unscale(held.w)[0] == 3.0
+    assert free.converged and free.max_defect <= 1e-9
+    assert 2.0 - 1e-6 <= shooting.unscale(free.w)[0] <= 1.0 / 0.45 + 1e-9
+
+
 def test_replay_is_the_integrator(model):
     """Replayed at the solution's own step, each interval ends on the next node; the stance of a
     standing body carries its weight."""
@@ -243,3 +260,49 @@ def test_simulated_nodes_have_no_defects_and_relaxed_bounds_hold_them(model):
     np.testing.assert_array_equal(lo0, p.state_lower)
     np.testing.assert_array_equal(hi0, p.state_upper)
     assert max_speed.relaxed_bounds(p, hyper, 0.5)[1][0, knee] == pytest.approx(0.5 * hi[0, knee])
+
+
+def test_resume_continues_an_infeasible_stage_from_its_end(model, tmp_path):
+    """--resume reads a feasible stage back; one that ended infeasible is computed again, from its end."""
+    sol = simulated(model, n_nodes=3)
+    seen = []
+
+    def compute(info):
+        def run(folder, start):
+            seen.append(start)
+            return sol, info
+        return run
+
+    max_speed._stage("run", tmp_path, True, compute({"feasible": False}))
+    max_speed._stage("run", tmp_path, True, compute({"feasible": True}))
+    max_speed._stage("run", tmp_path, True, compute({"feasible": True}))
+    assert seen[0] is None and len(seen) == 2
+    np.testing.assert_array_equal(seen[1]["qpos"], sol["qpos"])
+
+
+def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp_path):
+    """gait-reproduce sensitivity --quick on the quick max-speed output: two plantarflexor cases
+    (F_max at -2 and +2 SD) re-optimised on edited models, each row what its own solution says."""
+    import argparse
+
+    from gait_envs.io import read_solution
+    from gait_envs.studies import sensitivity
+
+    nominal, nominal_summary = quick_run
+    parser = argparse.ArgumentParser()
+    sensitivity.add_arguments(parser)
+    args = parser.parse_args(["--study", "plantarflexor", "--nominal", str(nominal)])
+    args.out, args.quick, args.video = tmp_path, True, None
+    summary = sensitivity.run(args)
+    assert summary["baseline_speed"] == nominal_summary["speed"]
+    assert [c["sd"] for c in summary["cases"]] == [-2, 2]
+    for row in summary["cases"]:
+        assert row["status"] == "ok", row.get("error")
+        for key in ("parameter", "muscles", "perturbation", "speed", "change_percent", "stride_length",
+                    "stride_frequency", "contact_time", "feasible", "wall_time"):
+            assert key in row, key
+        sol = read_solution(tmp_path / "cases" / row["name"] / "solution.npz")
+        assert row["speed"] == pytest.approx((sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1], rel=1e-9)
+        assert row["change_percent"] == pytest.approx(100 * (row["speed"] / summary["baseline_speed"] - 1))
+        assert not row["feasible"] or row["max_defect"] <= 1e-6
+    assert (tmp_path / "fig5-4_5-6_plantarflexor.png").is_file()

@@ -20,6 +20,9 @@ STUDIES: dict[str, Study] = {
     "max-speed": Study("gait_envs.studies.max_speed",
                        "maximum-speed periodic sprint of the musculoskeletal biped by direct multiple shooting "
                        "(thesis Ch. 5)"),
+    "sensitivity": Study("gait_envs.studies.sensitivity",
+                         "maximum-speed sensitivity to plantarflexor parameters (thesis Ch. 5) or to each muscle's "
+                         "F_max (Ch. 6), on the sweep runner"),
     "sprint20m": Study("gait_envs.studies.sprint20m",
                        "time-optimal 20 m sprint of the SLIP biped by direct multiple shooting (thesis Ch. 3)"),
 }

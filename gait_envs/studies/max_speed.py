@@ -5,21 +5,24 @@ free t_f, Appendix B's bounds, heel and ball contact), solved along the thesis' 
 guesses (§5.2.3):
 
 1. one step of the Geyer-Herr reflex walk, right heel strike to left heel strike, resampled
-   at the nodes and re-simulated at ``MAX_TIMESTEP`` (no continuity defects);
+   at the nodes and re-simulated (no continuity defects);
 2. a periodic run at 3.15 m/s with Cavanagh & Kram's stride frequency 1.38 Hz (so t_f and the
    step length are prescribed) that minimises the integral of the summed squared activations:
    Levenberg-Marquardt restorations along a continuation from the walk's speed, step time and
    (widened) bounds to the run's, then IPOPT;
 3. from that run, the step that maximises the mean forward hip speed at the nodes (eq. 5.14).
 
-IPOPT runs in restarted bursts while infeasible, then once from the first iterate that
-projects onto the constraints; each stage ends with a Newton projection of its last (or best
-near-feasible) iterate; the optimum is verified by projecting it, t_f held, onto RK4 at a finer
-step.  The transcriptions integrate RK4 at ``MAX_TIMESTEP`` = 0.1 ms, not the MJCF's 0.25 ms,
-at which RK4 amplifies perturbations in stance by up to 6e7 (docs/model-notes.md, "Maximum-speed
-sprint").  Writes ``walk/``, ``run/`` and ``sprint/`` (each stage's solution.npz, stage.json and
-IPOPT checkpoints; ``--resume`` reads them back), summary.json, solution.npz (the sprint step)
-and figures.
+From an infeasible start each optimisation stage restores feasibility first (Levenberg-Marquardt,
+then restarted IPOPT bursts if that stops short), then runs IPOPT from the first feasible point;
+each stage ends with a Newton projection of its last (or best near-feasible) iterate; the optimum
+is verified by projecting it, t_f held, onto RK4 at half its step.  Each stage integrates RK4 at
+the step that keeps its guess' stiffest mode within ``STABILITY_SAFETY`` of RK4's stability limit
+(at most ``MAX_TIMESTEP`` = 0.1 ms, never the MJCF's 0.25 ms): the contact damping stiffens with
+the load, and past the limit RK4 amplifies perturbations in stance by up to 6e7, so the
+finite-difference Jacobians are noise (docs/model-notes.md, "Maximum-speed sprint").  Writes
+``walk/``, ``run/`` and ``sprint/`` (each stage's solution.npz, stage.json and IPOPT
+checkpoints; ``--resume`` reads finished stages back and continues one that ended infeasible from
+its end), summary.json, solution.npz (the sprint step) and figures.
 """
 from __future__ import annotations
 
@@ -29,6 +32,7 @@ from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from gait_envs.commandline import positive_float
@@ -42,6 +46,7 @@ from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleSho
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.optimizers.feasibility import project, restore
 from gait_envs.optimizers.ipopt import default_threads
+from gait_envs.optimizers.stability import RK4_LIMIT, stable_timestep, stiffest_rates
 from gait_envs.studies.musculo_step import (loophole_audit, periodicity_violation, replay, step_measures,
                                            step_problem)
 from gait_envs.studies.reflex_walk import stance_starts
@@ -51,15 +56,24 @@ RUN_SPEED = 3.15  # m/s, the intermediate periodic run (§5.2.3, Cavanagh & Kram
 RUN_STRIDE_FREQUENCY = 1.38  # Hz, same source (stride length 2.27 m)
 WALK_SETTLE = 4.0  # s of reflex walking before the step that seeds the chain
 SPRINT_FINAL_TIME = (0.1, 0.6)  # s, bounds of one sprint step's t_f (never active: thesis 0.228 s)
-MAX_TIMESTEP = 1e-4  # s: the optimiser's RK4 step (at the MJCF's 0.25 ms RK4 is unstable in stance, model-notes)
+MAX_TIMESTEP = 1e-4  # s: the optimiser's largest RK4 step (at the MJCF's 0.25 ms RK4 is unstable in stance, model-notes)
+STABILITY_SAFETY = 0.7  # each stage's RK4 step: this share of the stability limit at its guess' stiffest point
+STIFFNESS_SAMPLES = 8  # points per interval at which the stiffest mode is also evaluated
 RESTORATION_ITERATIONS = 20  # Levenberg-Marquardt iterations per continuation step (default)
 PROJECTION_TOLERANCE = 1e-7  # max violation after a projection [m, rad, m/s, rad/s, m]
 GUESS_MARGIN = 1e-3  # the resampled walk is clipped this fraction of each range inside the bounds
 REPLAY_SUBSTEPS = 4  # fine replay for the measures and checks: a quarter of the solve's step
-VERIFY_TIMESTEP = 6.25e-5  # s: the optimum is projected, t_f held, onto RK4 at this step
-# IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's).
-SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6, bound_push=1e-6, bound_frac=1e-6, mu_init=1e-3,
-                       second_order_corrections=0)
+VERIFY_REFINEMENT = 2  # the optimum is projected, t_f held, onto RK4 at its step / this
+SPEED_INCREMENT = 0.3  # m/s, first step of the sprint's speed continuation
+SPEED_INCREMENT_MIN = 0.02  # m/s: the continuation stops when its step falls below this
+CONTINUATION_ITERATIONS = 8  # Levenberg-Marquardt iterations per speed step before the step is halved
+NEWTON_START = 1e-2  # a continuation step's restoration ending below this max violation is finished by Newton steps
+# IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
+# monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
+# adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
+# feasibility together (0.57 m/s and a violation of 3 in 6 iterations, docs/model-notes.md).
+SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6, bound_push=1e-6, bound_frac=1e-6, mu_init=1e-7,
+                       mu_strategy="monotone", infeasibility_limit=1e-2, second_order_corrections=0)
 
 
 @dataclass(frozen=True)
@@ -73,23 +87,29 @@ class ChainSettings:
     sprint_iterations: int = 300  # IPOPT, the sprint
     max_wall_time: float = 1800.0  # s of IPOPT per optimisation stage
     burst: int = 10  # IPOPT iterations per restart while infeasible
-    verify_timestep: float = VERIFY_TIMESTEP  # s (0: no verification)
+    speed_increment: float = SPEED_INCREMENT  # m/s, first step of the sprint's speed continuation (0: none)
+    speed_steps: int = 40  # most target speeds the continuation tries
+    timestep: float | None = None  # s: each stage's RK4 step (None: from its guess' stiffest mode, stable_substeps)
+    verify_timestep: float | None = None  # s (None: the sprint's step / VERIFY_REFINEMENT; 0: no verification)
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
-                  self.sprint_iterations, self.burst - 1)
+                  self.sprint_iterations, self.burst - 1, self.speed_steps)
         if min(counts) < 0 or not all(float(c).is_integer() for c in counts):
             raise ValueError(f"ChainSettings needs nodes >= 2, continuation_steps >= 1 and iteration counts >= 0, "
                              f"got {self!r}")
-        if not (self.max_wall_time > 0 and np.isfinite(self.verify_timestep) and self.verify_timestep >= 0):
-            raise ValueError(f"ChainSettings needs max_wall_time > 0 and verify_timestep >= 0, got {self!r}")
+        verify = 0.0 if self.verify_timestep is None else self.verify_timestep
+        if not (self.max_wall_time > 0 and np.isfinite(verify) and verify >= 0 and np.isfinite(self.speed_increment)
+                and self.speed_increment >= 0 and (self.timestep is None or 0 < self.timestep <= MAX_TIMESTEP)):
+            raise ValueError(f"ChainSettings needs max_wall_time > 0, verify_timestep >= 0, speed_increment >= 0 and "
+                             f"timestep None or in (0, MAX_TIMESTEP], got {self!r}")
 
 
 # From an infeasible start (a restoration that did not converge): IPOPT's own barrier start and bound push,
 # so that variables on their bounds (activations and excitations at 0.01, the knee at 0) move freely.
 INFEASIBLE_SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6)
 QUICK = ChainSettings(nodes=12, continuation_steps=1, restoration_iterations=1, run_iterations=1, sprint_iterations=1,
-                      verify_timestep=0.0)
+                      speed_steps=1, timestep=MAX_TIMESTEP, verify_timestep=0.0)  # a pipeline check, not a solve
 WALK_MODEL_NOTE = "walk stage on the 11-point walking model (the reflex walk's own), later stages on heel and ball"
 THESIS = {  # Ch. 5, nominal maximum-speed sprint (§5.3)
     "speed": 6.10, "stride_length": 2.78, "stride_frequency": 2.19, "peak_grf_bw": 3.96, "contact_fraction": 0.279,
@@ -101,6 +121,8 @@ UNITS = {
     "stride_length": "m (two steps)", "step_length": "m", "stride_frequency": "Hz (1 / two steps)",
     "step_time": "s", "peak_grf_bw": "body weights, largest vertical GRF of a foot",
     "contact_time": "s of one foot's stance per stride", "contact_fraction": "share of the gait cycle one foot is loaded",
+    "swing_time": "s of one foot's swing per stride",
+    "effective_impulse": "N s, vertical GRF impulse above body weight per stance (Weyand et al. 2000)",
     "propulsive_work": "J, positive joint work while a loaded foot pushes forward (GRF_x > 0), per stance",
     "peak_ankle_power": "W/kg, largest ankle moment x angular velocity / body mass",
     "max_continuity_violation": "max |defect| [m, rad, m/s, rad/s, m, -]",
@@ -181,15 +203,68 @@ def simulated_nodes(shooting: MultipleShooting, guess: Guess) -> Guess:
     return Guess(guess.final_time, states, guess.controls)
 
 
-def walk_nodes(model, step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_nodes: int) -> tuple[dict, dict]:
+def interval_samples(model, guess: Guess, timestep: float) -> tuple[np.ndarray, np.ndarray]:
+    """``STIFFNESS_SAMPLES`` states (qpos, qvel, act) evenly inside each interval of ``guess``,
+    integrated from its node under its held control at ``timestep``, and those controls: the heel
+    strike's load peak falls between nodes."""
+    data = mujoco.MjData(model)
+    nq, nv = model.nq, model.nv
+    interval = guess.final_time / (len(guess.states) - 1)
+    steps = max(1, int(np.ceil(interval / timestep - 1e-9)))
+    saved = model.opt.timestep
+    model.opt.timestep = interval / steps
+    keep = set(np.linspace(0, steps, STIFFNESS_SAMPLES, endpoint=False).astype(int))
+    states, controls = [], []
+    try:
+        for x, u in zip(guess.states[:-1], guess.controls):
+            data.qpos[:], data.qvel[:], data.act[:] = x[:nq], x[nq:nq + nv], x[nq + nv:]
+            data.ctrl[:] = u
+            for k in range(steps):
+                if k in keep:
+                    states.append(np.concatenate([data.qpos, data.qvel, data.act]))
+                    controls.append(u)
+                mujoco.mj_step(model, data)
+    finally:
+        model.opt.timestep = saved
+    return np.array(states), np.array(controls)
+
+
+def stable_substeps(model, guess: Guess, n_nodes: int, timestep: float | None = None) -> int:
+    """RK4 steps per interval of ``guess``' step time that keep the step within ``STABILITY_SAFETY`` of
+    RK4's stability limit at its stiffest node and at ``interval_samples`` between them (at the
+    nodes' step halved), and at most ``MAX_TIMESTEP``: the contact damping stiffens with the load
+    (the first 3.15 m/s run reached -5.6e4 1/s at its nodes and -6.4e4 1/s at a heel strike between
+    them, past the limit of its own step), and past the limit the Jacobians are noise
+    (``optimizers.stability``).  A given ``timestep`` is used as it is."""
+    if timestep is not None:
+        return substeps_for(guess.final_time, n_nodes, timestep)
+    h = stable_timestep(model, guess.states, guess.controls, max_timestep=MAX_TIMESTEP, safety=STABILITY_SAFETY)
+    inside = interval_samples(model, guess, 0.5 * h)
+    h = stable_timestep(model, *inside, max_timestep=h, safety=STABILITY_SAFETY)
+    return substeps_for(guess.final_time, n_nodes, h)
+
+
+def step_record(shooting: MultipleShooting, guess: Guess) -> dict:
+    """The RK4 step of ``shooting`` at ``guess``' t_f, the stiffest rate at ``guess``' nodes and
+    between them (``interval_samples``), and its product with the step over RK4's limit (< 1:
+    stable along the whole step)."""
+    h = shooting.timestep(guess.final_time)
+    model = shooting.problem.model
+    nodes = float(np.max(stiffest_rates(model, guess.states, guess.controls)))
+    rate = max(nodes, float(np.max(stiffest_rates(model, *interval_samples(model, guess, h)))))
+    return {"timestep": h, "stiffest_rate_nodes": nodes, "stiffest_rate": rate, "rk4_stability_ratio": h * rate / RK4_LIMIT}
+
+
+def walk_nodes(model, step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_nodes: int,
+               timestep: float | None = None) -> tuple[dict, dict]:
     """Stage 1: the reflex walk's step at ``n_nodes`` on its own model, its nodes re-simulated
-    under the resampled excitations at ``MAX_TIMESTEP`` (``simulated_nodes``): no continuity
+    under the resampled excitations at a stable RK4 step (``simulated_nodes``): no continuity
     defects; its mismatch is in the periodicity and in the bounds it leaves (its stance knee is
     hyperextended past Appendix B's 0 deg), which the run's continuation takes up."""
     t, states, ctrl = step
     guess = resample(t, states, ctrl, n_nodes=n_nodes)
     tf = guess.final_time
-    problem = step_problem(model, n_nodes=n_nodes, substeps=substeps_for(tf, n_nodes, MAX_TIMESTEP),
+    problem = step_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes, timestep),
                            step_length=float(guess.states[-1, 0]), final_time_bounds=(tf, tf))
     shooting = MultipleShooting(problem)
     u_margin = GUESS_MARGIN * (problem.control_upper - problem.control_lower)
@@ -197,6 +272,7 @@ def walk_nodes(model, step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_node
                                             problem.control_upper - u_margin))
     simulated = simulated_nodes(shooting, guess)
     info = {"step_time": tf, "step_length": float(simulated.states[-1, 0] - simulated.states[0, 0]),
+            **step_record(shooting, simulated),
             "periodicity_violation": periodicity_violation(problem, simulated.states),
             "bound_excess": _bound_excess(problem, simulated.states), "model": WALK_MODEL_NOTE}
     sol = solution_arrays(shooting, shooting.scale(shooting.pack(tf, simulated.states, simulated.controls)))
@@ -239,11 +315,13 @@ def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, flo
 
 
 def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, folder: Path, resume: bool = False,
-                 speed: float = RUN_SPEED, stride_frequency: float = RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
+                 resume_from: dict | None = None, speed: float = RUN_SPEED,
+                 stride_frequency: float = RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
     """Stage 2: from the walking step, restorations at ``settings.continuation_steps`` speeds, step times
     and bounds evenly between the walk's (bounds widened to hold it) and the run's (Appendix B's),
     each guess the previous step stretched (``run_guess``); then IPOPT minimising the squared
-    activations at the run's speed and stride frequency, from the last restoration."""
+    activations at the run's speed and stride frequency, from the last restoration (or from
+    ``resume_from``, the end of an infeasible run stage being continued)."""
     walk_guess = solution_guess(walk)
     walk_speed = float((walk["qpos"][-1, 0] - walk["qpos"][0, 0]) / walk_guess.final_time)
     run_time = 0.5 / stride_frequency
@@ -252,43 +330,45 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     n_nodes, steps = settings.nodes, settings.continuation_steps
     cache = folder / "continuation.npz"
     if resume and cache.is_file():  # the restorations of an interrupted run
-        saved = read_solution(cache)
         log = read_json(folder / "continuation.json")["continuation"]
         print(f"run continuation read from {cache}", flush=True)
-        previous = solution_guess(saved)
-        problem = run_problem(model, n_nodes=n_nodes, substeps=substeps_for(run_time, n_nodes, MAX_TIMESTEP),
-                              speed=speed, stride_frequency=stride_frequency)
-        shooting = MultipleShooting(problem, threads=threads)
-        steps = 0
+        previous, steps = solution_guess(read_solution(cache)), 0
+    if resume_from is not None:
+        print("run: continuing the infeasible run stage from its end", flush=True)
+        previous, steps = solution_guess(resume_from), 0
     for k in range(1, steps + 1):
         share = k / steps
         v = walk_speed + (speed - walk_speed) * share
         tf = walk_guess.final_time + (run_time - walk_guess.final_time) * share
-        problem = run_problem(model, n_nodes=n_nodes, substeps=substeps_for(tf, n_nodes, MAX_TIMESTEP), speed=v,
-                              stride_frequency=0.5 / tf)
-        shooting = MultipleShooting(problem, threads=threads)
         nodes = np.linspace(0.0, previous.final_time, n_nodes)
         guess = run_guess((nodes, previous.states, previous.controls), n_nodes=n_nodes, nq=model.nq, speed=v,
                           step_time=tf)
+        problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes,
+                                                                               settings.timestep), speed=v,
+                              stride_frequency=0.5 / tf)
+        shooting = MultipleShooting(problem, threads=threads)
         if k == 1:
             stretched = guess.states
         end = restore_within(shooting, guess, relaxed_bounds(problem, stretched, 1.0 - share),
                              max_iterations=settings.restoration_iterations)
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
-                    "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations})
+                    "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
+                    "timestep": shooting.timestep(tf)})
         print(f"run continuation {k}/{steps}: {v:.3f} m/s, step {tf:.4f} s, bounds widened "
               f"x{1 - share:.2f}: {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
         previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
-        if k < steps:
-            shooting.close()
-    if steps:
-        write_solution(cache, model=MUSCULO_BIPED, **solution_arrays(shooting, shooting.scale(
-            shooting.pack(previous.final_time, previous.states, previous.controls))))
-        write_json(folder / "continuation.json", {"continuation": log})
+        if k == steps:
+            write_solution(cache, model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
+            write_json(folder / "continuation.json", {"continuation": log})
+        shooting.close()
+    problem = run_problem(model, n_nodes=n_nodes,
+                          substeps=stable_substeps(model, previous, n_nodes, settings.timestep), speed=speed,
+                          stride_frequency=stride_frequency)
+    shooting = MultipleShooting(problem, threads=threads)
     previous = _interior(problem, previous)
     sol, info = _optimise(shooting, previous, settings=settings, iterations=settings.run_iterations, folder=folder,
-                          label="run", feasible_start=log[-1]["feasible"])
+                          label="run")
     shooting.close()
     info.update(continuation=log, wall_time=time.perf_counter() - start)
     return sol, info
@@ -311,8 +391,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-wall-time", type=positive_float, default=None,
                         help=f"seconds of IPOPT per optimisation stage ({d.max_wall_time:g})")
     parser.add_argument("--verify-timestep", type=float, default=None,
-                        help=f"project the optimum, t_f held, onto RK4 at this finer step [s] ({d.verify_timestep:g}; "
-                             f"0 and --quick: skip)")
+                        help=f"project the optimum, t_f held, onto RK4 at this finer step [s] (its own step / "
+                             f"{VERIFY_REFINEMENT}; 0 and --quick: skip)")
+    parser.add_argument("--timestep", type=positive_float, default=None,
+                        help=f"RK4 step of every stage [s] (default: each stage's from its guess' stiffest mode, at most "
+                             f"{MAX_TIMESTEP:g}; --quick: {MAX_TIMESTEP:g})")
+    parser.add_argument("--speed-increment", type=float, default=None,
+                        help=f"first step of the sprint's speed continuation [m/s] ({d.speed_increment:g}; 0: IPOPT "
+                             f"from the run)")
     parser.add_argument("--burst", type=int, default=None,
                         help=f"IPOPT iterations per restart while infeasible ({d.burst})")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
@@ -324,7 +410,8 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
     base = QUICK if args.quick else ChainSettings()
     given = {name: getattr(args, name) for name in ("nodes", "continuation_steps", "restoration_iterations",
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
-                                                    "verify_timestep", "burst") if getattr(args, name) is not None}
+                                                    "verify_timestep", "burst", "speed_increment", "timestep")
+             if getattr(args, name) is not None}
     return replace(base, **given)
 
 
@@ -352,36 +439,95 @@ def _feasible(shooting: MultipleShooting, w: np.ndarray, iterations: int):
     return project(shooting, restored.w, tolerance=PROJECTION_TOLERANCE, max_iterations=iterations, verbose=True)
 
 
+def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_length: float, final_time_max: float,
+                       threads: int) -> tuple[Guess, list[dict]]:
+    """The sprint's first part: feasible steps at rising speeds.  Each target speed adds a
+    ``MeanVelocity`` lower bound to the sprint problem; the previous step (whose only violation is
+    then that bound: the minimum-norm Gauss-Newton step from it is the tangent predictor; stretching
+    it to the speed instead, as ``run_guess`` does, adds defects everywhere) is restored onto the
+    constraints with t_f free (Levenberg-Marquardt, at most
+    ``CONTINUATION_ITERATIONS`` and ``settings.restoration_iterations``, then Newton steps with t_f
+    held if it ends below ``NEWTON_START``), at the stable RK4 step of the stretched guess.  A step that
+    converges is kept and the increment grows by half; one that does not halves the increment,
+    until it is below ``SPEED_INCREMENT_MIN`` or ``settings.max_wall_time`` is spent.  IPOPT's
+    filter, from the 3.15 m/s run, gained under 0.01 m/s per iteration here (docs/model-notes.md)."""
+    start, log = time.perf_counter(), []
+    n_nodes = len(guess.states)
+    speed = float(guess.states[-1, 0] - guess.states[0, 0]) / guess.final_time
+    increment = settings.speed_increment
+    while (increment >= SPEED_INCREMENT_MIN and len(log) < settings.speed_steps
+           and time.perf_counter() - start < settings.max_wall_time):
+        target = speed + increment
+        problem = sprint_problem(model, n_nodes=n_nodes,
+                                 substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
+                                 step_length=step_length, final_time_bounds=(SPRINT_FINAL_TIME[0], final_time_max))
+        problem.add_constraint("average speed [m/s]", MeanVelocity(), lower=target)
+        shooting = MultipleShooting(problem, threads=threads)
+        iterations = min(CONTINUATION_ITERATIONS, settings.restoration_iterations)
+        end = restore(shooting, shooting.check_guess(_interior(problem, guess)), tolerance=PROJECTION_TOLERANCE,
+                      max_iterations=iterations, verbose=True, hold_final_time=False)
+        if not end.converged and max(end.max_defect, end.max_violation) <= NEWTON_START:
+            end = project(shooting, end.w, tolerance=PROJECTION_TOLERANCE, max_iterations=iterations, verbose=True)
+        reached = Guess(*shooting.unpack(shooting.unscale(end.w)))
+        log.append({"target_speed": target, "converged": bool(end.converged), "iterations": end.iterations,
+                    "max_violation": max(end.max_defect, end.max_violation), "step_time": reached.final_time,
+                    "timestep": shooting.timestep(reached.final_time), "wall_time": time.perf_counter() - start})
+        print(f"sprint continuation: {target:.3f} m/s {'reached' if end.converged else 'not reached'} "
+              f"(max violation {log[-1]['max_violation']:.1e}, step {reached.final_time:.4f} s)", flush=True)
+        shooting.close()
+        if end.converged:
+            guess, speed, increment = reached, target, 1.5 * increment
+        else:
+            increment /= 2.0
+    return guess, log
+
+
 def _stage(name: str, out: Path, resume: bool, compute) -> tuple[dict, dict]:
-    """A chain stage: ``compute()`` -> (solution arrays, info), written to OUT/name/, or read
-    back with ``resume``."""
+    """A chain stage: ``compute(folder, start)`` -> (solution arrays, info), written to OUT/name/,
+    or read back with ``resume``; a stage that ended infeasible (``info["feasible"]`` false) is
+    computed again from its end (``start``; else None)."""
     folder = out / name
+    start = None
     if resume and (folder / "solution.npz").is_file() and (folder / "stage.json").is_file():
-        print(f"max-speed: {name} stage read from {folder}", flush=True)
-        return read_solution(folder / "solution.npz"), read_json(folder / "stage.json")
+        sol, info = read_solution(folder / "solution.npz"), read_json(folder / "stage.json")
+        if info.get("feasible", True):
+            print(f"max-speed: {name} stage read from {folder}", flush=True)
+            return sol, info
+        start = sol
     folder.mkdir(parents=True, exist_ok=True)
-    sol, info = compute(folder)
+    sol, info = compute(folder, start)
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
     write_json(folder / "stage.json", info)
     return sol, info
 
 
 def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettings, iterations: int, folder: Path,
-              label: str, feasible_start: bool) -> tuple[dict, dict]:
-    """IPOPT towards the optimum within ``iterations`` and ``settings.max_wall_time``.  From an
-    infeasible start, bursts of ``settings.burst`` iterations (``INFEASIBLE_SOLVER``), each
-    restarted from the previous one's most feasible iterate (a fresh barrier and multipliers gain
-    feasibility several times faster here than one long run), until one's end projects onto the
-    constraints; from there (or a feasible start) one run of ``SOLVER`` and its projection.  If
-    nothing projects, the most feasible iterate's restoration is the end (then not feasible)."""
+              label: str) -> tuple[dict, dict]:
+    """IPOPT towards the optimum within ``iterations`` and ``settings.max_wall_time``.  First a
+    Levenberg-Marquardt restoration (``settings.restoration_iterations``; none if the guess meets
+    the constraints already): at a stable step it takes the first 3.15 m/s run from a max defect of
+    0.50 to 1e-10 in 5 iterations, where IPOPT had gained 5 % per iteration, and it re-seats a
+    feasible guess on a new RK4 step.  If that stops short, bursts of ``settings.burst`` IPOPT
+    iterations (``INFEASIBLE_SOLVER``), each restarted from the previous one's most feasible
+    iterate (a fresh barrier and multipliers gain feasibility faster than one long run), until
+    one's end projects onto the constraints.  From there one run of ``SOLVER`` and its
+    projection.  If nothing projects, the most feasible iterate's restoration is the end (then not
+    feasible)."""
     start = time.perf_counter()
-    done, bursts, feasible, end, method = 0, [], None, None, "ipopt"
+    done, bursts, feasible, end, method, restoration = 0, [], None, None, "ipopt", None
     w_guess, result = guess, None
 
     def remaining() -> float:
         return settings.max_wall_time - (time.perf_counter() - start)
 
-    if not feasible_start:
+    if settings.restoration_iterations:
+        restored = _feasible(shooting, shooting.check_guess(guess), settings.restoration_iterations)
+        restoration = {"iterations": restored.iterations, "max_defect": restored.max_defect,
+                       "max_violation": restored.max_violation, "converged": bool(restored.converged)}
+        w_guess = Guess(*shooting.unpack(shooting.unscale(restored.w)))
+        if restored.converged:
+            feasible, method = restored, "restoration"
+    if feasible is None:
         while done < iterations and remaining() > 0:
             options = replace(INFEASIBLE_SOLVER, max_iterations=min(settings.burst, iterations - done),
                               max_wall_time=remaining())
@@ -397,7 +543,9 @@ def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettin
             w_guess = Guess(*shooting.unpack(shooting.unscale(result.w)))
         if feasible is not None:
             w_guess, method = Guess(*shooting.unpack(shooting.unscale(feasible.w))), "bursts"
-    if feasible_start or feasible is not None:
+    else:
+        print(f"{label}: the restoration reached the constraints; IPOPT from there", flush=True)
+    if feasible is not None:
         options = replace(SOLVER, max_iterations=max(iterations - done, 1), max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
         done += result.iterations
@@ -409,7 +557,8 @@ def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettin
     converged = result is not None and result.success and method == "ipopt"
     info = {"iterations": done, "status": result.status if result else "no iterations", "ipopt_converged": converged,
             "ipopt_objective": result.objective if result else None, "feasible": bool(end.converged), "end": method,
-            "max_defect": end.max_defect, "max_violation": end.max_violation, "bursts": bursts,
+            "max_defect": end.max_defect, "max_violation": end.max_violation, "restoration": restoration,
+            "bursts": bursts, **step_record(shooting, Guess(*shooting.unpack(shooting.unscale(end.w)))),
             "wall_time": time.perf_counter() - start}
     print(f"{label}: {info['status']} after {done} iterations; end {method}, "
           f"{'feasible' if end.converged else 'not feasible'} (max defect {end.max_defect:.1e})", flush=True)
@@ -427,35 +576,45 @@ def run(args: argparse.Namespace) -> dict:
     model = sprint_model()
     threads = int(args.threads)
 
-    def walk_stage(folder):
+    def walk_stage(folder, start):
         walk_model = load_model(MUSCULO_BIPED)
-        return walk_nodes(walk_model, walk_step(walk_model), n_nodes=n_nodes)
+        return walk_nodes(walk_model, walk_step(walk_model), n_nodes=n_nodes, timestep=settings.timestep)
 
     walk_sol, walk_info = _stage("walk", out, args.resume, walk_stage)
 
-    def run_stage(folder):
-        return periodic_run(model, walk_sol, settings, threads=threads, folder=folder, resume=args.resume)
+    def run_stage(folder, start):
+        return periodic_run(model, walk_sol, settings, threads=threads, folder=folder, resume=args.resume,
+                            resume_from=start)
 
     run_sol, run_info = _stage("run", out, args.resume, run_stage)
     run_step_length = float(run_sol["qpos"][-1, 0] - run_sol["qpos"][0, 0])
     build = partial(_sprint_factory, model, step_length=run_step_length)
 
-    def sprint_stage(folder):
-        guess = solution_guess(run_sol)  # t_f bounded by the run's
-        shooting = MultipleShooting(build(n_nodes=n_nodes, substeps=substeps_for(guess.final_time, n_nodes, MAX_TIMESTEP),
-                                          final_time_max=guess.final_time), threads=threads)
-        return _optimise(shooting, _interior(shooting.problem, guess), settings=settings,
-                         iterations=settings.sprint_iterations, folder=folder, label="sprint",
-                         feasible_start=bool(run_info["feasible"]))
+    def sprint_stage(folder, start):
+        guess = solution_guess(run_sol if start is None else start)
+        final_time_max = float(run_sol["t"][-1])  # t_f <= the run's
+        log = []
+        if settings.speed_increment > 0:
+            guess, log = speed_continuation(model, guess, settings=settings, step_length=run_step_length,
+                                            final_time_max=final_time_max, threads=threads)
+        shooting = MultipleShooting(build(n_nodes=n_nodes,
+                                          substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
+                                          final_time_max=final_time_max), threads=threads)
+        sol, info = _optimise(shooting, _interior(shooting.problem, guess), settings=settings,
+                              iterations=settings.sprint_iterations, folder=folder, label="sprint")
+        shooting.close()
+        return sol, info | {"speed_continuation": log}
 
     sol, sprint_info = _stage("sprint", out, args.resume, sprint_stage)
     verification = None
-    if settings.verify_timestep > 0 and sprint_info["feasible"]:
+    verify_step = (float(sol["timestep"][0]) / VERIFY_REFINEMENT if settings.verify_timestep is None
+                   else settings.verify_timestep)
+    if verify_step > 0 and sprint_info["feasible"]:
         driver = StageDriver(build, max_timestep=MAX_TIMESTEP, threads=threads, projection_tolerance=PROJECTION_TOLERANCE)
-        verification = driver.verify(sol, max_timestep=settings.verify_timestep)
+        verification = driver.verify(sol, max_timestep=verify_step)
     summary = report(model, sol, build=build, threads=threads, out=out, quick=bool(args.quick),
                      stages={"walk": walk_info, "run": run_info, "sprint": sprint_info}, verification=verification,
-                     wall_time=time.perf_counter() - clock, video=args.video)
+                     wall_time=time.perf_counter() - clock, video=args.video, run_sol=run_sol)
     write_json(out / "summary.json", summary)
     return summary
 
@@ -465,10 +624,26 @@ def _sprint_factory(model, *, n_nodes: int, substeps: int, final_time_max: float
                           final_time_bounds=(SPRINT_FINAL_TIME[0], final_time_max))
 
 
+MEASURES = ("speed", "mean_node_hip_speed", "stride_length", "step_length", "stride_frequency", "step_time",
+            "peak_grf_bw", "contact_time", "contact_fraction", "swing_time", "effective_impulse", "propulsive_work",
+            "peak_ankle_power")
+
+
+def run_readout(model, run_sol: dict) -> dict:
+    """The 3.15 m/s run's measures, its objective (the trapezoid integral of the summed squared
+    activations) and loophole audit."""
+    fine = replay(model, run_sol, REPLAY_SUBSTEPS)
+    measures = step_measures(model, run_sol, fine)
+    act = run_sol["act"][:, model.actuator_actadr[np.arange(model.nu)] + 1]
+    return {**{k: measures[k] for k in MEASURES}, "activation_integral": float(np.trapezoid((act ** 2).sum(axis=1),
+                                                                                            run_sol["t"])),
+            "audit": loophole_audit(model, fine)}
+
+
 def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, stages: dict, verification,
-           wall_time: float, video: Path | None = None) -> dict:
-    """summary.json's content: the measures of the step, its checks and the active bounds; writes
-    solution.npz, the figures and (``video``) an MP4 of a few strides."""
+           wall_time: float, video: Path | None = None, run_sol: dict | None = None) -> dict:
+    """summary.json's content: the measures of the step, its checks and the active bounds (and
+    ``run_sol``'s read-out); writes solution.npz, the figures and (``video``) an MP4 of a few strides."""
     from gait_envs.studies.musculo_figures import stride_video, write_all
 
     n = len(sol["t"])
@@ -488,9 +663,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
     summary = {
         "study": "max-speed",
         "quick": quick,
-        **{k: measures[k] for k in ("speed", "mean_node_hip_speed", "stride_length", "step_length",
-                                    "stride_frequency", "step_time", "peak_grf_bw", "contact_time",
-                                    "contact_fraction", "propulsive_work", "peak_ankle_power")},
+        **{k: measures[k] for k in MEASURES},
         "peak_joint_power": measures["peak_joint_power"],
         "max_continuity_violation": float(np.max(np.abs(defects))),
         "periodicity_violation": periodicity_violation(problem, states),
@@ -502,6 +675,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "iterations": iterations,
         "wall_time": wall_time,
         "stages": stages,
+        "run": None if run_sol is None else run_readout(model, run_sol),
         "audit": audit,
         "active_bounds": active_bounds(shooting, w),
         "active_constraints": active_trajectory_constraints(problem, tf, states, controls),

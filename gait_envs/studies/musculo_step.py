@@ -180,7 +180,8 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
 def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
     """Gait measures of one symmetric step (a stride is it and its mirror): speed, stride
     length and frequency, peak vertical GRF, contact fraction of the cycle, positive joint work
-    in the propulsive phase of support, peak joint powers."""
+    in the propulsive phase of support, peak joint powers, swing time and the effective vertical
+    impulse (Weyand et al. 2000: the vertical GRF impulse above body weight while a foot is loaded)."""
     t, x = solution["t"], solution["qpos"][:, 0]
     tf = float(t[-1] - t[0])
     weight, mass = body_weight(model), body_mass(model)
@@ -191,6 +192,7 @@ def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
     power = fine["moment"] * fine["leg_velocity"]  # (samples, joints) [W]
     total_power = power.sum(axis=1)
     propulsive = (loaded & (grf[..., 0] > 0)).any(axis=1)
+    above_weight = np.where(loaded.any(axis=1), grf[..., 1].sum(axis=1) - weight, 0.0)
     joints = list(fine["leg_joints"])
     peak = {j: float(max(power[:, joints.index(f"{j}_{s}")].max() for s in SIDES) / mass) for j in LEG_JOINTS}
     return {
@@ -203,6 +205,8 @@ def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
         "peak_grf_bw": float(grf[..., 1].max() / weight),
         "contact_time": float(sum(contact_time)),
         "contact_fraction": float(sum(contact_time) / (2 * tf)),
+        "swing_time": float(2 * tf - sum(contact_time)),
+        "effective_impulse": float(np.trapezoid(above_weight, ft)),
         "propulsive_work": float(np.trapezoid(np.where(propulsive, np.maximum(total_power, 0.0), 0.0), ft)),
         "peak_ankle_power": peak["ankle"],
         "peak_joint_power": peak,

@@ -1,0 +1,337 @@
+"""sensitivity: maximum sprinting speed under muscle-parameter perturbations (thesis §5.2.7 and Ch. 6).
+
+``--study plantarflexor`` (Ch. 5, eqs. 5.18-5.19): SOL and GAS of both legs together, each of
+maximum isometric force, optimal fibre length, tendon stiffness and (ankle) moment arm at
+p_nominal + i CoV p_nominal, i = -2, -1, +1, +2.  ``--study fmax`` (Ch. 6): F_max of each of the
+eight muscles, both legs, at +-20 %.
+
+Each case is a model edit (``apply_edit``: the parameter in the loaded MJCF, never a code
+branch), re-optimised over all states, controls and t_f from the nominal optimum (a
+``gait-reproduce max-speed`` output folder, ``--nominal``) on the sweep runner
+(``optimizers.sweep``: local processes or Ray), then replayed, measured and audited like the
+nominal.  Writes ``cases/NAME.json`` (the runner's records), ``cases/NAME/solution.npz``,
+summary.json and figures like Figs. 5-4 to 5-6 (plantarflexor) or 6-1 to 6-6 (fmax).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from gait_envs import plotting
+from gait_envs.io import read_json, read_solution, write_json, write_solution
+from gait_envs.models import SIDES
+from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
+from gait_envs.optimizers import MultipleShooting, solution_guess
+from gait_envs.optimizers import sweep
+from gait_envs.studies import max_speed
+from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures
+
+PLANTARFLEXORS = ("SOL", "GAS")
+PARAMETERS = ("f_max", "l_opt", "tendon_stiffness", "moment_arm")
+# Coefficients of variation of the plantarflexor parameters in adults not active in sports (the seed
+# cites its sources but prints no values; docs/model-notes.md, "Sensitivity studies", says why each).
+COV = {
+    "f_max": (0.18, "triceps surae muscle volume (PCSA proxy), CoV 17-18 % (literature-parameters.md §6b); "
+                    "the cited Albracht et al. 2008 value was not found"),
+    "l_opt": (0.126, "Karamanidis & Arampatzis 2005, J Exp Biol 208:3907, Table 3: medial gastrocnemius fascicle "
+                     "length of young non-active men, 6.34 +- 0.80 cm; the cited Lee & Piazza 2009 value was not found"),
+    "tendon_stiffness": (0.236, "Arampatzis, Karamanidis & Albracht 2007, J Exp Biol 210:2743, Table 1, control "
+                                "group: Achilles tendon stiffness 180.2 +- 42.5 N/mm"),
+    "moment_arm": (0.052, "Manal et al. 2013, Physiol Rep 1:e00139: Achilles tendon moment arm at rest of 10 healthy "
+                          "males, 34.6 +- 1.8 mm; the cited Lee & Piazza 2009 value was not found"),
+}
+SD_STEPS = (-2, -1, 1, 2)  # eq. 5.19
+FMAX_CHANGE = 0.20  # Ch. 6: each muscle's F_max at +-20 %
+# Table B-2: phi_ref of the ankle crossings of SOL and GAS [deg, thesis convention phi_a = theta_a + 90 deg], the
+# angle at which l_MT = l_opt + l_slack; a moment-arm edit keeps that anchor.
+ANKLE_PHI_REF = {"SOL": 80.0, "GAS": 80.0}
+THESIS = {  # percent change of maximum speed
+    "plantarflexor": {"f_max": {2: 10.7, -2: -14.2}, "tendon_stiffness": {2: 1.28, -2: -2.13}, "l_opt": {2: 4.5},
+                      "moment_arm": {2: 3.6}},
+    "fmax": {"+20 % range": (0.35, 3.73), "-20 % range": (-3.92, -0.43), "largest": ("SOL", "HFL"),
+             "smallest": ("RF", "VAS", "TA")},
+}
+UNITS = {"speed": "m/s", "change_percent": "% of baseline_speed", "stride_length": "m", "stride_frequency": "Hz",
+         "contact_time": "s of one foot's stance per stride", "swing_time": "s", "effective_impulse": "N s per stance",
+         "propulsive_work": "J per stance", "peak_ankle_power": "W/kg", "peak_grf_bw": "body weights",
+         "wall_time": "s", "perturbation": "fraction of the nominal value (plantarflexor: i CoV)"}
+TASK = "gait_envs.studies.sensitivity:sensitivity_case"
+
+
+@dataclass(frozen=True)
+class Edit:
+    """A perturbation: ``parameter`` of ``muscles`` (both legs) times ``factor``."""
+
+    parameter: str
+    muscles: tuple[str, ...]
+    factor: float
+
+    def __post_init__(self):
+        if self.parameter not in PARAMETERS:
+            raise ValueError(f"unknown parameter {self.parameter!r}; choose from {PARAMETERS}")
+        unknown = [m for m in self.muscles if m not in MUSCLES]
+        if unknown or not self.muscles:
+            raise ValueError(f"muscles must be some of {MUSCLES}, got {self.muscles!r}")
+        if self.parameter == "moment_arm" and not set(self.muscles) <= set(ANKLE_PHI_REF):
+            raise ValueError(f"moment-arm edits cover the ankle crossings of {tuple(ANKLE_PHI_REF)}, "
+                             f"got {self.muscles!r}")
+        if not (np.isfinite(self.factor) and self.factor > 0):
+            raise ValueError(f"factor must be a positive number, got {self.factor!r}")
+
+    def as_dict(self) -> dict:
+        return {"parameter": self.parameter, "muscles": list(self.muscles), "factor": float(self.factor)}
+
+
+def apply_edit(model: mujoco.MjModel, edit: Edit) -> None:
+    """Edits the loaded model in place (actuator gainprm/biasprm, insertion sites):
+
+    - ``f_max``: gainprm[0] x factor;
+    - ``l_opt``: gainprm[1] x factor, and l_MT0 (biasprm[3]) + (factor - 1) l_opt, since Table B-2
+      anchors l_MT = l_opt + l_slack at phi_ref;
+    - ``tendon_stiffness``: the quadratic tendon F = F_max (eps / eps_ref)^2 scaled by factor at
+      every strain, i.e. eps_ref / sqrt(factor);
+    - ``moment_arm``: the ankle insertion site's radius x factor (r0 -> factor r0), l_MT0 moved so
+      that l_MT(phi_ref) is unchanged, then ``mj_setConst`` for the actuator lengths at qpos0."""
+    for side in SIDES:
+        for muscle in edit.muscles:
+            a = model.actuator(f"{muscle}_{side}").id
+            if edit.parameter == "f_max":
+                model.actuator_gainprm[a, 0] *= edit.factor
+            elif edit.parameter == "l_opt":
+                model.actuator_biasprm[a, 3] += (edit.factor - 1.0) * model.actuator_gainprm[a, 1]
+                model.actuator_gainprm[a, 1] *= edit.factor
+            elif edit.parameter == "tendon_stiffness":
+                model.actuator_biasprm[a, 1] /= np.sqrt(edit.factor)
+            else:
+                _scale_ankle_arm(model, muscle, side, edit.factor)
+
+
+def _scale_ankle_arm(model: mujoco.MjModel, muscle: str, side: str, factor: float) -> None:
+    a = model.actuator(f"{muscle}_{side}").id
+    ankle = model.joint(f"ankle_{side}").qposadr[0]
+    theta_ref = np.deg2rad(ANKLE_PHI_REF[muscle] - 90.0)
+    data = mujoco.MjData(model)
+
+    def ankle_excursion() -> float:  # actuator length at phi_ref minus at qpos0, other joints at qpos0
+        data.qpos[:] = model.qpos0
+        data.qpos[ankle] = theta_ref
+        mujoco.mj_fwdPosition(model, data)
+        return float(data.actuator_length[a] - model.actuator_length0[a])
+
+    before = ankle_excursion()
+    model.site_pos[model.site(f"{muscle}_{side}_ankle_insertion").id] *= factor
+    mujoco.mj_setConst(model, data)
+    after = ankle_excursion()
+    model.actuator_biasprm[a, 3] += model.actuator_biasprm[a, 2] * (before - after)
+
+
+def cases(study: str, *, quick: bool = False, cov: dict[str, float] | None = None) -> list[sweep.Case]:
+    """The study's cases (plain data for the sweep runner).  ``quick``: the two extreme cases of
+    the first parameter (plantarflexor F_max at +-2 SD; SOL's F_max at +-20 %)."""
+    cov = {name: value for name, (value, _) in COV.items()} | (cov or {})
+    out = []
+    if study == "plantarflexor":
+        for parameter in PARAMETERS[:1] if quick else PARAMETERS:
+            for i in (SD_STEPS[0], SD_STEPS[-1]) if quick else SD_STEPS:
+                edit = Edit(parameter, PLANTARFLEXORS, 1.0 + i * cov[parameter])
+                out.append(sweep.Case(f"{parameter}_{i:+d}sd", {"edit": edit.as_dict(), "perturbation": i * cov[parameter],
+                                                              "sd": i}))
+    elif study == "fmax":
+        for muscle in MUSCLES[:1] if quick else MUSCLES:
+            for sign in (1, -1):
+                edit = Edit("f_max", (muscle,), 1.0 + sign * FMAX_CHANGE)
+                out.append(sweep.Case(f"{muscle}_{sign * 20:+d}pct", {"edit": edit.as_dict(),
+                                                                     "perturbation": sign * FMAX_CHANGE}))
+    else:
+        raise ValueError(f"unknown study {study!r}; choose 'plantarflexor' or 'fmax'")
+    return out
+
+
+def sensitivity_case(params: dict) -> dict:
+    """Sweep task: the nominal optimum re-optimised on the edited model (restoration, then IPOPT
+    maximising eq. 5.14), replayed, measured and audited; writes ``folder/solution.npz``."""
+    start = time.perf_counter()
+    edit = Edit(params["edit"]["parameter"], tuple(params["edit"]["muscles"]), float(params["edit"]["factor"]))
+    settings = max_speed.ChainSettings(**params["settings"])
+    folder = Path(params["folder"])
+    folder.mkdir(parents=True, exist_ok=True)
+    nominal = read_solution(Path(params["nominal"]))
+    model = max_speed.sprint_model()
+    apply_edit(model, edit)
+    guess = solution_guess(nominal)
+    n_nodes = len(nominal["t"])
+    problem = max_speed.sprint_problem(model, n_nodes=n_nodes,
+                                       substeps=max_speed.stable_substeps(model, guess, n_nodes, settings.timestep),
+                                       step_length=float(params["step_length"]),
+                                       final_time_bounds=(max_speed.SPRINT_FINAL_TIME[0], float(params["final_time_max"])))
+    shooting = MultipleShooting(problem, threads=int(params["threads"]))
+    sol, info = max_speed._optimise(shooting, max_speed._interior(problem, guess), settings=settings,
+                                    iterations=settings.sprint_iterations, folder=folder, label=str(params["name"]))
+    tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(solution_guess(sol), tolerance=1e-6)))
+    shooting.close()
+    write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
+    fine = replay(model, sol, max_speed.REPLAY_SUBSTEPS)
+    measures = step_measures(model, sol, fine)
+    return {**{k: measures[k] for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
+                                         "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw")},
+            "feasible": bool(info["feasible"]), "converged": bool(info["ipopt_converged"]),
+            "periodicity_violation": periodicity_violation(problem, states), "iterations": int(info["iterations"]),
+            "max_defect": float(info["max_defect"]), "audit": loophole_audit(model, fine), "stage": info,
+            "case_wall_time": time.perf_counter() - start}
+
+
+# --- the study ---------------------------------------------------------------------------
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    # dest "sweep": args.study is the CLI's own (the study's name)
+    parser.add_argument("--study", dest="sweep", choices=("plantarflexor", "fmax"), required=True,
+                        help="plantarflexor: Ch. 5 (SOL+GAS, 4 parameters x +-1, +-2 SD); fmax: Ch. 6 (each muscle's "
+                             "F_max at +-20 %%)")
+    parser.add_argument("--nominal", type=Path, default=Path("results") / "max-speed",
+                        help="a gait-reproduce max-speed output folder (its solution.npz and summary.json)")
+    parser.add_argument("--iterations", type=int, default=None,
+                        help=f"IPOPT iterations per case ({max_speed.ChainSettings().sprint_iterations}; --quick: 1)")
+    parser.add_argument("--max-wall-time", type=float, default=None,
+                        help=f"seconds of IPOPT per case ({max_speed.ChainSettings().max_wall_time:g})")
+    parser.add_argument("--cov", action="append", default=[], metavar="PARAMETER=VALUE",
+                        help=f"replace a coefficient of variation (plantarflexor study), e.g. f_max=0.33; "
+                             f"defaults {', '.join(f'{k}={v[0]}' for k, v in COV.items())}")
+    sweep.add_arguments(parser)
+
+
+def _parse_cov(items: list[str]) -> dict[str, float]:
+    cov = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if name not in COV or not (np.isfinite(number) and 0 < number < 0.5):
+            raise ValueError(f"--cov {item!r}: needs PARAMETER=VALUE with PARAMETER one of {tuple(COV)} and "
+                             f"0 < VALUE < 0.5 (at -2 SD the parameter must stay positive)")
+        cov[name] = number
+    return cov
+
+
+def run(args: argparse.Namespace) -> dict:
+    cov = _parse_cov(args.cov)
+    nominal_dir = Path(args.nominal)
+    if not (nominal_dir / "solution.npz").is_file() or not (nominal_dir / "summary.json").is_file():
+        raise ValueError(f"--nominal {nominal_dir} holds no max-speed result (solution.npz and summary.json): "
+                         f"run gait-reproduce max-speed --out {nominal_dir} first")
+    nominal = read_json(nominal_dir / "summary.json")
+    if not nominal.get("feasible") and not args.quick:
+        raise ValueError(f"the nominal in {nominal_dir} is not feasible (summary.json): re-optimising from it would "
+                         f"compare against no optimum")
+    base = max_speed.QUICK if args.quick else max_speed.ChainSettings()
+    given = {k: v for k, v in (("sprint_iterations", args.iterations), ("max_wall_time", args.max_wall_time))
+             if v is not None}
+    settings = {"restoration_iterations": base.restoration_iterations, "sprint_iterations": base.sprint_iterations,
+                "max_wall_time": base.max_wall_time, "burst": base.burst, "timestep": base.timestep,
+                **given}
+    max_speed.ChainSettings(**settings)  # bad values fail here, not in every worker
+    out = Path(args.out)
+    run_solution = nominal_dir / "run" / "solution.npz"  # the nominal sprint's t_f was bounded by its run's
+    final_time_max = (float(read_solution(run_solution)["t"][-1]) if run_solution.is_file()
+                      else max_speed.SPRINT_FINAL_TIME[1])
+    threads = max(1, (os.cpu_count() or 1) // args.workers) if args.backend == "local" else 1
+    todo = cases(args.sweep, quick=bool(args.quick), cov=cov)
+    for case in todo:
+        case.params.update(nominal=str((nominal_dir / "solution.npz").resolve()), settings=settings,
+                           folder=str((out / "cases" / case.name).resolve()), name=case.name, threads=threads,
+                           step_length=float(nominal["step_length"]), final_time_max=final_time_max)
+    start = time.perf_counter()
+    records = sweep.run_sweep(TASK, todo, out, backend=args.backend, workers=args.workers, address=args.address,
+                              resume=args.resume, retry_failed=args.retry_failed)
+    summary = _summary(args.sweep, nominal, records, cov, quick=bool(args.quick),
+                       wall_time=time.perf_counter() - start, backend=args.backend, workers=args.workers)
+    summary["figures"] = [str(p) for p in _figures(out, args.sweep, summary)]
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick: bool, wall_time: float,
+             backend: str, workers: int) -> dict:
+    """summary.json: the baseline, one row per case (failed ones with their reason), the CoVs
+    and their sources, the thesis' numbers and units."""
+    baseline = float(nominal["speed"])
+    rows = []
+    for record in records:
+        edit, result = record["params"]["edit"], record.get("result") or {}
+        row = {"name": record["name"], "parameter": edit["parameter"], "muscles": edit["muscles"],
+               "perturbation": record["params"]["perturbation"], "sd": record["params"].get("sd"),
+               "factor": edit["factor"], "status": record["status"], "wall_time": record["wall_time"]}
+        if record["status"] == "ok":
+            row |= {k: result[k] for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
+                                           "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw",
+                                           "feasible", "converged", "iterations", "periodicity_violation", "max_defect")}
+            row["change_percent"] = 100.0 * (result["speed"] / baseline - 1.0)
+            row["audit"] = result["audit"]
+        else:
+            row |= {"feasible": False, "error": record["error"]}
+        rows.append(row)
+    used = {name: (cov.get(name, value), source if name not in cov else "given with --cov")
+            for name, (value, source) in COV.items()}
+    return {"study": f"sensitivity-{study}", "quick": quick, "baseline_speed": baseline,
+            "baseline": {k: nominal.get(k) for k in ("speed", "stride_length", "stride_frequency", "contact_time",
+                                                     "swing_time", "effective_impulse", "propulsive_work",
+                                                     "peak_ankle_power", "peak_grf_bw", "feasible")},
+            "cases": rows, "cov": {k: {"value": v, "source": src} for k, (v, src) in used.items()} if study ==
+            "plantarflexor" else None, "thesis": None if quick else THESIS[study], "backend": backend,
+            "workers": workers, "wall_time": wall_time, "units": UNITS}
+
+
+FIGURE_MEASURES = (("speed", "speed"), ("stride_length", "stride length"), ("stride_frequency", "stride frequency"),
+                   ("swing_time", "swing time"), ("contact_time", "contact time"),
+                   ("effective_impulse", "effective vertical impulse"), ("propulsive_work", "propulsive work"),
+                   ("peak_ankle_power", "peak ankle power"))
+
+
+def _change(row: dict, baseline: dict, key: str) -> float:
+    base = baseline.get(key)
+    if row["status"] != "ok" or not row.get("feasible") or not base:
+        return float("nan")
+    return 100.0 * (row[key] / base - 1.0)
+
+
+def _figures(out: Path, study: str, summary: dict) -> list[Path]:
+    """Percent change of each measure against the perturbation: per parameter over -2..+2 SD
+    (cf. Figs. 5-4 to 5-6), or per muscle at +-20 % (cf. Figs. 6-1 to 6-6).  Infeasible or
+    failed cases are left out (gaps)."""
+    from matplotlib.figure import Figure
+
+    rows, baseline = summary["cases"], summary["baseline"]
+    fig = Figure(figsize=(12, 6), layout="constrained")
+    axes = fig.subplots(2, 4)
+    for ax, (key, label) in zip(axes.flat, FIGURE_MEASURES):
+        if study == "plantarflexor":
+            for parameter, marker in zip(PARAMETERS, "osD^"):
+                mine = sorted((r for r in rows if r["parameter"] == parameter), key=lambda r: r["sd"])
+                sds = [0] + [r["sd"] for r in mine]
+                changes = [0.0] + [_change(r, baseline, key) for r in mine]
+                order = np.argsort(sds)
+                ax.plot(np.array(sds)[order], np.array(changes)[order], marker=marker, color="black", lw=0.8,
+                        label=parameter.replace("_", " "))
+            ax.set_xlabel("perturbation [SD]")
+        else:
+            x = np.arange(len(MUSCLES))
+            for sign, shade in ((1, "black"), (-1, "0.6")):
+                values = [next((_change(r, baseline, key) for r in rows if r["muscles"] == [m] and
+                                np.sign(r["perturbation"]) == sign), float("nan")) for m in MUSCLES]
+                ax.bar(x + 0.2 * sign, values, width=0.4, color=shade, label=f"{sign * 20:+d} % F_max")
+            ax.set_xticks(x, MUSCLES, fontsize=7)
+        ax.axhline(0.0, color="0.7", lw=0.6)
+        ax.set_title(label, fontsize=9)
+        ax.set_ylabel("change [%]")
+    axes.flat[0].legend(frameon=False, fontsize=7)
+    what = "plantarflexor parameters (cf. thesis Figs. 5-4 to 5-6)" if study == "plantarflexor" else \
+        "each muscle's F_max (cf. thesis Figs. 6-1 to 6-6)"
+    fig.suptitle(f"Maximum-speed sprint: change against the nominal ({summary['baseline_speed']:.2f} m/s) under {what}")
+    name = "fig5-4_5-6_plantarflexor.png" if study == "plantarflexor" else "fig6-1_6-6_fmax.png"
+    return [plotting.save_figure(fig, out / name, dpi=110)]

@@ -1,0 +1,118 @@
+"""The sensitivity studies' model edits (thesis §5.2.7, Ch. 6) against the Hill model's and
+Table B-2's own relations, and their case lists."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from gait_envs.models import load_model
+from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED, MusculoBiped, standing_state
+from gait_envs.studies import sensitivity
+from gait_envs.studies.sensitivity import Edit, apply_edit
+
+FACTOR = 1.3
+
+
+def state(model, ankle=0.1):
+    """A loaded standing posture (muscles at 0.3, ankle dorsiflexed) evaluated once."""
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:], data.act[:] = standing_state(model, 0.3)
+    data.qpos[model.joint("ankle_R").qposadr[0]] = ankle
+    mujoco.mj_forward(model, data)
+    return MusculoBiped(model, data)
+
+
+def same_state(model, like: MusculoBiped) -> MusculoBiped:
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:], data.act[:] = like.data.qpos, like.data.qvel, like.data.act
+    mujoco.mj_forward(model, data)
+    return MusculoBiped(model, data)
+
+
+def edited(parameter, muscles=sensitivity.PLANTARFLEXORS, factor=FACTOR):
+    model = load_model(MUSCULO_BIPED)
+    apply_edit(model, Edit(parameter, tuple(muscles), factor))
+    return model
+
+
+def test_fmax_and_tendon_stiffness_scale_the_tendon_force_at_a_state():
+    """F_SEE = F_max (eps / eps_ref)^2: both edits scale it by the factor at the same strain,
+    only the F_max edit changes the CE's capacity; the other muscles are untouched."""
+    nominal = state(load_model(MUSCULO_BIPED))
+    for parameter in ("f_max", "tendon_stiffness"):
+        model = edited(parameter)
+        after = same_state(model, nominal)
+        for muscle in ("SOL_R", "GAS_L"):
+            assert after.muscle_force(muscle) == pytest.approx(FACTOR * nominal.muscle_force(muscle), rel=1e-9)
+        assert after.muscle_force("TA_R") == pytest.approx(nominal.muscle_force("TA_R"), rel=1e-12)
+        f_max = after.max_isometric_force("SOL_R") / nominal.max_isometric_force("SOL_R")
+        assert f_max == pytest.approx(FACTOR if parameter == "f_max" else 1.0)
+
+
+def test_optimal_fibre_length_moves_the_anchor_of_table_b2():
+    """l_MT = l_opt + l_slack + dl(phi): the edit lengthens l_MT by (factor - 1) l_opt at every angle."""
+    model = edited("l_opt")
+    for ankle in (-0.3, 0.0, 0.2):
+        nominal = state(load_model(MUSCULO_BIPED), ankle)
+        after = same_state(model, nominal)
+        for muscle in ("SOL_R", "GAS_R"):
+            shift = (FACTOR - 1.0) * nominal.optimal_fiber_length(muscle)
+            assert after.musculotendon_length(muscle) - nominal.musculotendon_length(muscle) == pytest.approx(shift,
+                                                                                                             abs=1e-12)
+            assert after.optimal_fiber_length(muscle) == pytest.approx(FACTOR * nominal.optimal_fiber_length(muscle))
+
+
+def ankle_arm(model, muscle, ankle, h=1e-6):
+    """d(actuator length)/d(ankle angle) [m/rad]: the moment arm of the joint moment r F."""
+    data = mujoco.MjData(model)
+    adr, a = model.joint("ankle_R").qposadr[0], model.actuator(muscle).id
+    lengths = []
+    for q in (ankle - h, ankle + h):
+        data.qpos[:] = model.qpos0
+        data.qpos[adr] = q
+        mujoco.mj_fwdPosition(model, data)
+        lengths.append(data.actuator_length[a])
+    return (lengths[1] - lengths[0]) / (2 * h)
+
+
+def test_moment_arm_scales_the_ankle_arm_and_keeps_l_mt_at_phi_ref():
+    nominal_model, model = load_model(MUSCULO_BIPED), edited("moment_arm")
+    for muscle in ("SOL_R", "GAS_R"):
+        for ankle in (-0.4, 0.0, 0.3):
+            assert ankle_arm(model, muscle, ankle) == pytest.approx(FACTOR * ankle_arm(nominal_model, muscle, ankle),
+                                                                     rel=1e-4)
+        assert ankle_arm(model, "TA_R", 0.1) == pytest.approx(ankle_arm(nominal_model, "TA_R", 0.1), rel=1e-9)
+        theta_ref = np.deg2rad(sensitivity.ANKLE_PHI_REF[muscle[:3]] - 90.0)
+        at_ref = [same_state(m, state(nominal_model, theta_ref)).musculotendon_length(muscle)
+                  for m in (nominal_model, model)]
+        assert at_ref[1] == pytest.approx(at_ref[0], abs=1e-9)
+        away = [same_state(m, state(nominal_model, 0.3)).musculotendon_length(muscle) for m in (nominal_model, model)]
+        assert abs(away[1] - away[0]) > 1e-3  # the excursion from phi_ref grew by the factor
+
+
+def test_case_lists_follow_eq_5_19_and_chapter_6():
+    pf = sensitivity.cases("plantarflexor")
+    assert len(pf) == 16 and len({c.name for c in pf}) == 16
+    for case in pf:
+        cov = sensitivity.COV[case.params["edit"]["parameter"]][0]
+        assert case.params["edit"]["factor"] == pytest.approx(1.0 + case.params["sd"] * cov)
+        assert case.params["edit"]["muscles"] == ["SOL", "GAS"]
+    fmax = sensitivity.cases("fmax")
+    assert len(fmax) == 16 and {c.params["edit"]["muscles"][0] for c in fmax} == set(MUSCLES)
+    assert sorted({c.params["edit"]["factor"] for c in fmax}) == pytest.approx([0.8, 1.2])
+    assert len(sensitivity.cases("plantarflexor", quick=True)) == 2
+    assert sensitivity.cases("plantarflexor", cov={"f_max": 0.1})[0].params["edit"]["factor"] == pytest.approx(0.8)
+
+
+def test_bad_edits_and_covs_name_the_value():
+    with pytest.raises(ValueError, match="stiffness_of_tendon"):
+        Edit("stiffness_of_tendon", ("SOL",), 1.1)
+    with pytest.raises(ValueError, match="moment-arm"):
+        Edit("moment_arm", ("VAS",), 1.1)
+    with pytest.raises(ValueError, match="-0.2"):
+        Edit("f_max", ("SOL",), -0.2)
+    with pytest.raises(ValueError, match="f_max=0.7"):
+        sensitivity._parse_cov(["f_max=0.7"])
+    with pytest.raises(ValueError, match="study"):
+        sensitivity.cases("hamstrings")
