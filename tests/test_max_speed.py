@@ -219,7 +219,8 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
 
 
 def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
-    """--resume reads the three finished stages back instead of solving them again."""
+    """--resume reads the finished walk stage back and continues the run and sprint stages, which
+    ended infeasible, from their ends (the quick variant is infeasible by design)."""
     import argparse
 
     out, first = quick_run
@@ -228,8 +229,11 @@ def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
     args = parser.parse_args(["--threads", "2", "--resume"])
     args.out, args.quick, args.video = out, True, None
     again = max_speed.run(args)
-    assert capsys.readouterr().out.count("stage read from") == 3
-    assert again["speed"] == first["speed"] and again["max_continuity_violation"] == first["max_continuity_violation"]
+    printed = capsys.readouterr().out
+    assert printed.count("stage read from") == 1 and "walk stage read from" in printed
+    assert "continuing the infeasible run stage from its end" in printed
+    assert again["stages"]["walk"] == first["stages"]["walk"]
+    assert again["n_nodes"] == first["n_nodes"] and np.isfinite(again["speed"])
 
 
 def test_chain_settings_name_the_bad_value():
@@ -288,13 +292,15 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
     from gait_envs.io import read_solution
     from gait_envs.studies import sensitivity
 
-    nominal, nominal_summary = quick_run
+    from gait_envs.io import read_json
+
+    nominal, _ = quick_run
     parser = argparse.ArgumentParser()
     sensitivity.add_arguments(parser)
     args = parser.parse_args(["--study", "plantarflexor", "--nominal", str(nominal)])
     args.out, args.quick, args.video = tmp_path, True, None
     summary = sensitivity.run(args)
-    assert summary["baseline_speed"] == nominal_summary["speed"]
+    assert summary["baseline_speed"] == read_json(nominal / "summary.json")["speed"]  # as the resume test left it
     assert [c["sd"] for c in summary["cases"]] == [-2, 2]
     for row in summary["cases"]:
         assert row["status"] == "ok", row.get("error")
