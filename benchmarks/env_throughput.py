@@ -11,7 +11,6 @@ the same run as references.  Random actions, resets included.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import gymnasium as gym

@@ -22,7 +22,8 @@ from gait_envs.optimizers.shooting import MultipleShooting
 REGULARISATION = 1e-12  # added to A A^T's diagonal (scaled units)
 MAX_HALVINGS = 8  # step halvings before the projection gives up
 LM_DAMPING = 1e-6  # restore: initial Levenberg-Marquardt damping (scaled units)
-LM_RETRIES = 10  # restore: damping increases before it gives up
+LM_RETRIES = 12  # restore: damping increases (x 2, 4, 8, ...: at most 2^78) before it gives up
+LM_MIN_GAIN = 1e-3  # restore: least gain ratio (actual over predicted fall of |r|^2) of an accepted step
 ACTIVE_SET_PASSES = 4  # restore: step recomputations holding the variables it pushes through a bound
 
 
@@ -95,9 +96,12 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     """Levenberg-Marquardt on the sum of squared violations (defects, node, trajectory and
     periodicity constraints) with t_f fixed, for a guess far from feasible (e.g. a resampled
     reflex walk clipped to the bounds), where ``project``'s max-norm step halving stalls:
-    the step dw = -A^T (A A^T + lam I)^-1 r is accepted when the 2-norm falls (lam / 10),
-    else retried with lam x 10.  A variable on a bound that the step would push outwards is held
-    there and the step recomputed without it (an active set); one moved inwards leaves the bound.
+    the step dw = -A^T (A A^T + lam I)^-1 r is accepted when the gain ratio rho (the fall of
+    |r|^2 over the fall its linearisation predicts) is above ``LM_MIN_GAIN``, and lam follows
+    rho (Nielsen's update: lam x max(1/3, 1 - (2 rho - 1)^3) on acceptance, x 2, 4, 8, ... on
+    rejection), so the step grows where the linearisation holds and shrinks where it does not.
+    A variable on a bound that the step would push outwards is held there and the step
+    recomputed without it (an active set); one moved inwards leaves the bound.
     ``bounds`` (scaled lower, upper) replace the transcription's variable bounds, e.g. wider ones
     that hold a guess outside them.  ``hold_final_time=False`` lets t_f move within its bounds too
     (a continuation whose constraints fix no step time)."""
@@ -117,19 +121,24 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         return result(w, np.full_like(r, np.inf), 0, False)
     for iteration in range(max_iterations + 1):
         if verbose:
-            print(f"restoration {iteration:2d}: max violation {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}",
-                  flush=True)
+            print(f"restoration {iteration:2d}: max violation {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}, "
+                  f"damping {damping:.1e}", flush=True)
         if np.max(np.abs(r)) <= tolerance or iteration == max_iterations:
             break
         jac = sp.vstack([shooting.jacobian_matrix(w), sp.csc_matrix(node_fun(w)[1].sparse())]).tocsc()
+        growth = 2.0
         for _ in range(LM_RETRIES):
             step = _bounded_step(jac, r, w, lo, hi, movable, damping)
             trial = np.clip(w + step, lo, hi)
             r_trial = residual(trial)
-            if np.all(np.isfinite(r_trial)) and np.linalg.norm(r_trial) < np.linalg.norm(r):
-                w, r, damping = trial, r_trial, max(damping / 10.0, REGULARISATION)
+            predicted = r @ r - np.sum((r + jac @ (trial - w)) ** 2)
+            gain = (r @ r - r_trial @ r_trial) / predicted if predicted > 0 else -np.inf
+            if np.all(np.isfinite(r_trial)) and gain > LM_MIN_GAIN:
+                w, r = trial, r_trial
+                damping = max(damping * max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3), REGULARISATION)
                 break
-            damping *= 10.0
+            damping *= growth
+            growth *= 2.0
         else:
             break
     return result(w, r, iteration, bool(np.max(np.abs(r)) <= tolerance))

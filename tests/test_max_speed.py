@@ -9,13 +9,13 @@ import pytest
 
 from gait_envs.models import body_weight, load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, set_contact_points, standing_state
-from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral, solution_arrays
+from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral
 from gait_envs.optimizers.examples import POINT_MASS, line_guess, point_mass_problem
 from gait_envs.optimizers.feasibility import restore
 from gait_envs.optimizers.objectives import Variables
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_figures import strides
-from gait_envs.studies.musculo_step import loophole_audit, replay, step_measures, symmetry
+from gait_envs.studies.musculo_step import loophole_audit, replay, step_measures, symmetry, touchdowns
 
 
 @pytest.fixture(scope="module")
@@ -137,6 +137,24 @@ def test_audit_finds_a_pulling_floor_and_friction_beyond_the_cone(model):
     audit = loophole_audit(model, forged)
     assert audit["max_friction_cone_excess_n"] == pytest.approx(40.0)
     assert audit["min_vertical_grf_n"] == pytest.approx(-5.0)
+    # standing, the feet stick (friction in tanh's core); a point at the cone's edge slides
+    assert clean["sliding_friction_impulse_bw_s"] == 0.0 and clean["sliding_share_of_friction_impulse"] == 0.0
+    forged["point_grf"][:, 0] = [9.6, 10.0]  # 0.96 mu x load at one point, all the time
+    audit = loophole_audit(model, forged)
+    t = fine["t"]
+    assert audit["sliding_friction_impulse_bw_s"] == pytest.approx(9.6 * (t[-1] - t[0]) / body_weight(model))
+    assert 0.0 < audit["sliding_share_of_friction_impulse"] <= 1.0
+
+
+def test_touchdowns_count_landings_per_stride():
+    """One foot's loading over the stride (its step, then its mirror's), read cyclically."""
+    stance = np.array([1, 1, 1, 0, 0, 0], bool)  # the right foot loaded early in the step
+    swing = np.array([0, 0, 0, 0, 0, 0], bool)
+    assert touchdowns(stance, swing) == 1  # a run: one landing per stride
+    relanding = np.array([1, 1, 0, 1, 1, 0], bool)
+    assert touchdowns(relanding, swing) == 2  # lifts and lands again within its stance
+    assert touchdowns(np.ones(6, bool), np.ones(6, bool)) == 0  # standing
+    assert touchdowns(np.array([0, 0, 0, 0, 1, 1], bool), np.array([1, 1, 0, 0, 0, 0], bool)) == 1  # across steps
 
 
 def test_audit_reports_the_knee_stop_and_the_velocity_clamp(model):
@@ -209,6 +227,9 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
     mirrored = symmetry(StateLayout(model))(states[0])
     assert summary["periodicity_violation"] == pytest.approx(np.max(np.abs(states[-1] - mirrored)[1:]), abs=1e-12)
     assert summary["feasible"] == (summary["max_continuity_violation"] <= 1e-6)
+    # the stage's objective is eq. 5.14 at its end (after the projection): minus the mean node hip speed
+    assert summary["stages"]["sprint"]["objective"] == pytest.approx(-summary["mean_node_hip_speed"], rel=1e-12)
+    assert summary["touchdowns_per_stride"] >= 0 and 0.0 <= summary["audit"]["sliding_share_of_friction_impulse"] <= 1.0
     assert summary["stride_frequency"] == pytest.approx(0.5 / sol["t"][-1])
     audit = summary["audit"]
     assert audit["min_vertical_grf_n"] > -1.0  # the floor pulls only through eq. 5.8's 1 N/m term
@@ -220,7 +241,8 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
 
 def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
     """--resume reads the finished walk stage back and continues the run and sprint stages, which
-    ended infeasible, from their ends (the quick variant is infeasible by design)."""
+    ended infeasible, from their ends (the quick variant is infeasible by design), the sprint's
+    speed continuation from its checkpoint."""
     import argparse
 
     out, first = quick_run
@@ -233,6 +255,9 @@ def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
     assert printed.count("stage read from") == 1 and "walk stage read from" in printed
     assert "continuing the infeasible run stage from its end" in printed
     assert again["stages"]["walk"] == first["stages"]["walk"]
+    # the sprint's speed continuation goes on from its checkpoint: its one step (QUICK.speed_steps) is done
+    assert "sprint continuation resumed at" in printed
+    assert again["stages"]["sprint"]["speed_continuation"] == first["stages"]["sprint"]["speed_continuation"]
     assert again["n_nodes"] == first["n_nodes"] and np.isfinite(again["speed"])
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
+import casadi as ca
 import mujoco
 import numpy as np
 
@@ -122,12 +123,17 @@ UNITS = {
     "step_time": "s", "peak_grf_bw": "body weights, largest vertical GRF of a foot",
     "contact_time": "s of one foot's stance per stride", "contact_fraction": "share of the gait cycle one foot is loaded",
     "swing_time": "s of one foot's swing per stride",
+    "touchdowns_per_stride": "landings of one foot per stride (a run: 1; a foot that lifts and lands again in stance: 2)",
     "effective_impulse": "N s, vertical GRF impulse above body weight per stance (Weyand et al. 2000)",
     "propulsive_work": "J, positive joint work while a loaded foot pushes forward (GRF_x > 0), per stance",
     "peak_ankle_power": "W/kg, largest ankle moment x angular velocity / body mass",
     "max_continuity_violation": "max |defect| [m, rad, m/s, rad/s, m, -]",
-    "periodicity_violation": "max |s_n - mirror(s_1)| over every state but x", "wall_time": "s",
+    "periodicity_violation": "max |s_n - mirror(s_1)| over every state but x",
+    "wall_time": "s of this invocation (stages read back with --resume cost nothing)",
+    "stages_wall_time": "s, the run and sprint stages' own restorations and IPOPT (each stage's last computation; "
+                        "the sprint's continuation is in its log)",
     "audit.*_n": "N", "audit.max_joint_*_nm": "N m", "audit.impulse_beyond_friction_cone_bw_s": "body weights x s",
+    "audit.sliding_friction_impulse_bw_s": "body weights x s of friction at points sliding at >= 0.95 of the cone",
 }
 
 
@@ -284,7 +290,7 @@ def relaxed_bounds(problem: ShootingProblem, states: np.ndarray, fraction: float
     """The problem's state bounds widened by ``fraction`` of the amount that ``states`` leave
     them by (plus a margin where they do): 1 holds ``states``, 0 is the problem's own."""
     lower, upper = problem.state_lower, problem.state_upper
-    margin = 3 * GUESS_MARGIN * (upper - lower)  # beyond the clip margin of ``_interior``
+    margin = 3 * GUESS_MARGIN * (upper - lower)  # beyond the clip margin of ``interior``
     below = np.maximum(lower - states.min(axis=0), 0.0)
     above = np.maximum(states.max(axis=0) - upper, 0.0)
     return (lower - fraction * np.where(below > 0, below + margin, 0.0),
@@ -366,9 +372,9 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
                           substeps=stable_substeps(model, previous, n_nodes, settings.timestep), speed=speed,
                           stride_frequency=stride_frequency)
     shooting = MultipleShooting(problem, threads=threads)
-    previous = _interior(problem, previous)
-    sol, info = _optimise(shooting, previous, settings=settings, iterations=settings.run_iterations, folder=folder,
-                          label="run")
+    previous = interior(problem, previous)
+    sol, info = optimise_stage(shooting, previous, settings=settings, iterations=settings.run_iterations,
+                               folder=folder, label="run")
     shooting.close()
     info.update(continuation=log, wall_time=time.perf_counter() - start)
     return sol, info
@@ -422,7 +428,7 @@ def sprint_model():
     return model
 
 
-def _interior(problem: ShootingProblem, guess: Guess) -> Guess:
+def interior(problem: ShootingProblem, guess: Guess) -> Guess:
     """The guess clipped ``GUESS_MARGIN`` of each range inside its bounds (a variable on a bound
     does not move in a Newton projection)."""
     s_margin = GUESS_MARGIN * (problem.state_upper - problem.state_lower)
@@ -440,7 +446,7 @@ def _feasible(shooting: MultipleShooting, w: np.ndarray, iterations: int):
 
 
 def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_length: float, final_time_max: float,
-                       threads: int) -> tuple[Guess, list[dict]]:
+                       threads: int, folder: Path | None = None, resume: bool = False) -> tuple[Guess, list[dict]]:
     """The sprint's first part: feasible steps at rising speeds.  Each target speed adds a
     ``MeanVelocity`` lower bound to the sprint problem; the previous step (whose only violation is
     then that bound: the minimum-norm Gauss-Newton step from it is the tangent predictor; stretching
@@ -450,11 +456,18 @@ def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_len
     held if it ends below ``NEWTON_START``), at the stable RK4 step of the stretched guess.  A step that
     converges is kept and the increment grows by half; one that does not halves the increment,
     until it is below ``SPEED_INCREMENT_MIN`` or ``settings.max_wall_time`` is spent.  IPOPT's
-    filter, from the 3.15 m/s run, gained under 0.01 m/s per iteration here (docs/model-notes.md)."""
+    filter, from the 3.15 m/s run, gained under 0.01 m/s per iteration here (docs/model-notes.md).
+    After each step the last reached one and the log are written to ``folder`` (continuation.npz,
+    continuation.json); with ``resume`` the continuation goes on from there."""
     start, log = time.perf_counter(), []
     n_nodes = len(guess.states)
     speed = float(guess.states[-1, 0] - guess.states[0, 0]) / guess.final_time
-    increment = settings.speed_increment
+    increment, earlier = settings.speed_increment, 0.0
+    if resume and folder is not None and (folder / "continuation.json").is_file():
+        saved = read_json(folder / "continuation.json")
+        log, increment, speed = saved["continuation"], float(saved["increment"]), float(saved["speed"])
+        guess, earlier = solution_guess(read_solution(folder / "continuation.npz")), log[-1]["wall_time"] if log else 0.0
+        print(f"sprint continuation resumed at {speed:.3f} m/s (increment {increment:.3f} m/s)", flush=True)
     while (increment >= SPEED_INCREMENT_MIN and len(log) < settings.speed_steps
            and time.perf_counter() - start < settings.max_wall_time):
         target = speed + increment
@@ -464,21 +477,27 @@ def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_len
         problem.add_constraint("average speed [m/s]", MeanVelocity(), lower=target)
         shooting = MultipleShooting(problem, threads=threads)
         iterations = min(CONTINUATION_ITERATIONS, settings.restoration_iterations)
-        end = restore(shooting, shooting.check_guess(_interior(problem, guess)), tolerance=PROJECTION_TOLERANCE,
+        end = restore(shooting, shooting.check_guess(interior(problem, guess)), tolerance=PROJECTION_TOLERANCE,
                       max_iterations=iterations, verbose=True, hold_final_time=False)
         if not end.converged and max(end.max_defect, end.max_violation) <= NEWTON_START:
             end = project(shooting, end.w, tolerance=PROJECTION_TOLERANCE, max_iterations=iterations, verbose=True)
         reached = Guess(*shooting.unpack(shooting.unscale(end.w)))
         log.append({"target_speed": target, "converged": bool(end.converged), "iterations": end.iterations,
                     "max_violation": max(end.max_defect, end.max_violation), "step_time": reached.final_time,
-                    "timestep": shooting.timestep(reached.final_time), "wall_time": time.perf_counter() - start})
+                    "timestep": shooting.timestep(reached.final_time),
+                    "wall_time": earlier + time.perf_counter() - start})
         print(f"sprint continuation: {target:.3f} m/s {'reached' if end.converged else 'not reached'} "
               f"(max violation {log[-1]['max_violation']:.1e}, step {reached.final_time:.4f} s)", flush=True)
-        shooting.close()
         if end.converged:
             guess, speed, increment = reached, target, 1.5 * increment
         else:
             increment /= 2.0
+        if folder is not None:  # the last reached step (the start until one converges), then the log
+            write_solution(folder / "continuation.npz", model=MUSCULO_BIPED,
+                           **solution_arrays(shooting, shooting.scale(shooting.pack(guess.final_time, guess.states,
+                                                                                    guess.controls))))
+            write_json(folder / "continuation.json", {"continuation": log, "speed": speed, "increment": increment})
+        shooting.close()
     return guess, log
 
 
@@ -501,9 +520,10 @@ def _stage(name: str, out: Path, resume: bool, compute) -> tuple[dict, dict]:
     return sol, info
 
 
-def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettings, iterations: int, folder: Path,
-              label: str) -> tuple[dict, dict]:
-    """IPOPT towards the optimum within ``iterations`` and ``settings.max_wall_time``.  First a
+def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettings, iterations: int, folder: Path,
+                   label: str, wall_time: float | None = None) -> tuple[dict, dict]:
+    """IPOPT towards the optimum within ``iterations`` and ``wall_time`` s (default
+    ``settings.max_wall_time``; a stage that spent part of its budget before passes the rest).  First a
     Levenberg-Marquardt restoration (``settings.restoration_iterations``; none if the guess meets
     the constraints already): at a stable step it takes the first 3.15 m/s run from a max defect of
     0.50 to 1e-10 in 5 iterations, where IPOPT had gained 5 % per iteration, and it re-seats a
@@ -517,8 +537,10 @@ def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettin
     done, bursts, feasible, end, method, restoration = 0, [], None, None, "ipopt", None
     w_guess, result = guess, None
 
+    budget = settings.max_wall_time if wall_time is None else wall_time
+
     def remaining() -> float:
-        return settings.max_wall_time - (time.perf_counter() - start)
+        return budget - (time.perf_counter() - start)
 
     if settings.restoration_iterations:
         restored = _feasible(shooting, shooting.check_guess(guess), settings.restoration_iterations)
@@ -556,13 +578,21 @@ def _optimise(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettin
         end, method = _feasible(shooting, last, settings.restoration_iterations), "restoration"
     converged = result is not None and result.success and method == "ipopt"
     info = {"iterations": done, "status": result.status if result else "no iterations", "ipopt_converged": converged,
-            "ipopt_objective": result.objective if result else None, "feasible": bool(end.converged), "end": method,
+            "ipopt_objective": result.objective if result else None, "objective": _objective(shooting, end.w),
+            "feasible": bool(end.converged), "end": method,
             "max_defect": end.max_defect, "max_violation": end.max_violation, "restoration": restoration,
             "bursts": bursts, **step_record(shooting, Guess(*shooting.unpack(shooting.unscale(end.w)))),
             "wall_time": time.perf_counter() - start}
     print(f"{label}: {info['status']} after {done} iterations; end {method}, "
           f"{'feasible' if end.converged else 'not feasible'} (max defect {end.max_defect:.1e})", flush=True)
     return solution_arrays(shooting, end.w), info
+
+
+def _objective(shooting: MultipleShooting, w: np.ndarray) -> float:
+    """The problem's objective at the scaled point ``w`` (a stage's end, after its projection;
+    IPOPT's ``ipopt_objective`` is that of its best iterate before it)."""
+    sym = ca.MX.sym("w", shooting.n_var)
+    return float(ca.Function("objective", [sym], [shooting.objective(sym)])(w))
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -593,15 +623,18 @@ def run(args: argparse.Namespace) -> dict:
     def sprint_stage(folder, start):
         guess = solution_guess(run_sol if start is None else start)
         final_time_max = float(run_sol["t"][-1])  # t_f <= the run's
-        log = []
+        log, begun = [], time.perf_counter()
         if settings.speed_increment > 0:
             guess, log = speed_continuation(model, guess, settings=settings, step_length=run_step_length,
-                                            final_time_max=final_time_max, threads=threads)
+                                            final_time_max=final_time_max, threads=threads, folder=folder,
+                                            resume=args.resume)
         shooting = MultipleShooting(build(n_nodes=n_nodes,
                                           substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
                                           final_time_max=final_time_max), threads=threads)
-        sol, info = _optimise(shooting, _interior(shooting.problem, guess), settings=settings,
-                              iterations=settings.sprint_iterations, folder=folder, label="sprint")
+        # one budget for the stage: IPOPT gets what the continuation left
+        sol, info = optimise_stage(shooting, interior(shooting.problem, guess), settings=settings,
+                                   iterations=settings.sprint_iterations, folder=folder, label="sprint",
+                                   wall_time=max(settings.max_wall_time - (time.perf_counter() - begun), 1.0))
         shooting.close()
         return sol, info | {"speed_continuation": log}
 
@@ -626,7 +659,7 @@ def _sprint_factory(model, *, n_nodes: int, substeps: int, final_time_max: float
 
 MEASURES = ("speed", "mean_node_hip_speed", "stride_length", "step_length", "stride_frequency", "step_time",
             "peak_grf_bw", "contact_time", "contact_fraction", "swing_time", "effective_impulse", "propulsive_work",
-            "peak_ankle_power")
+            "peak_ankle_power", "touchdowns_per_stride")
 
 
 def run_readout(model, run_sol: dict) -> dict:
@@ -674,6 +707,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "n_nodes": n, "n_variables": shooting.n_var, "substeps": substeps, "timestep": float(sol["timestep"][0]),
         "iterations": iterations,
         "wall_time": wall_time,
+        "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("run", "sprint"))),
         "stages": stages,
         "run": None if run_sol is None else run_readout(model, run_sol),
         "audit": audit,

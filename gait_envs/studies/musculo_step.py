@@ -82,6 +82,8 @@ def periodicity_violation(problem: ShootingProblem, states: np.ndarray) -> float
 
 # --- read-outs of a solved step ------------------------------------------------------------
 VBAR_MARGIN = 1e-9  # normalised fibre velocity this close to a clamp counts as at it
+SLIDING_SHARE = 0.95  # friction at this share of mu x load or more: the point slides (tanh(c v) >= 0.95: v >= 3.7 cm/s)
+SLIDING_LOAD = 1.0  # N: points carrying less are not counted as sliding
 
 
 def replay(model: mujoco.MjModel, solution: dict, substeps: int = 4) -> dict[str, np.ndarray]:
@@ -152,7 +154,10 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
     """What an optimum must not lean on (issue 11): friction beyond the Coulomb cone at any
     contact point, a floor that pulls, the fibre-velocity clamp of muscle.c (the f_v inverse's
     argument outside [f_v(-1), f_v(2)]) and the passive joint stops (moments beyond the range),
-    each against the largest muscle moment at that joint.  Forces in N, moments in N m."""
+    each against the largest muscle moment at that joint.  Also the friction impulse of points
+    that slide (load above ``SLIDING_LOAD``, friction at ``SLIDING_SHARE`` of the cone or more):
+    legal Coulomb friction, but a gait that pushes on sliding feet is a warning sign.  Forces in
+    N, moments in N m."""
     t, grf = fine["t"], fine["point_grf"]
     mu = np.array([ContactParameters(model, name).mu for name in fine["points"]])
     excess = np.abs(grf[..., 0]) - mu * np.maximum(grf[..., 1], 0.0)
@@ -164,9 +169,15 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
     stop = np.abs(fine["stop_moment"]).max(axis=0)
     muscle_peak = np.abs(fine["moment"]).max(axis=0)
     weight = body_weight(model)
+    friction = np.abs(grf[..., 0])
+    sliding = (grf[..., 1] > SLIDING_LOAD) & (friction >= SLIDING_SHARE * mu * grf[..., 1])
+    sliding_impulse = float(np.trapezoid(np.where(sliding, friction, 0.0).sum(axis=1), t))
+    friction_impulse = float(np.trapezoid(friction.sum(axis=1), t))
     return {
         "max_friction_cone_excess_n": float(excess.max()),
         "impulse_beyond_friction_cone_bw_s": float(np.trapezoid(np.maximum(excess, 0.0).sum(axis=1), t) / weight),
+        "sliding_friction_impulse_bw_s": sliding_impulse / weight,
+        "sliding_share_of_friction_impulse": sliding_impulse / friction_impulse if friction_impulse > 0 else 0.0,
         "min_vertical_grf_n": float(grf[..., 1].min()),
         "fibre_velocity_clamp_samples": {"shortening": int(below.sum()), "lengthening": int(above.sum()),
                                          "of": int(arg.size)},
@@ -177,11 +188,20 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
     }
 
 
+def touchdowns(right: np.ndarray, left: np.ndarray) -> int:
+    """Landings of one foot per stride (two symmetric steps): the right foot's loaded samples
+    over the step, then the left's (its mirror in the next step), read cyclically; a run or a
+    walk has 1, a foot that lifts and lands again within its stance 2, one never unloaded 0."""
+    cycle = np.concatenate([np.asarray(right, bool), np.asarray(left, bool)[1:]])
+    return int(np.sum(cycle & ~np.roll(cycle, 1)))
+
+
 def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
     """Gait measures of one symmetric step (a stride is it and its mirror): speed, stride
     length and frequency, peak vertical GRF, contact fraction of the cycle, positive joint work
     in the propulsive phase of support, peak joint powers, swing time and the effective vertical
-    impulse (Weyand et al. 2000: the vertical GRF impulse above body weight while a foot is loaded)."""
+    impulse (Weyand et al. 2000: the vertical GRF impulse above body weight while a foot is loaded),
+    and the ``touchdowns`` of a foot per stride."""
     t, x = solution["t"], solution["qpos"][:, 0]
     tf = float(t[-1] - t[0])
     weight, mass = body_weight(model), body_mass(model)
@@ -196,6 +216,7 @@ def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
     joints = list(fine["leg_joints"])
     peak = {j: float(max(power[:, joints.index(f"{j}_{s}")].max() for s in SIDES) / mass) for j in LEG_JOINTS}
     return {
+        "touchdowns_per_stride": touchdowns(loaded[:, 0], loaded[:, 1]),
         "speed": float((x[-1] - x[0]) / tf),
         "mean_node_hip_speed": float(np.mean(solution["qvel"][:, 0])),
         "step_length": float(x[-1] - x[0]),

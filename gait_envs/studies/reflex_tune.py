@@ -1,17 +1,27 @@
-"""Random search over a few reflex gains so the Geyer-Herr walker walks in this model.
+"""Evolution-strategy search over the reflex gains, for a walker that walks like a person.
 
-``python -m gait_envs.studies.reflex_tune --budget N [--out DIR] [--eval-time S] [--apply]``
+``python -m gait_envs.studies.reflex_tune --budget N [--out DIR] [--eval-time S] [--objective gait|distance]
+[--timestep H] [--workers W] [--apply]``
 
 An elitist (1+lambda) evolution strategy from the values in the parameter file:
 each generation perturbs the best candidate so far with Gaussian steps (one
 scale per parameter, see ``TUNED``) times a global factor that grows after a
 generation that improved and shrinks after one that did not (a 1/5-rule-like
 adaptation; a simple CMA-like search without covariance adaptation).
-Each candidate walks ``--eval-time`` seconds from the GH start posture; the score
-is the distance walked before a fall or the end, less a penalty for a mean speed
-above ``MAX_SPEED`` (so it rewards staying up, then walking faster, up to 1.5 m/s).
+Each candidate walks ``--eval-time`` seconds from the GH start posture at the RK4 step
+``--timestep`` (default the model file's).  Two scores:
+
+- ``gait`` (default; issue 13's targets): a walk that falls scores ``-FALL_PENALTY`` plus the time
+  walked; one that stands scores minus the sum of squared, scaled misses of the targets over its
+  strides after ``SETTLE`` s: speed in ``SPEED_BAND``, stride frequency ``STRIDE_FREQUENCY``
+  (scaled by 10 % of it), peak vertical GRF at most ``MAX_PEAK_GRF`` BW, and no knee
+  hyperextension (Appendix B's upper bound 0; the passive stop begins at +5 deg).  0 meets all.
+- ``distance`` (the first tune's): distance walked before a fall or the end, less a penalty
+  for a mean speed above ``MAX_SPEED``.
+
 Every evaluation is appended to ``DIR/search.json`` (atomic), so an interrupted
-search resumes where it stopped.  ``--apply`` writes the best candidate into
+search resumes where it stopped; ``--workers`` walks a generation's children in parallel
+processes (the same records as one worker).  ``--apply`` writes the best candidate into
 ``gait_envs/data/reflex_params.json``, marking each changed value "tuned-here".
 """
 from __future__ import annotations
@@ -24,10 +34,20 @@ from pathlib import Path
 
 import numpy as np
 
-from gait_envs.controllers.reflex import PARAMS_FILE, load_params, walk
+from gait_envs.controllers.reflex import CONTROL_DT, PARAMS_FILE, load_params, walk
 from gait_envs.io import read_json, write_json
 
-MAX_SPEED = 1.5  # m/s, top of the study's 1.1-1.5 m/s walking band
+MAX_SPEED = 1.5  # m/s, top of the study's 1.1-1.5 m/s walking band (objective "distance")
+# Objective "gait" (issue 13): targets over the strides after SETTLE s of the walk.
+SPEED_BAND = (1.2, 1.4)  # m/s
+SPEED_SCALE = 0.05  # m/s outside the band that costs 1
+STRIDE_FREQUENCY = 0.96  # Hz, Chao et al. 1983 (thesis Fig. 4-1); a miss of 10 % of it costs 1
+MAX_PEAK_GRF = 1.5  # body weights; experiment 1.10 +- 0.08 (Chao et al. 1983)
+GRF_SCALE = 0.25  # BW above MAX_PEAK_GRF that costs 1
+KNEE_SCALE = 0.05  # rad of knee hyperextension (above Appendix B's 0) that costs 1
+SETTLE = 4.0  # s before the strides that are scored
+FALL_PENALTY = 100.0  # a fall scores -FALL_PENALTY + seconds walked: below any walk that stands
+OBJECTIVES = ("gait", "distance")
 # Parameters searched, with the initial search step of each (in the parameter's unit).
 TUNED = {
     "G_SOL": 0.15, "G_GAS": 0.15, "G_VAS": 0.15, "S0_VAS": 0.03, "G_TA": 0.15, "l_off_TA": 0.03,
@@ -50,16 +70,71 @@ def score(model, params: dict, eval_time: float) -> dict:
     return {"score": value, "walked": walked, "speed": speed, "fell": bool(traj["fell"])}
 
 
-def search(*, budget: int, out: Path, eval_time: float, seed: int) -> dict:
-    """Runs (or resumes) the search; returns the best record."""
+def gait_score(model, params: dict, eval_time: float) -> dict:
+    """Walks ``eval_time`` s; the "gait" score (module docstring) with the measures it is made of:
+    speed [m/s], stride frequency [Hz], peak vertical GRF [BW] and largest knee angle [rad]
+    over the strides after ``SETTLE`` s."""
+    from gait_envs.models import body_weight
+    from gait_envs.studies.reflex_walk import analyse
+
+    traj = walk(model, duration=eval_time, params=params)
+    walked, fell = float(traj["duration"]), bool(traj["fell"])
+    m = analyse(traj, body_weight=body_weight(model), x_index=model.joint("x").qposadr[0],
+                settle=min(SETTLE, 0.5 * walked))
+    t = traj["t"]
+    knees = [model.joint(f"knee_{side}").qposadr[0] for side in "RL"]
+    knee_max = float(traj["qpos"][t >= min(SETTLE, 0.5 * walked)][:, knees].max())
+    record = {"walked": walked, "fell": fell, "speed": m["speed"], "stride_frequency": m["stride_frequency"],
+              "peak_grf_bw": m["peak_grf_bw"], "knee_max": knee_max}
+    if fell or m["strides"] < 2:
+        return record | {"score": -FALL_PENALTY + walked}
+    return record | {"score": -gait_cost(m["speed"], m["stride_frequency"], m["peak_grf_bw"], knee_max)}
+
+
+def gait_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_max: float) -> float:
+    """Sum of the squared, scaled misses of the "gait" targets by a walk that stands (0: all met)."""
+    low, high = SPEED_BAND
+    cost = ((speed - np.clip(speed, low, high)) / SPEED_SCALE) ** 2
+    cost += ((stride_frequency - STRIDE_FREQUENCY) / (0.1 * STRIDE_FREQUENCY)) ** 2
+    cost += (max(peak_grf_bw - MAX_PEAK_GRF, 0.0) / GRF_SCALE) ** 2
+    cost += (max(knee_max, 0.0) / KNEE_SCALE) ** 2
+    return float(cost)
+
+
+_WORKER: dict = {}
+
+
+def _worker_init(timestep: float | None) -> None:
     from gait_envs.models import MUSCULO_BIPED, load_model
 
     model = load_model(MUSCULO_BIPED)
+    if timestep is not None:
+        model.opt.timestep = timestep
+    _WORKER["model"] = model
+
+
+def _evaluate(objective: str, params: dict, eval_time: float) -> dict:
+    return (gait_score if objective == "gait" else score)(_WORKER["model"], params, eval_time)
+
+
+def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: str = "gait",
+           timestep: float | None = None, workers: int = 1) -> dict:
+    """Runs (or resumes) the search; returns the best record."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from gait_envs.optimizers.sweep import SINGLE_THREAD_ENV, _environment
+
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
     base = load_params()
     log_path = out / "search.json"
-    log = read_json(log_path) if log_path.exists() else {"eval_time": eval_time, "evaluations": []}
-    if log["eval_time"] != eval_time:
-        raise ValueError(f"{log_path} was made with --eval-time {log['eval_time']}, not {eval_time}")
+    settings = {"eval_time": eval_time, "objective": objective, "timestep": timestep}
+    log = read_json(log_path) if log_path.exists() else settings | {"evaluations": []}
+    made = {"eval_time": log["eval_time"], "objective": log.get("objective", "distance"),
+            "timestep": log.get("timestep")}
+    if made != settings:
+        raise ValueError(f"{log_path} was made with {made}, not {settings}: use another --out")
     rng = np.random.default_rng(seed + len(log["evaluations"]))
     names = list(TUNED)
     step0 = np.array([TUNED[n] for n in names])
@@ -67,26 +142,35 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int) -> dict:
     def candidate(delta) -> dict[str, float]:
         return {n: base[n] + d if n in SIGNED else max(base[n] + d, 0.0) for n, d in zip(names, delta)}
 
-    def record(delta: np.ndarray) -> dict:
-        params = dict(base) | candidate(delta)
-        result = score(model, params, eval_time) | {"delta": delta.tolist()}
-        log["evaluations"].append(result)
-        write_json(log_path, log)
-        print(f"reflex-tune {len(log['evaluations'])}/{budget}: score {result['score']:.2f} walked "
-              f"{result['walked']:.2f} s at {result['speed']:.2f} m/s", file=sys.stderr, flush=True)
-        return result
+    with _environment(SINGLE_THREAD_ENV), ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                                                              initializer=_worker_init,
+                                                              initargs=(timestep,)) as pool:
+        def record(deltas: list[np.ndarray]) -> list[dict]:
+            futures = [pool.submit(_evaluate, objective, dict(base) | candidate(d), eval_time) for d in deltas]
+            results = []
+            for delta, future in zip(deltas, futures):
+                result = future.result() | {"delta": delta.tolist()}
+                log["evaluations"].append(result)
+                results.append(result)
+                print(f"reflex-tune {len(log['evaluations'])}/{budget}: score {result['score']:.2f} walked "
+                      f"{result['walked']:.2f} s at {result['speed']:.2f} m/s"
+                      + (f", SF {result['stride_frequency']:.2f} Hz, peak GRF {result['peak_grf_bw']:.2f} BW, "
+                         f"knee max {np.degrees(result['knee_max']):.1f} deg" if objective == "gait" else ""),
+                      file=sys.stderr, flush=True)
+            write_json(log_path, log)
+            return results
 
-    if not log["evaluations"]:
-        record(np.zeros(len(names)))
-    log.setdefault("scale", INITIAL_SCALE)
-    while len(log["evaluations"]) < budget:
-        evals = log["evaluations"]
-        parent = max(evals, key=lambda e: e["score"])
-        children = [record(np.asarray(parent["delta"]) + log["scale"] * step0 * rng.standard_normal(len(names)))
-                    for _ in range(min(POPULATION, budget - len(evals)))]
-        improved = max(c["score"] for c in children) > parent["score"]
-        log["scale"] *= GROW if improved else SHRINK
-        write_json(log_path, log)
+        if not log["evaluations"]:
+            record([np.zeros(len(names))])
+        log.setdefault("scale", INITIAL_SCALE)
+        while len(log["evaluations"]) < budget:
+            evals = log["evaluations"]
+            parent = max(evals, key=lambda e: e["score"])
+            children = record([np.asarray(parent["delta"]) + log["scale"] * step0 * rng.standard_normal(len(names))
+                               for _ in range(min(POPULATION, budget - len(evals)))])
+            improved = max(c["score"] for c in children) > parent["score"]
+            log["scale"] *= GROW if improved else SHRINK
+            write_json(log_path, log)
     best = max(log["evaluations"], key=lambda e: e["score"])
     best_params = candidate(best["delta"])
     log["best"] = best | {"params": best_params}
@@ -115,14 +199,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("out") / "reflex-tune")
     parser.add_argument("--eval-time", type=float, default=20.0, help="seconds each candidate walks")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--objective", choices=OBJECTIVES, default="gait",
+                        help="gait: issue 13's speed, stride frequency, peak GRF and knee targets; distance: the first "
+                             "tune's distance walked")
+    parser.add_argument("--timestep", type=float, default=None,
+                        help="RK4 step of the walks [s] (default: the model file's); must divide the 1 ms control period")
+    parser.add_argument("--workers", type=int, default=1, help="children walked in parallel processes")
     parser.add_argument("--apply", action="store_true", help="write the best candidate into reflex_params.json")
     args = parser.parse_args(argv)
     if args.budget < 1:
         raise ValueError(f"--budget must be at least 1, got {args.budget}")
     if not np.isfinite(args.eval_time) or args.eval_time <= 0:
         raise ValueError(f"--eval-time must be positive, got {args.eval_time}")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    if args.timestep is not None and not (np.isfinite(args.timestep) and 0 < args.timestep <= CONTROL_DT
+                                          and abs(CONTROL_DT / args.timestep - round(CONTROL_DT / args.timestep)) < 1e-9):
+        raise ValueError(f"--timestep must divide the control period {CONTROL_DT} s, got {args.timestep}")
     args.out.mkdir(parents=True, exist_ok=True)
-    best = search(budget=args.budget, out=args.out, eval_time=args.eval_time, seed=args.seed)
+    best = search(budget=args.budget, out=args.out, eval_time=args.eval_time, seed=args.seed,
+                  objective=args.objective, timestep=args.timestep, workers=args.workers)
     print(json.dumps({k: v for k, v in best.items() if k != "delta"}, indent=2))
     if args.apply:
         apply(best["params"], f"reflex_tune budget {args.budget}, {args.eval_time} s walks, score {best['score']:.2f}")

@@ -171,8 +171,8 @@ def sensitivity_case(params: dict) -> dict:
                                        step_length=float(params["step_length"]),
                                        final_time_bounds=(max_speed.SPRINT_FINAL_TIME[0], float(params["final_time_max"])))
     shooting = MultipleShooting(problem, threads=int(params["threads"]))
-    sol, info = max_speed._optimise(shooting, max_speed._interior(problem, guess), settings=settings,
-                                    iterations=settings.sprint_iterations, folder=folder, label=str(params["name"]))
+    sol, info = max_speed.optimise_stage(shooting, max_speed.interior(problem, guess), settings=settings,
+                                         iterations=settings.sprint_iterations, folder=folder, label=str(params["name"]))
     tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(solution_guess(sol), tolerance=1e-6)))
     shooting.close()
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)

@@ -1,0 +1,43 @@
+"""The reflex walker's parameter search: the gait targets' cost, parallel walks, resume checks."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gait_envs.io import read_json
+from gait_envs.studies import reflex_tune
+from gait_envs.studies.reflex_tune import gait_cost, search
+
+
+def test_gait_cost_is_zero_on_target_and_one_per_scaled_miss():
+    on_target = dict(speed=1.3, stride_frequency=reflex_tune.STRIDE_FREQUENCY, peak_grf_bw=1.2, knee_max=-0.1)
+    assert gait_cost(**on_target) == 0.0
+    assert gait_cost(**on_target | {"speed": 1.2 - reflex_tune.SPEED_SCALE}) == pytest.approx(1.0)
+    assert gait_cost(**on_target | {"speed": 1.4 + 2 * reflex_tune.SPEED_SCALE}) == pytest.approx(4.0)
+    assert gait_cost(**on_target | {"stride_frequency": 1.1 * reflex_tune.STRIDE_FREQUENCY}) == pytest.approx(1.0)
+    assert gait_cost(**on_target | {"peak_grf_bw": reflex_tune.MAX_PEAK_GRF + reflex_tune.GRF_SCALE}) == pytest.approx(1.0)
+    assert gait_cost(**on_target | {"knee_max": reflex_tune.KNEE_SCALE}) == pytest.approx(1.0)
+    # the walker as it was (1.10 m/s, 0.68 Hz, 2.83 BW, knee +10.4 deg) misses by a cost of 53.6
+    assert gait_cost(1.104, 0.682, 2.831, np.radians(10.4)) == pytest.approx(3.69 + 8.39 + 28.34 + 13.18, rel=1e-3)
+
+
+def test_a_walk_without_two_strides_scores_as_a_fall():
+    """0.3 s walks: too short for two strides, scored as a fall (time walked - FALL_PENALTY)."""
+    from gait_envs.models import MUSCULO_BIPED, load_model
+    from gait_envs.controllers.reflex import load_params
+
+    record = reflex_tune.gait_score(load_model(MUSCULO_BIPED), load_params(), 0.3)
+    assert not record["fell"] and record["walked"] == pytest.approx(0.3, abs=2e-3)
+    assert record["score"] == pytest.approx(-reflex_tune.FALL_PENALTY + record["walked"])
+
+
+def test_parallel_search_gives_the_serial_records_and_refuses_other_settings(tmp_path):
+    serial = search(budget=3, out=tmp_path / "one", eval_time=0.2, seed=1, objective="distance", workers=1)
+    parallel = search(budget=3, out=tmp_path / "two", eval_time=0.2, seed=1, objective="distance", workers=2)
+    assert read_json(tmp_path / "one" / "search.json")["evaluations"] == \
+        read_json(tmp_path / "two" / "search.json")["evaluations"]
+    assert serial == parallel
+    with pytest.raises(ValueError, match="objective"):
+        search(budget=4, out=tmp_path / "one", eval_time=0.2, seed=1, objective="gait")
+    with pytest.raises(ValueError, match="unknown objective"):
+        search(budget=4, out=tmp_path / "three", eval_time=0.2, seed=1, objective="beauty")
