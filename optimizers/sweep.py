@@ -143,9 +143,19 @@ def _environment(values: dict[str, str]) -> Iterator[None]:
                 os.environ[key] = value
 
 
+@contextlib.contextmanager
+def worker_pool(workers: int, *, initializer: Callable | None = None, initargs: tuple = ()
+                ) -> Iterator[ProcessPoolExecutor]:
+    """A spawn-context process pool of ``workers`` processes, each with one BLAS/OpenMP thread
+    (``SINGLE_THREAD_ENV``): the parallelism is across tasks."""
+    with _environment(SINGLE_THREAD_ENV), ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                                                              initializer=initializer, initargs=initargs) as pool:
+        yield pool
+
+
 def _run_local(task: str, cases: list[Case], workers: int, on_record: Callable[[dict], None]) -> None:
-    """A spawn-context process pool, one case per process at a time."""
-    with _environment(SINGLE_THREAD_ENV), ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+    """A ``worker_pool``, one case per process at a time."""
+    with worker_pool(workers) as pool:
         futures = {pool.submit(run_case, task, c.name, c.params): c for c in cases}
         pending = set(futures)
         while pending:

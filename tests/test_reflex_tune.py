@@ -41,3 +41,12 @@ def test_parallel_search_gives_the_serial_records_and_refuses_other_settings(tmp
         search(budget=4, out=tmp_path / "one", eval_time=0.2, seed=1, objective="gait")
     with pytest.raises(ValueError, match="unknown objective"):
         search(budget=4, out=tmp_path / "three", eval_time=0.2, seed=1, objective="beauty")
+
+
+def test_walk_steps_must_divide_the_control_period():
+    from gait_envs.controllers.reflex import control_substeps
+
+    assert control_substeps(1e-4) == 10 and control_substeps(2.5e-4) == 4
+    for bad in (0.0015, 0.002, 0.0, float("nan")):
+        with pytest.raises(ValueError, match="does not divide the control period"):
+            control_substeps(bad)

@@ -292,6 +292,15 @@ def fell(biped) -> bool:
     return bool(biped.joint_angle("y") < FALL_HIP_HEIGHT or abs(biped.trunk_angle) > FALL_TRUNK_ANGLE)
 
 
+def control_substeps(timestep: float) -> int:
+    """Model steps of ``timestep`` s per controller period ``CONTROL_DT``; ValueError unless
+    they divide it exactly."""
+    substeps = int(round(CONTROL_DT / timestep)) if np.isfinite(timestep) and timestep > 0 else 0
+    if substeps < 1 or abs(substeps * timestep - CONTROL_DT) > 1e-9:
+        raise ValueError(f"model timestep {timestep} s does not divide the control period {CONTROL_DT} s")
+    return substeps
+
+
 def walk(model, *, duration: float, params: Mapping[str, float] | None = None, stop_on_fall: bool = True,
          record: bool = True, progress=None) -> dict[str, np.ndarray]:
     """Simulates reflex walking from ``walking_posture`` for ``duration`` seconds.
@@ -315,9 +324,7 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
     data = mujoco.MjData(model)
     biped = MusculoBiped(model, data)
     controller = ReflexController(dt=CONTROL_DT, params=params)
-    substeps = int(round(CONTROL_DT / model.opt.timestep))
-    if substeps < 1 or abs(substeps * model.opt.timestep - CONTROL_DT) > 1e-9:
-        raise ValueError(f"model timestep {model.opt.timestep} s does not divide the control period {CONTROL_DT} s")
+    substeps = control_substeps(model.opt.timestep)
     data.qpos[:], data.qvel[:], data.act[:] = walking_posture(model, controller.p)
     order = controller.order_for(model)
     activation_order = [biped.muscle_names.index(n) for n in controller.actuator_names]

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gait_envs.controllers.reflex import CONTROL_DT, PARAMS_FILE, load_params, walk
+from gait_envs.controllers.reflex import PARAMS_FILE, control_substeps, load_params, walk
 from gait_envs.io import read_json, write_json
 
 MAX_SPEED = 1.5  # m/s, top of the study's 1.1-1.5 m/s walking band (objective "distance")
@@ -79,11 +79,10 @@ def gait_score(model, params: dict, eval_time: float) -> dict:
 
     traj = walk(model, duration=eval_time, params=params)
     walked, fell = float(traj["duration"]), bool(traj["fell"])
-    m = analyse(traj, body_weight=body_weight(model), x_index=model.joint("x").qposadr[0],
-                settle=min(SETTLE, 0.5 * walked))
-    t = traj["t"]
+    settle = min(SETTLE, 0.5 * walked)
+    m = analyse(traj, body_weight=body_weight(model), x_index=model.joint("x").qposadr[0], settle=settle)
     knees = [model.joint(f"knee_{side}").qposadr[0] for side in "RL"]
-    knee_max = float(traj["qpos"][t >= min(SETTLE, 0.5 * walked)][:, knees].max())
+    knee_max = float(traj["qpos"][traj["t"] >= settle][:, knees].max())
     record = {"walked": walked, "fell": fell, "speed": m["speed"], "stride_frequency": m["stride_frequency"],
               "peak_grf_bw": m["peak_grf_bw"], "knee_max": knee_max}
     if fell or m["strides"] < 2:
@@ -120,10 +119,7 @@ def _evaluate(objective: str, params: dict, eval_time: float) -> dict:
 def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: str = "gait",
            timestep: float | None = None, workers: int = 1) -> dict:
     """Runs (or resumes) the search; returns the best record."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    from gait_envs.optimizers.sweep import SINGLE_THREAD_ENV, _environment
+    from gait_envs.optimizers.sweep import worker_pool
 
     if objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
@@ -142,9 +138,7 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
     def candidate(delta) -> dict[str, float]:
         return {n: base[n] + d if n in SIGNED else max(base[n] + d, 0.0) for n, d in zip(names, delta)}
 
-    with _environment(SINGLE_THREAD_ENV), ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                                                              initializer=_worker_init,
-                                                              initargs=(timestep,)) as pool:
+    with worker_pool(workers, initializer=_worker_init, initargs=(timestep,)) as pool:
         def record(deltas: list[np.ndarray]) -> list[dict]:
             futures = [pool.submit(_evaluate, objective, dict(base) | candidate(d), eval_time) for d in deltas]
             results = []
@@ -213,9 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--eval-time must be positive, got {args.eval_time}")
     if args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
-    if args.timestep is not None and not (np.isfinite(args.timestep) and 0 < args.timestep <= CONTROL_DT
-                                          and abs(CONTROL_DT / args.timestep - round(CONTROL_DT / args.timestep)) < 1e-9):
-        raise ValueError(f"--timestep must divide the control period {CONTROL_DT} s, got {args.timestep}")
+    if args.timestep is not None:
+        control_substeps(args.timestep)  # ValueError unless it divides the control period
     args.out.mkdir(parents=True, exist_ok=True)
     best = search(budget=args.budget, out=args.out, eval_time=args.eval_time, seed=args.seed,
                   objective=args.objective, timestep=args.timestep, workers=args.workers)
