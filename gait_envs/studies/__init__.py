@@ -23,6 +23,9 @@ STUDIES: dict[str, Study] = {
     "sensitivity": Study("gait_envs.studies.sensitivity",
                          "maximum-speed sensitivity to plantarflexor parameters (thesis Ch. 5) or to each muscle's "
                          "F_max (Ch. 6), on the sweep runner"),
+    "walking": Study("gait_envs.studies.walking",
+                     "optimal walking at 1.306 m/s under an effort, trunk and GRF criterion (thesis Ch. 4, eq. 4.3); "
+                     "--all: the twelve, on the sweep runner"),
     "sprint20m": Study("gait_envs.studies.sprint20m",
                        "time-optimal 20 m sprint of the SLIP biped by direct multiple shooting (thesis Ch. 3)"),
 }

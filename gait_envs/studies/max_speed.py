@@ -322,12 +322,15 @@ def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, flo
 
 def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, folder: Path, resume: bool = False,
                  resume_from: dict | None = None, speed: float = RUN_SPEED,
-                 stride_frequency: float = RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
+                 stride_frequency: float = RUN_STRIDE_FREQUENCY, build=run_problem,
+                 label: str = "run") -> tuple[dict, dict]:
     """Stage 2: from the walking step, restorations at ``settings.continuation_steps`` speeds, step times
     and bounds evenly between the walk's (bounds widened to hold it) and the run's (Appendix B's),
     each guess the previous step stretched (``run_guess``); then IPOPT minimising the squared
     activations at the run's speed and stride frequency, from the last restoration (or from
-    ``resume_from``, the end of an infeasible run stage being continued)."""
+    ``resume_from``, the end of an infeasible run stage being continued).  ``build(model, n_nodes=,
+    substeps=, speed=, stride_frequency=)`` declares each step's problem (``run_problem``; the
+    walking study passes its own, at its speed and the experiment's stride frequency)."""
     walk_guess = solution_guess(walk)
     walk_speed = float((walk["qpos"][-1, 0] - walk["qpos"][0, 0]) / walk_guess.final_time)
     run_time = 0.5 / stride_frequency
@@ -337,10 +340,10 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     cache = folder / "continuation.npz"
     if resume and cache.is_file():  # the restorations of an interrupted run
         log = read_json(folder / "continuation.json")["continuation"]
-        print(f"run continuation read from {cache}", flush=True)
+        print(f"{label} continuation read from {cache}", flush=True)
         previous, steps = solution_guess(read_solution(cache)), 0
     if resume_from is not None:
-        print("run: continuing the infeasible run stage from its end", flush=True)
+        print(f"{label}: continuing the infeasible stage from its end", flush=True)
         previous, steps = solution_guess(resume_from), 0
     for k in range(1, steps + 1):
         share = k / steps
@@ -349,9 +352,8 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         nodes = np.linspace(0.0, previous.final_time, n_nodes)
         guess = run_guess((nodes, previous.states, previous.controls), n_nodes=n_nodes, nq=model.nq, speed=v,
                           step_time=tf)
-        problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes,
-                                                                               settings.timestep), speed=v,
-                              stride_frequency=0.5 / tf)
+        problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
+                        speed=v, stride_frequency=0.5 / tf)
         shooting = MultipleShooting(problem, threads=threads)
         if k == 1:
             stretched = guess.states
@@ -360,7 +362,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
                     "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
                     "timestep": shooting.timestep(tf)})
-        print(f"run continuation {k}/{steps}: {v:.3f} m/s, step {tf:.4f} s, bounds widened "
+        print(f"{label} continuation {k}/{steps}: {v:.3f} m/s, step {tf:.4f} s, bounds widened "
               f"x{1 - share:.2f}: {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
         previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
@@ -368,13 +370,12 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
             write_solution(cache, model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
             write_json(folder / "continuation.json", {"continuation": log})
         shooting.close()
-    problem = run_problem(model, n_nodes=n_nodes,
-                          substeps=stable_substeps(model, previous, n_nodes, settings.timestep), speed=speed,
-                          stride_frequency=stride_frequency)
+    problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
+                    speed=speed, stride_frequency=stride_frequency)
     shooting = MultipleShooting(problem, threads=threads)
     previous = interior(problem, previous)
     sol, info = optimise_stage(shooting, previous, settings=settings, iterations=settings.run_iterations,
-                               folder=folder, label="run")
+                               folder=folder, label=label)
     shooting.close()
     info.update(continuation=log, wall_time=time.perf_counter() - start)
     return sol, info
@@ -501,7 +502,7 @@ def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_len
     return guess, log
 
 
-def _stage(name: str, out: Path, resume: bool, compute) -> tuple[dict, dict]:
+def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-speed") -> tuple[dict, dict]:
     """A chain stage: ``compute(folder, start)`` -> (solution arrays, info), written to OUT/name/,
     or read back with ``resume``; a stage that ended infeasible (``info["feasible"]`` false) is
     computed again from its end (``start``; else None)."""
@@ -510,7 +511,7 @@ def _stage(name: str, out: Path, resume: bool, compute) -> tuple[dict, dict]:
     if resume and (folder / "solution.npz").is_file() and (folder / "stage.json").is_file():
         sol, info = read_solution(folder / "solution.npz"), read_json(folder / "stage.json")
         if info.get("feasible", True):
-            print(f"max-speed: {name} stage read from {folder}", flush=True)
+            print(f"{study}: {name} stage read from {folder}", flush=True)
             return sol, info
         start = sol
     folder.mkdir(parents=True, exist_ok=True)
@@ -534,7 +535,7 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     projection.  If nothing projects, the most feasible iterate's restoration is the end (then not
     feasible)."""
     start = time.perf_counter()
-    done, bursts, feasible, end, method, restoration = 0, [], None, None, "ipopt", None
+    done, bursts, feasible, end, method, restoration, restored = 0, [], None, None, "ipopt", None, None
     w_guess, result = guess, None
 
     budget = settings.max_wall_time if wall_time is None else wall_time
@@ -567,13 +568,17 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
             w_guess, method = Guess(*shooting.unpack(shooting.unscale(feasible.w))), "bursts"
     else:
         print(f"{label}: the restoration reached the constraints; IPOPT from there", flush=True)
-    if feasible is not None:
-        options = replace(SOLVER, max_iterations=max(iterations - done, 1), max_wall_time=max(remaining(), 1.0))
+    if feasible is not None and iterations > done:
+        options = replace(SOLVER, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
         done += result.iterations
         end = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label) or feasible
         method = "ipopt" if end is not feasible else method
-    if end is None:
+    elif feasible is not None:
+        end = feasible  # no IPOPT iterations asked for: the feasible point is the end
+    if end is None and result is None and restored is not None:
+        end, method = restored, "restoration"  # no IPOPT iterations: the restoration's end is the stage's
+    elif end is None:
         last = result.w if result is not None else shooting.check_guess(guess)
         end, method = _feasible(shooting, last, settings.restoration_iterations), "restoration"
     converged = result is not None and result.success and method == "ipopt"
@@ -610,13 +615,13 @@ def run(args: argparse.Namespace) -> dict:
         walk_model = load_model(MUSCULO_BIPED)
         return walk_nodes(walk_model, walk_step(walk_model), n_nodes=n_nodes, timestep=settings.timestep)
 
-    walk_sol, walk_info = _stage("walk", out, args.resume, walk_stage)
+    walk_sol, walk_info = stage("walk", out, args.resume, walk_stage)
 
     def run_stage(folder, start):
         return periodic_run(model, walk_sol, settings, threads=threads, folder=folder, resume=args.resume,
                             resume_from=start)
 
-    run_sol, run_info = _stage("run", out, args.resume, run_stage)
+    run_sol, run_info = stage("run", out, args.resume, run_stage)
     run_step_length = float(run_sol["qpos"][-1, 0] - run_sol["qpos"][0, 0])
     build = partial(_sprint_factory, model, step_length=run_step_length)
 
@@ -638,7 +643,7 @@ def run(args: argparse.Namespace) -> dict:
         shooting.close()
         return sol, info | {"speed_continuation": log}
 
-    sol, sprint_info = _stage("sprint", out, args.resume, sprint_stage)
+    sol, sprint_info = stage("sprint", out, args.resume, sprint_stage)
     verification = None
     verify_step = (float(sol["timestep"][0]) / VERIFY_REFINEMENT if settings.verify_timestep is None
                    else settings.verify_timestep)

@@ -1,5 +1,5 @@
 """Figures of a symmetric step of the musculoskeletal biped over a full gait cycle, like the
-thesis' Figs. 5-1 (joint angles, joint moments, GRFs), 5-2 (activations) and 5-3 (mechanical
+thesis' Figs. 4-2/4-3 and 5-1 (joint angles, joint moments, GRFs), 5-2 (activations) and 5-3 (mechanical
 energy, joint powers), a stick figure and an MP4 of a few strides.
 
 A stride is the step and its mirror (``musculo_step.symmetry``: right and left swapped, x
@@ -67,46 +67,86 @@ def _cycle(cycle: dict) -> np.ndarray:
     return 100.0 * (cycle["t"] - cycle["t"][0]) / (cycle["t"][-1] - cycle["t"][0])
 
 
-def write_all(out: Path, *, model: mujoco.MjModel, sol: dict, fine: dict) -> list[Path]:
-    """fig5-1_kinematics_kinetics.png, fig5-2_activations.png, fig5-3_energy_power.png and
-    stick_figure.png in ``out``."""
-    out = Path(out)
-    cycle = strides(model, fine)
-    gait = _cycle(cycle)
+def kinematics_figure(model: mujoco.MjModel, cycles: dict[str, dict], title: str) -> Figure:
+    """Right-leg joint angles and moments, right-foot GRFs and the trunk angle over a cycle (cf.
+    thesis Figs. 4-2 and 5-1), one curve per ``strides`` cycle (black when there is one)."""
     mass, weight = body_mass(model), body_weight(model)
-    joints = list(cycle["leg_joints"])
-    paths = []
-
     fig = Figure(figsize=(11, 8), layout="constrained")
     axes = fig.subplots(3, 3, sharex=True)
+    for (label, cycle), color in zip(cycles.items(), _colors(len(cycles))):
+        gait, joints = _cycle(cycle), list(cycle["leg_joints"])
+        for row, joint in enumerate(("hip", "knee", "ankle")):
+            q = model.joint(f"{joint}_R").qposadr[0]
+            axes[row, 0].plot(gait, np.degrees(cycle["qpos"][:, q]), color=color, label=label)
+            axes[row, 1].plot(gait, cycle["moment"][:, joints.index(f"{joint}_R")] / mass, color=color)
+        for row in (0, 1):
+            axes[row, 2].plot(gait, cycle["grf"][:, 0, row] / weight, color=color)
+        axes[2, 2].plot(gait, np.degrees(cycle["qpos"][:, model.joint("theta_t").qposadr[0]]), color=color)
     for row, joint in enumerate(("hip", "knee", "ankle")):
-        q = model.joint(f"{joint}_R").qposadr[0]
-        axes[row, 0].plot(gait, np.degrees(cycle["qpos"][:, q]), color="black")
         axes[row, 0].set_ylabel(f"{joint} angle [deg]")
-        axes[row, 1].plot(gait, cycle["moment"][:, joints.index(f"{joint}_R")] / mass, color="black")
         axes[row, 1].set_ylabel(f"{joint} moment [N m/kg]")
-    for row, (k, label) in enumerate(((0, "GRF x"), (1, "GRF y"))):
-        axes[row, 2].plot(gait, cycle["grf"][:, 0, k] / weight, color="black")
-        axes[row, 2].set_ylabel(f"{label} [BW], right foot")
-    axes[2, 2].plot(gait, np.degrees(cycle["qpos"][:, model.joint("theta_t").qposadr[0]]), color="black")
+    axes[0, 2].set_ylabel("GRF x [BW], right foot")
+    axes[1, 2].set_ylabel("GRF y [BW], right foot")
     axes[2, 2].set_ylabel("trunk angle [deg]")
+    if len(cycles) > 1:
+        axes[0, 0].legend(frameon=False, fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("% gait cycle (from the step's first node)")
-    fig.suptitle("Maximum-speed sprint, right leg over one cycle (cf. thesis Fig. 5-1)")
-    paths.append(plotting.save_figure(fig, out / "fig5-1_kinematics_kinetics.png", dpi=110))
+    fig.suptitle(title)
+    return fig
 
+
+def activations_figure(model: mujoco.MjModel, cycles: dict[str, dict], title: str) -> Figure:
+    """Right-leg muscle activations over a cycle (cf. thesis Figs. 4-3 and 5-2), one curve per cycle."""
     fig = Figure(figsize=(9, 8), layout="constrained")
     axes = fig.subplots(4, 2, sharex=True, sharey=True)
+    for (label, cycle), color in zip(cycles.items(), _colors(len(cycles))):
+        gait = _cycle(cycle)
+        for k, muscle in enumerate(MUSCLES):
+            a = model.actuator_actadr[model.actuator(f"{muscle}_R").id] + 1
+            axes.flat[k].plot(gait, cycle["act"][:, a], color=color, label=label)
     for k, muscle in enumerate(MUSCLES):
-        a = model.actuator_actadr[model.actuator(f"{muscle}_R").id] + 1
-        axes.flat[k].plot(gait, cycle["act"][:, a], color="black")
         axes.flat[k].set_title(muscle, fontsize=9)
         axes.flat[k].set_ylim(0, 1)
+    if len(cycles) > 1:
+        axes.flat[0].legend(frameon=False, fontsize=7)
     for ax in axes[-1]:
         ax.set_xlabel("% gait cycle")
-    fig.suptitle("Muscle activations, right leg (cf. thesis Fig. 5-2)")
-    paths.append(plotting.save_figure(fig, out / "fig5-2_activations.png", dpi=110))
+    fig.suptitle(title)
+    return fig
 
+
+def _colors(count: int) -> list:
+    """Black for one curve; the thesis' cyan, red, blue, green (its weight sets) for up to four."""
+    return ["black"] if count == 1 else (["c", "r", "b", "g"] + [f"C{k}" for k in range(count)])[:count]
+
+
+def write_all(out: Path, *, model: mujoco.MjModel, sol: dict, fine: dict, title: str = "Maximum-speed sprint",
+              names: tuple[str, str, str | None] = ("fig5-1", "fig5-2", "fig5-3")) -> list[Path]:
+    """NAMES[0]_kinematics_kinetics.png, NAMES[1]_activations.png, NAMES[2]_energy_power.png (none
+    if NAMES[2] is None) and stick_figure.png in ``out`` (by default the thesis' Ch. 5 figures)."""
+    out = Path(out)
+    cycle = strides(model, fine)
+    one = {title: cycle}
+    paths = [plotting.save_figure(kinematics_figure(model, one, f"{title}, right leg over one cycle "
+                                                                f"(cf. thesis Fig. {names[0][3:]})"),
+                                  out / f"{names[0]}_kinematics_kinetics.png", dpi=110),
+             plotting.save_figure(activations_figure(model, one, f"Muscle activations, right leg "
+                                                                 f"(cf. thesis Fig. {names[1][3:]})"),
+                                  out / f"{names[1]}_activations.png", dpi=110)]
+
+    if names[2] is not None:
+        paths.append(_energy_figure(model, cycle, out / f"{names[2]}_energy_power.png",
+                                    f"Mechanical energy and right-leg joint powers (cf. thesis Fig. {names[2][3:]})"))
+    fig, ax = plotting.new_figure(9.0, 3.0)
+    plotting.stick_figure(ax, model, cycle["t"], cycle["qpos"], every=float(cycle["t"][-1] - cycle["t"][0]) / 16)
+    ax.set_title("One stride, frames every 1/16 cycle (left leg lighter)")
+    paths.append(plotting.save_figure(fig, out / "stick_figure.png", dpi=110))
+    return paths
+
+
+def _energy_figure(model: mujoco.MjModel, cycle: dict, path: Path, title: str) -> Path:
+    gait, mass, joints = _cycle(cycle), body_mass(model), list(cycle["leg_joints"])
     fig = Figure(figsize=(10, 6), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     potential, kinetic = cycle["energy"][:, 0], cycle["energy"][:, 1]
@@ -122,14 +162,8 @@ def write_all(out: Path, *, model: mujoco.MjModel, sol: dict, fine: dict) -> lis
         ax.set_ylabel(f"{joint} power [W/kg]")
     for ax in axes[-1]:
         ax.set_xlabel("% gait cycle")
-    fig.suptitle("Mechanical energy and right-leg joint powers (cf. thesis Fig. 5-3)")
-    paths.append(plotting.save_figure(fig, out / "fig5-3_energy_power.png", dpi=110))
-
-    fig, ax = plotting.new_figure(9.0, 3.0)
-    plotting.stick_figure(ax, model, cycle["t"], cycle["qpos"], every=float(cycle["t"][-1] - cycle["t"][0]) / 16)
-    ax.set_title("One stride, frames every 1/16 cycle (left leg lighter)")
-    paths.append(plotting.save_figure(fig, out / "stick_figure.png", dpi=110))
-    return paths
+    fig.suptitle(title)
+    return plotting.save_figure(fig, path, dpi=110)
 
 
 def stride_video(path: Path, model: mujoco.MjModel, fine: dict, *, fps: float = 60.0) -> Path:

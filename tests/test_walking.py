@@ -1,0 +1,247 @@
+"""The walking study (Ch. 4): the node readouts behind its objective terms, eq. 4.3's terms
+against direct evaluations of the model and against the physics of standing, the problem's
+declaration, its command-line checks, and the quick variant of one criterion end to end."""
+from __future__ import annotations
+
+import json
+
+import casadi as ca
+import mujoco
+import numpy as np
+import pytest
+
+from gait_envs import energy
+from gait_envs.cli import main
+from gait_envs.io import read_solution
+from gait_envs.models import body_mass, body_weight, load_model
+from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped, standing_state
+from gait_envs.optimizers import MultipleShooting
+from gait_envs.optimizers.readouts import NodeReadout
+from gait_envs.studies import walking
+from gait_envs.studies import walking_terms as terms
+
+N = 6  # nodes of the small problems
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model(MUSCULO_BIPED)
+
+
+def nodes_of(model, *, activation=0.05, vx=1.2, swing=0.0, seed=0):
+    """n node states: standing (feet flat, muscles at ``activation`` and equilibrium fibre
+    lengths), x advancing at ``vx``, leg joints turning at random rates up to ``swing`` rad/s."""
+    qpos, qvel, act = standing_state(model, activation)
+    rng = np.random.default_rng(seed)
+    states = np.tile(np.concatenate([qpos, qvel, act]), (N, 1))
+    states[:, 0] = vx * 0.05 * np.arange(N)
+    states[:, model.nq] = vx
+    states[:, model.nq + 3:2 * model.nq] = swing * rng.uniform(-1, 1, (N, model.nv - 3))
+    controls = np.full((N - 1, model.nu), activation) + 0.1 * rng.uniform(0, 1, (N - 1, model.nu))
+    return 0.05 * (N - 1), states, controls
+
+
+def problem_and_point(model, effort="metabolic", weights=(1, 1, 1), **kwargs):
+    tf, states, controls = nodes_of(model, **kwargs)
+    problem, parts = walking.declare(model, n_nodes=N, substeps=1, step_length=max(float(states[-1, 0]), 0.5),
+                                     effort=effort,
+                                     weights=weights, final_time_bounds=(0.1, 1.0))
+    shooting = MultipleShooting(problem)
+    return shooting, parts, shooting.scale(shooting.pack(tf, states, controls)), (tf, states, controls)
+
+
+def direct(model, states, controls):
+    """Per node: the feet's vertical forces, the leg muscle moments, the metabolic rate (the last
+    node under the last interval's excitation), by MusculoBiped read-outs."""
+    data = mujoco.MjData(model)
+    physics = MusculoBiped(model, data)
+    dofs = [model.joint(j).dofadr[0] for j in terms.LEG_JOINT_NAMES]
+    out = {"grf": [], "moment": [], "omega": [], "rate": []}
+    for i, s in enumerate(states):
+        data.qpos[:], data.qvel[:], data.act[:] = s[:model.nq], s[model.nq:model.nq + model.nv], s[model.nq + model.nv:]
+        data.ctrl[:] = controls[min(i, len(controls) - 1)]
+        mujoco.mj_forward(model, data)
+        out["grf"].append([physics.contact_force(side)[1] for side in ("R", "L")])
+        out["moment"].append(data.qfrc_actuator[dofs].copy())
+        out["omega"].append(data.qvel[dofs].copy())
+        out["rate"].append(physics.metabolic_rate())
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def test_readout_jacobian_is_exact_for_a_quadratic_and_its_second_derivative_is_dropped(model):
+    """read = (qpos_y^2, act_0 * ctrl_0): central differences are exact for quadratics; columns
+    outside ``depends`` stay zero; the Hessian of a linear function of the readout is zero
+    (Gauss-Newton), although the readout itself is curved."""
+    nx = model.nq + model.nv + model.na
+    readout = NodeReadout(model, lambda m, d: np.array([d.qpos[1] ** 2, d.act[0] * d.ctrl[0]]), size=2,
+                          steps=np.ones(nx + model.nu), depends=("qpos", "act", "ctrl"))
+    x = np.zeros(nx + model.nu)
+    x[1], x[model.nq + model.nv], x[nx] = 0.9, 0.2, 0.3
+    np.testing.assert_allclose(readout.value(x), [0.81, 0.06])
+    jac = readout.jacobian_at(x)
+    expected = np.zeros_like(jac)
+    expected[0, 1], expected[1, model.nq + model.nv], expected[1, nx] = 1.8, 0.3, 0.2
+    np.testing.assert_allclose(jac, expected, atol=1e-8)
+    sym = ca.MX.sym("x", nx + model.nu)
+    q = readout(sym)
+    hessian = ca.Function("h", [sym], [ca.hessian(q[0] + q[1], sym)[0]])(x)
+    assert np.abs(np.asarray(ca.DM(hessian))).max() == 0.0
+    with pytest.raises(ValueError, match="unknown parts"):
+        NodeReadout(model, lambda m, d: d.qpos, size=model.nq, steps=np.ones(nx + model.nu), depends=("qacc",))
+    with pytest.raises(ValueError, match="returned"):
+        NodeReadout(model, lambda m, d: d.qpos, size=2, steps=np.ones(nx + model.nu)).value(x)
+
+
+def test_terms_equal_the_models_own_readouts(model):
+    """Each eq. 4.3 term at a 6-node point, against MusculoBiped read-outs and energy.py's
+    integrands with the same quadrature (eps2 within the |p| smoothing)."""
+    shooting, parts, w, (tf, states, controls) = problem_and_point(model, swing=2.0)
+    parts = {**parts, "mechanical": terms.JointWorkEffort(shooting.problem), "activation": terms.ActivationEffort()}
+    values = terms.term_values(parts, shooting, w)
+    ref = direct(model, states, controls)
+    h, step, weight, mass = tf / (N - 1), float(states[-1, 0] - states[0, 0]), body_weight(model), body_mass(model)
+    assert values["grf"] == pytest.approx(np.sum((ref["grf"] / weight) ** 4) / (2 * N), rel=1e-10)
+    assert values["effort"] == pytest.approx(h * np.sum(ref["rate"][:-1]) / step, rel=1e-10)  # metabolic
+    power = np.array([energy.joint_power(m, o) for m, o in zip(ref["moment"], ref["omega"])])
+    exact = np.trapezoid(power, dx=h) / (mass * step)
+    assert values["mechanical"] == pytest.approx(exact, abs=6 * terms.POWER_SMOOTHING * tf / (mass * step))
+    assert values["mechanical"] <= exact
+    theta = np.degrees(states[:, shooting.problem.layout.state("qpos.theta_t")])
+    assert values["trunk"] == pytest.approx(np.mean(theta ** 2), rel=1e-12, abs=1e-12)
+    shooting.close()
+
+
+def test_standing_physics_of_the_terms(model):
+    """Standing still, feet flat at the static penetration: the floor carries the body weight,
+    half on each foot, so the GRF term is 2 (1/2)^4 / 2 = 1/16; equal activations a give
+    eps1 = (n - 1) a^2; joints at rest do no work (eps2 = 0)."""
+    shooting, parts, w, (tf, states, controls) = problem_and_point(model, effort="activation", activation=0.2, vx=0.0,
+                                                                   swing=0.0)
+    grf = direct(model, states, controls)["grf"] / body_weight(model)
+    np.testing.assert_allclose(grf.sum(axis=1), 1.0, rtol=0.02)
+    np.testing.assert_allclose(grf[:, 0], grf[:, 1], rtol=1e-6)
+    values = terms.term_values(parts, shooting, w)
+    assert values["grf"] == pytest.approx(1 / 16, rel=0.08)
+    assert values["effort"] == pytest.approx((N - 1) * 0.2 ** 2, rel=1e-12)
+    standing = terms.JointWorkEffort(shooting.problem)
+    moving = states.copy()
+    moving[:, 0] = np.linspace(0, 0.3, N)  # eps2 divides by the step length
+    sym = ca.MX.sym("w", shooting.n_var)
+    value = float(ca.Function("e2", [sym], [standing.expression(shooting.variables(sym))])(
+        shooting.scale(shooting.pack(tf, moving, controls))))
+    assert value == pytest.approx(0.0, abs=1e-12)
+    shooting.close()
+
+
+def test_grf_term_gradient_matches_its_differences(model):
+    """The GRF term's gradient (readout Jacobians through CasADi) against central differences
+    of the term's value along a random direction."""
+    shooting, parts, w, _ = problem_and_point(model, swing=1.0)
+    sym = ca.MX.sym("w", shooting.n_var)
+    term = parts["grf"].expression(shooting.variables(sym))
+    f = ca.Function("f", [sym], [term, ca.gradient(term, sym)])
+    direction = np.random.default_rng(1).standard_normal(shooting.n_var) * 1e-5
+    direction[0] = 0.0
+    gradient = np.asarray(f(w)[1]).ravel()
+    difference = (float(f(w + direction)[0]) - float(f(w - direction)[0])) / 2
+    assert gradient @ direction == pytest.approx(difference, rel=1e-4)
+    shooting.close()
+
+
+def test_declaration_speed_bounds_and_weights(model):
+    problem, parts = walking.declare(model, n_nodes=N, substeps=1, step_length=0.7, effort="activation",
+                                     weights=(1, 0, 1))
+    assert problem.final_time_bounds == walking.STEP_TIME
+    (speed,) = problem.trajectory_constraints
+    assert speed.lower == pytest.approx([walking.SPEED]) and speed.upper == pytest.approx([walking.SPEED])
+    assert [type(t).__name__ for _, t in problem.objectives] == ["ActivationEffort", "VerticalGrfTerm"]
+    assert set(parts) == {"effort", "trunk", "grf"}
+    assert problem.periodicity and problem.state_upper[0, 0] == problem.state_lower[0, 0] == 0.0
+    with pytest.raises(ValueError, match="weights"):
+        walking.declare(model, n_nodes=N, substeps=1, step_length=0.7, effort="activation", weights=(0, 0, 0))
+    with pytest.raises(ValueError, match="unknown effort"):
+        walking.declare(model, n_nodes=N, substeps=1, step_length=0.7, effort="fatigue", weights=(1, 0, 0))
+
+
+def test_weights_and_cases_parsing():
+    assert walking.parse_weights("1,0,1") == (1.0, 0.0, 1.0)
+    for bad in ("1,0", "1,nan,0", "0,0,0", "a,b,c", "1,-1,0"):
+        with pytest.raises(ValueError, match="--weights"):
+            walking.parse_weights(bad)
+    assert len(walking.chosen_cases(None)) == 12
+    assert walking.chosen_cases("metabolic_111,activation_100") == [("activation", (1.0, 0.0, 0.0)),
+                                                                    ("metabolic", (1.0, 1.0, 1.0))]
+    with pytest.raises(ValueError, match="walking_101"):
+        walking.chosen_cases("walking_101")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--all", "--effort", "activation"], "drop --effort"),
+    (["--effort", "activation"], "give --effort and --weights"),
+    (["--effort", "activation", "--weights", "1,0"], "--weights"),
+    (["--effort", "activation", "--weights", "1,0,0", "--workers", "2"], "are for --all"),
+    (["--effort", "activation", "--weights", "1,0,0", "--cases", "activation_100"], "--cases"),
+])
+def test_bad_command_lines_fail_before_any_work(tmp_path, capsys, argv, message):
+    assert main(["walking", "--quick", "--out", str(tmp_path / "w"), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "w" / "walk").exists()
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("walking")
+    assert main(["walking", "--quick", "--effort", "metabolic", "--weights", "1,1,1", "--out", str(out)]) == 0
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_quick_run_meets_the_linear_constraints_and_reports(quick_run, model):
+    """The quick variant (12 nodes, one iteration: not an optimum) of the metabolic criterion:
+    its end meets the prescribed speed and the periodicity (the projection's linear constraints),
+    the replay's floor never pulls and friction stays in the cone, the rate is physiological, and
+    the summary has every field the issue names, with units."""
+    out, s = quick_run
+    assert s["speed"] == pytest.approx(walking.SPEED, abs=1e-6)
+    assert s["periodicity_violation"] < 1e-6
+    assert s["stride_frequency"] == pytest.approx(0.5 / s["step_time"])
+    assert walking.STEP_TIME[0] <= s["step_time"] <= walking.STEP_TIME[1]
+    # the floor pulls only through eq. 5.8's 1 N/m term (a foot just above it), and friction leaves
+    # the cone only there (the cone of a pulling floor is empty)
+    audit = s["audit"]
+    assert audit["min_vertical_grf_n"] > -1.0 and audit["max_friction_cone_excess_n"] < 1.0
+    assert audit["impulse_beyond_friction_cone_bw_s"] < 1e-3  # 0.7 N s over the step, from that term alone
+    assert energy.BASAL_RATE * 0.5 < s["metabolic_rate"] < 20.0
+    assert s["trunk_excursion"] == pytest.approx(s["trunk_angle_range"][1] - s["trunk_angle_range"][0])
+    for key in ("stride_length", "stride_frequency", "peak_grf_bw", "metabolic_rate", "trunk_excursion", "feasible",
+                "periodicity_violation", "iterations", "wall_time", "max_continuity_violation", "active_bounds"):
+        assert key in s
+    assert {"effort", "trunk", "grf"} <= set(s["objective_terms"]["end"]) and s["units"]["metabolic_rate"]
+    sol = read_solution(out / "solution.npz")
+    assert len(sol["t"]) == walking.QUICK.nodes
+    assert all((out / f).is_file() for f in ("fig4-6_kinematics_kinetics.png", "fig4-7_activations.png",
+                                             "stick_figure.png"))
+
+
+def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
+    """--all on the same folder with --resume reads the walk stage back (and the start's
+    restorations) and runs the chosen case on the sweep runner; the table has its row, the overview
+    figures are drawn."""
+    out, single = quick_run
+    argv = ["walking", "--quick", "--all", "--cases", "activation_101", "--resume", "--out", str(out)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "walking: walk stage read from" in printed
+    # the quick start ends infeasible, so it is continued from its end (its restorations read back)
+    assert "start continuation read from" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    (row,) = summary["runs"]
+    assert row["name"] == "activation_101" and row["status"] == "ok", row
+    assert row["weights"] == [1.0, 0.0, 1.0] and row["stride_frequency"] > 0
+    case = json.loads((out / "runs" / "activation_101" / "summary.json").read_text())
+    assert case["speed"] == pytest.approx(walking.SPEED, abs=1e-6)
+    assert all((out / f).is_file() for f in ("fig4-1_stride.png", "fig4-2_kinematics_kinetics.png",
+                                             "fig4-8_metabolic_rate.png"))
+    start = read_solution(out / "start" / "solution.npz")  # the case started from the start stage as continued
+    assert case["objective_terms"]["start"]["trunk"] == pytest.approx(
+        np.mean(np.degrees(start["qpos"][:, 2]) ** 2), rel=1e-9)
+    assert single["effort"] == "metabolic" and case["effort"] == "activation"
