@@ -253,7 +253,7 @@ def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
     again = max_speed.run(args)
     printed = capsys.readouterr().out
     assert printed.count("stage read from") == 1 and "walk stage read from" in printed
-    assert "continuing the infeasible run stage from its end" in printed
+    assert "run: continuing the infeasible stage from its end" in printed
     assert again["stages"]["walk"] == first["stages"]["walk"]
     # the sprint's speed continuation goes on from its checkpoint: its one step (QUICK.speed_steps) is done
     assert "sprint continuation resumed at" in printed
@@ -302,9 +302,9 @@ def test_resume_continues_an_infeasible_stage_from_its_end(model, tmp_path):
             return sol, info
         return run
 
-    max_speed._stage("run", tmp_path, True, compute({"feasible": False}))
-    max_speed._stage("run", tmp_path, True, compute({"feasible": True}))
-    max_speed._stage("run", tmp_path, True, compute({"feasible": True}))
+    max_speed.stage("run", tmp_path, True, compute({"feasible": False}))
+    max_speed.stage("run", tmp_path, True, compute({"feasible": True}))
+    max_speed.stage("run", tmp_path, True, compute({"feasible": True}))
     assert seen[0] is None and len(seen) == 2
     np.testing.assert_array_equal(seen[1]["qpos"], sol["qpos"])
 

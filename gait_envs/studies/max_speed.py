@@ -522,7 +522,7 @@ def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-spee
 
 
 def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettings, iterations: int, folder: Path,
-                   label: str, wall_time: float | None = None) -> tuple[dict, dict]:
+                   label: str, wall_time: float | None = None, solver: SolverOptions = SOLVER) -> tuple[dict, dict]:
     """IPOPT towards the optimum within ``iterations`` and ``wall_time`` s (default
     ``settings.max_wall_time``; a stage that spent part of its budget before passes the rest).  First a
     Levenberg-Marquardt restoration (``settings.restoration_iterations``; none if the guess meets
@@ -531,7 +531,7 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     feasible guess on a new RK4 step.  If that stops short, bursts of ``settings.burst`` IPOPT
     iterations (``INFEASIBLE_SOLVER``), each restarted from the previous one's most feasible
     iterate (a fresh barrier and multipliers gain feasibility faster than one long run), until
-    one's end projects onto the constraints.  From there one run of ``SOLVER`` and its
+    one's end projects onto the constraints.  From there one run of ``solver`` (``SOLVER``) and its
     projection.  If nothing projects, the most feasible iterate's restoration is the end (then not
     feasible)."""
     start = time.perf_counter()
@@ -569,7 +569,7 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     else:
         print(f"{label}: the restoration reached the constraints; IPOPT from there", flush=True)
     if feasible is not None and iterations > done:
-        options = replace(SOLVER, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
+        options = replace(solver, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
         done += result.iterations
         end = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label) or feasible

@@ -52,6 +52,11 @@ EXPERIMENT = {  # normal walking at 1.306 m/s, as the thesis compares
 }
 WEIGHT_SETS = ((1.0, 0.0, 0.0), (1.0, 0.0, 1.0), (1.0, 1.0, 0.0), (1.0, 1.0, 1.0))  # (w1, w2, w3), §4.2.4
 STEP_TIME = (0.3, 1.0)  # s, bounds of t_f (the thesis prints none): stride frequencies 0.5-1.67 Hz
+# IPOPT from the feasible start: the sprint's settings with IPOPT's limited-memory Hessian and a filter
+# that admits iterates up to a 1-norm violation of 0.1 (the sprint's 1e-2 held the walk's steps to
+# 0.2-1 % of eps1 per iteration); the stage's Newton projection brings the end back onto the
+# constraints (benchmarks/walking_solver.py; docs/model-notes.md, "Walking objective").
+SOLVER = replace(max_speed.SOLVER, hessian="limited-memory", infeasibility_limit=0.1)
 FIGURES = {"activation": ("fig4-2", "fig4-3"), "mechanical": ("fig4-4", "fig4-5"), "metabolic": ("fig4-6", "fig4-7")}
 THESIS = {  # §4.3: ranges over the four weight sets of each effort
     "stride_length": {"activation": [1.15, 1.26], "mechanical (1,1,0), (1,1,1)": 1.35},
@@ -193,7 +198,7 @@ def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings
         try:
             return max_speed.optimise_stage(shooting, max_speed.interior(shooting.problem, first),
                                             settings=settings.chain(), iterations=settings.iterations, folder=folder,
-                                            label=name)
+                                            label=name, solver=SOLVER)
         finally:
             shooting.close()
 
