@@ -42,7 +42,7 @@ from gait_envs.optimizers import MeanVelocity, MultipleShooting, ShootingProblem
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures, step_problem
-from gait_envs.studies.walking_terms import EFFORTS, ActivationEffort, add_walking_objective, term_values
+from gait_envs.studies.walking_terms import EFFORTS, add_walking_objective, term_values
 
 SPEED = 1.306  # m/s, average walking speed (Kadaba et al. 1989; thesis §4.2.4)
 EXPERIMENT = {  # normal walking at 1.306 m/s, as the thesis compares
@@ -141,11 +141,8 @@ def start_problem(model, *, n_nodes: int, substeps: int, speed: float, stride_fr
     """A continuation step of the start stage: the walking constraints at ``speed`` with t_f
     fixed at 1/(2 ``stride_frequency``); eps1 as the objective (the stage does not optimise it)."""
     step_time = 0.5 / stride_frequency
-    problem = step_problem(model, n_nodes=n_nodes, substeps=substeps, step_length=speed * step_time,
-                           final_time_bounds=(step_time, step_time))
-    problem.add_constraint("average speed [m/s]", MeanVelocity(), lower=speed, upper=speed)
-    problem.add_objective(ActivationEffort())
-    return problem
+    return declare(model, n_nodes=n_nodes, substeps=substeps, step_length=speed * step_time, effort="activation",
+                   weights=(1.0, 0.0, 0.0), final_time_bounds=(step_time, step_time), speed=speed)[0]
 
 
 def _factory(model, *, effort: str, weights, step_length: float, n_nodes: int, substeps: int,

@@ -50,13 +50,17 @@ class VerticalFootForces(_PhysicsReadout):
         return np.array([physics.contact_force(side)[1] for side in SIDES])
 
 
-class LegMuscleMoments(_PhysicsReadout):
+class LegMuscleMoments:
     """Muscle moments about the six leg joints (``LEG_JOINT_NAMES``) [N m]: the actuated tendons'
     generalised forces (passive joint moments are elastic, not the muscles' work)."""
 
+    def __init__(self):
+        self._dofs: np.ndarray | None = None  # looked up once: this runs at every finite-difference point
+
     def __call__(self, model, data) -> np.ndarray:
-        dofs = [model.joint(j).dofadr[0] for j in LEG_JOINT_NAMES]
-        return data.qfrc_actuator[dofs].copy()
+        if self._dofs is None:
+            self._dofs = np.array([model.joint(j).dofadr[0] for j in LEG_JOINT_NAMES])
+        return data.qfrc_actuator[self._dofs]
 
 
 class WholeBodyMetabolicRate(_PhysicsReadout):
