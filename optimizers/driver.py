@@ -22,7 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from gait_envs.optimizers.checkpoint import load_stages, save_stage, stage_dir
-from gait_envs.optimizers.feasibility import Projection, project
+from gait_envs.optimizers.feasibility import Projection, project, restore_then_project
 from gait_envs.optimizers.ipopt import SolveResult, SolverOptions, solve
 from gait_envs.optimizers.problem import ShootingProblem
 from gait_envs.optimizers.shooting import Guess, MultipleShooting, solution_arrays, solution_guess
@@ -109,17 +109,26 @@ def time_scaled(states: np.ndarray, factor: float, problem: ShootingProblem) -> 
 
 
 def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance: float,
-                   final_time_limit: float = np.inf, label: str = "") -> Projection | None:
+                   final_time_limit: float = np.inf, label: str = "",
+                   restoration_iterations: int = 0) -> Projection | None:
     """The first of IPOPT's last iterate and its near-feasible candidates (``solve`` sorts them,
     lowest t_f first) that projects onto the constraints with t_f held and t_f <=
-    ``final_time_limit``; None if none does."""
-    for w_try in [result.last_w] + [c.w for c in result.candidates]:
+    ``final_time_limit``; None if none does.  With ``restoration_iterations``, a last iterate
+    from which Newton's projection fails is restored first (``restore_then_project``) before the
+    candidates are tried: the walking problem's IPOPT iterates stay about 1e-2 off the
+    constraints, and from the (1,0,1) run's last one Newton stalled at 1.6e-4, where the
+    restoration reached 8e-9 in 9 iterations at its objective (docs/model-notes.md)."""
+    for k, w_try in enumerate([result.last_w] + [c.w for c in result.candidates]):
         tf = shooting.unscale(w_try)[0]
         if tf > final_time_limit:
             continue
         trial = project(shooting, w_try, tolerance=tolerance, verbose=False)
         print(f"{label}: projecting an iterate at t_f {tf:.4f} s: "
               f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
+        if not trial.converged and k == 0 and restoration_iterations:
+            trial = restore_then_project(shooting, w_try, tolerance=tolerance, iterations=restoration_iterations)
+            print(f"{label}: restoring the last iterate: "
+                  f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
         if trial.converged:
             return trial
     return None

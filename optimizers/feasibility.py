@@ -144,6 +144,16 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     return result(w, r, iteration, bool(np.max(np.abs(r)) <= tolerance))
 
 
+def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float, iterations: int,
+                         verbose: bool = True) -> Projection:
+    """``restore`` (at most ``iterations``), then ``project`` from its end if it stopped short:
+    Levenberg-Marquardt reaches the region where Newton's steps converge, Newton finishes there."""
+    restored = restore(shooting, w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
+    if restored.converged:
+        return restored
+    return project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
+
+
 def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,
            bounds: tuple[np.ndarray, np.ndarray] | None = None, hold_final_time: bool = True):
     """What both Newton schemes need: the constraints' function and Jacobian with their bounds,

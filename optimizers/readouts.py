@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from gait_envs.optimizers.objectives import Variables
+from gait_envs.optimizers.problem import ShootingProblem
 
 FD_STEP = 1e-6  # central-difference step as a share of each input's scale (its bound range)
 PARTS = ("qpos", "qvel", "act", "ctrl")
@@ -157,3 +158,12 @@ def node_values(v: Variables, readout: NodeReadout, *, nodes: str = "all") -> ca
     controls = ca.vertcat(v.controls, v.controls[-1, :]) if nodes == "all" else v.controls
     inputs = ca.horzcat(v.states[:count, :], controls[:count, :]).T  # (n_in, count)
     return readout.map(count)(inputs).T
+
+
+def input_scales(problem: ShootingProblem) -> np.ndarray:
+    """Each node input's scale (qpos, qvel, act, ctrl): its widest bound range over the nodes (1
+    where a state is unbounded or fixed everywhere), for the readouts' difference steps."""
+    states = np.max(problem.state_upper - problem.state_lower, axis=0)
+    controls = np.max(problem.control_upper - problem.control_lower, axis=0)
+    scales = np.concatenate([states, controls])
+    return np.where(np.isfinite(scales) & (scales > 0), scales, 1.0)

@@ -136,3 +136,39 @@ def test_verification_and_read_outs_of_the_optimum(tmp_path):
     assert active_node_constraints(solved.shooting.problem, np.hstack([sol["qpos"], sol["qvel"]])) == [
         "finish[0] lower"]
     solved.shooting.close()
+
+
+def test_a_last_iterate_newton_cannot_project_is_restored_before_the_candidates(monkeypatch):
+    """When Newton's projection fails from IPOPT's last iterate (as on the walking problem, whose
+    iterates stay 1e-2 off the constraints), ``restoration_iterations`` restore that iterate by
+    Levenberg-Marquardt, before any candidate is tried; without them the candidate is the end."""
+    import gait_envs.optimizers.driver as driver_module
+    from gait_envs.optimizers import SolveResult, project_result
+    from gait_envs.optimizers.feasibility import Projection
+
+    driver = point_mass_driver()
+    shooting = driver.transcribe(n_nodes=N_NODES, substeps=1, final_time_max=3.0)
+    last = shooting.check_guess(guess())
+    bumped = shooting.unscale(last)
+    bumped[1 + shooting.nx:1 + 2 * shooting.nx] += 0.2  # node 1 off: defects of 0.2 m
+    last = shooting.scale(bumped)
+    candidate = shooting.check_guess(guess(2.9))
+    tried = []
+
+    def newton_fails(shooting_, w, **kwargs):
+        tried.append(w.copy())
+        return Projection(w, 1.0, 0.0, 0, False) if len(tried) == 1 else Projection(w, 0.0, 0.0, 0, True)
+
+    monkeypatch.setattr(driver_module, "project", newton_fails)
+    Candidate = type("Candidate", (), {})
+    c = Candidate()
+    c.w = candidate
+    result = SolveResult(w=last, status="", success=False, iterations=1, objective=0.0, max_defect=0.2,
+                         max_violation=0.2, wall_time=0.0, history=[], last_w=last, candidates=[c])
+    restored = project_result(shooting, result, tolerance=1e-9, restoration_iterations=20)
+    assert restored.converged and restored.max_defect <= 1e-9 and len(tried) == 1
+    assert shooting.unscale(restored.w)[0] == pytest.approx(3.0)  # the last iterate's t_f, not the candidate's
+    tried.clear()
+    plain = project_result(shooting, result, tolerance=1e-9)
+    assert len(tried) == 2 and np.array_equal(plain.w, candidate)
+    shooting.close()

@@ -65,6 +65,59 @@ def test_run_problem_prescribes_speed_and_stride_frequency(model):
     assert not sprint.trajectory_constraints and sprint.final_time_bounds == max_speed.SPRINT_FINAL_TIME
 
 
+def test_flight_clearance_holds_the_feet_off_the_floor_where_a_run_flies(model):
+    """The run's clearance rows are the heel and ball heights (mj_kinematics) of the left foot at
+    nodes 0..n-2 and of the right from the liftoff node to n-2: a standing body has every one
+    at the floor (loaded points a little below it), and lifting the body 0.1 m lifts each by 0.1 m."""
+    sol = simulated(model, n_nodes=6)
+    p = max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.6)
+    clearance = p.trajectory_constraints[-1]
+    assert clearance.name == "flight clearance [m]"
+    right, left = clearance.term.nodes(6)
+    assert list(right) == [3, 4] and list(left) == [0, 1, 2, 3, 4] and len(clearance.lower) == 2 * (2 + 5)
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    data = mujoco.MjData(model)
+
+    def rows(qpos_shift):
+        s = states.copy()
+        s[:, 1] += qpos_shift
+        v = Variables(final_time=ca.DM(0.05), states=ca.DM(s), controls=ca.DM(sol["ctrl"]), problem=p)
+        return np.asarray(clearance.term.expression(v)).ravel()
+
+    def heights(node, side):
+        data.qpos[:] = sol["qpos"][node]
+        mujoco.mj_kinematics(model, data)
+        return [data.site_xpos[model.site(f"contact_{side}{i}").id, 2] for i in (0, 10)]
+
+    expected = [h for k in right for h in heights(k, "R")] + [h for k in left for h in heights(k, "L")]
+    np.testing.assert_allclose(rows(0.0), expected, atol=1e-12)
+    assert np.all(np.abs(rows(0.0)) < 0.02) and np.any(rows(0.0) < 0.0)
+    np.testing.assert_allclose(rows(0.1), rows(0.0) + 0.1, atol=1e-9)  # the root's height moves them all
+    with pytest.raises(ValueError, match="liftoff"):
+        max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.0)
+
+
+def test_lifted_feet_meet_the_clearance_and_the_periodicity(model):
+    """A standing body (both feet loaded) lifted for the run's flight: every clearance row at
+    ``FLIGHT_LIFT`` or above, by knee flexion alone (hips, ankles and the trunk as they were but
+    at the last node, which is the first one's mirror)."""
+    sol = simulated(model, n_nodes=6)
+    p = max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.6)
+    clearance = p.trajectory_constraints[-1].term
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    guess = Guess(0.05, states, sol["ctrl"])
+    lifted = max_speed.lifted_feet(p, guess)
+    v = Variables(final_time=ca.DM(0.05), states=ca.DM(lifted.states), controls=ca.DM(sol["ctrl"]), problem=p)
+    rows = np.asarray(clearance.expression(v)).ravel()
+    assert rows.min() >= max_speed.FLIGHT_LIFT - 1e-9
+    knees = [p.layout.state(f"qpos.knee_{side}") for side in ("R", "L")]
+    changed = np.flatnonzero(np.any(lifted.states[:-1] != states[:-1], axis=0))
+    assert set(changed) <= set(knees) | {p.layout.state(f"qvel.knee_{side}") for side in ("R", "L")}
+    assert np.all(lifted.states[:-1, knees] <= states[:-1, knees])  # flexed, never extended
+    mirror = p.periodicity[0].mapping.matrix() @ lifted.states[0]
+    np.testing.assert_array_equal(lifted.states[-1, 1:], mirror[1:])
+
+
 def test_run_guess_meets_the_prescribed_speed_and_time():
     t = np.linspace(0.0, 0.7, 71)
     nq = 9
@@ -259,6 +312,34 @@ def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
     assert "sprint continuation resumed at" in printed
     assert again["stages"]["sprint"]["speed_continuation"] == first["stages"]["sprint"]["speed_continuation"]
     assert again["n_nodes"] == first["n_nodes"] and np.isfinite(again["speed"])
+
+
+def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
+    """--flight-liftoffs puts the flight stage between the run and the sprint: the quick chain,
+    resumed from the quick run's walk and run stages, solves it and starts the sprint from it;
+    a sprint stage solved from the run is refused, not read back."""
+    import argparse
+    import shutil
+
+    out, _ = quick_run
+    for name in ("walk", "run"):
+        shutil.copytree(out / name, tmp_path / name)
+    parser = argparse.ArgumentParser()
+    max_speed.add_arguments(parser)
+    args = parser.parse_args(["--threads", "2", "--resume", "--flight-liftoffs", "1,0.8"])
+    args.out, args.quick, args.video = tmp_path, True, None
+    summary = max_speed.run(args)
+    flight = summary["stages"]["flight"]
+    assert flight["liftoffs"] == [1.0, 0.8] and [c["liftoff"] for c in flight["continuation"]] == [1.0]
+    assert summary["stages"]["sprint"]["guess"] == "flight" and (tmp_path / "flight" / "solution.npz").is_file()
+    assert summary["flight"]["speed"] >= max_speed.RUN_SPEED - 0.1 and np.isfinite(summary["speed"])
+    args.out = out
+    with pytest.raises(ValueError, match="solved from the run stage"):
+        max_speed.run(args)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--flight-liftoffs", "1,1.5"])
+    with pytest.raises(ValueError, match="flight_liftoffs"):
+        max_speed.ChainSettings(flight_liftoffs=(0.0,))
 
 
 def test_chain_settings_name_the_bad_value():

@@ -39,16 +39,16 @@ import numpy as np
 from gait_envs.commandline import positive_float
 from gait_envs.controllers.reflex import walk
 from gait_envs.io import read_json, read_solution, write_json, write_solution
-from gait_envs.models import body_weight, load_model
+from gait_envs.models import SIDES, body_weight, load_model
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED, set_contact_points
 from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleShooting, ShootingProblem,
                                   SolverOptions, SquaredStateIntegral, StageDriver, project_result, resample,
                                   solution_arrays, solution_guess, solve, substeps_for)
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
-from gait_envs.optimizers.feasibility import project, restore
+from gait_envs.optimizers.feasibility import project, restore, restore_then_project
 from gait_envs.optimizers.ipopt import default_threads
 from gait_envs.optimizers.stability import RK4_LIMIT, stable_timestep, stiffest_rates
-from gait_envs.studies.musculo_step import (loophole_audit, periodicity_violation, replay, step_measures,
+from gait_envs.studies.musculo_step import (ContactPointHeights, FlightClearance, loophole_audit, periodicity_violation, replay, step_measures,
                                            step_problem)
 from gait_envs.studies.reflex_walk import stance_starts
 
@@ -92,6 +92,7 @@ class ChainSettings:
     speed_steps: int = 40  # most target speeds the continuation tries
     timestep: float | None = None  # s: each stage's RK4 step (None: from its guess' stiffest mode, stable_substeps)
     verify_timestep: float | None = None  # s (None: the sprint's step / VERIFY_REFINEMENT; 0: no verification)
+    flight_liftoffs: tuple[float, ...] = ()  # the flight stage's liftoffs (shares of the step; (): no flight stage)
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
@@ -104,6 +105,9 @@ class ChainSettings:
                 and self.speed_increment >= 0 and (self.timestep is None or 0 < self.timestep <= MAX_TIMESTEP)):
             raise ValueError(f"ChainSettings needs max_wall_time > 0, verify_timestep >= 0, speed_increment >= 0 and "
                              f"timestep None or in (0, MAX_TIMESTEP], got {self!r}")
+        if not all(np.isfinite(x) and 0 < x <= 1 for x in self.flight_liftoffs):
+            raise ValueError(f"ChainSettings.flight_liftoffs must be shares of the step in (0, 1], "
+                             f"got {self.flight_liftoffs!r}")
 
 
 # From an infeasible start (a restoration that did not converge): IPOPT's own barrier start and bound push,
@@ -179,13 +183,18 @@ def run_guess(step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_nodes: int, 
 
 
 def run_problem(model, *, n_nodes: int, substeps: int, speed: float = RUN_SPEED,
-                stride_frequency: float = RUN_STRIDE_FREQUENCY) -> ShootingProblem:
+                stride_frequency: float = RUN_STRIDE_FREQUENCY, liftoff: float | None = None) -> ShootingProblem:
     """Stage 2: the periodic step at a prescribed speed and stride frequency (t_f = 1/(2 SF))
-    minimising the integral of the summed squared activations."""
+    minimising the integral of the summed squared activations; with ``liftoff`` (a share of the
+    step), the feet held off the floor as in a run (``FlightClearance``)."""
     step_time = 0.5 / stride_frequency
     p = step_problem(model, n_nodes=n_nodes, substeps=substeps, step_length=speed * step_time,
                      final_time_bounds=(step_time, step_time))
     p.add_constraint("average speed [m/s]", MeanVelocity(), lower=speed)
+    if liftoff is not None:
+        clearance = FlightClearance(p, liftoff)
+        rows = clearance.size(n_nodes)
+        p.add_constraint("flight clearance [m]", clearance, lower=np.zeros(rows), upper=np.full(rows, np.inf))
     p.add_objective(SquaredStateIntegral(activation_states()))
     return p
 
@@ -381,7 +390,103 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     return sol, info
 
 
+FLIGHT_LIFT = 2e-3  # m: a foot point the flight clearance holds off the floor is lifted this high in the guess
+MAX_KNEE_FLEXION = 1.2  # rad: the most extra knee flexion ``lifted_feet`` gives a node
+
+
+def lifted_feet(problem: ShootingProblem, guess: Guess, *, height: float = FLIGHT_LIFT) -> Guess:
+    """``guess`` with each foot that the problem's ``FlightClearance`` holds off the floor at a
+    node, where it is lower, lifted to ``height`` (its lowest active contact point) by extra knee
+    flexion at that node (bisection on ``mj_kinematics``), each knee's velocity corrected by its
+    flexion's time derivative, and the last node re-made as the first one's mirror (all but x).
+    It meets the clearance and the periodicity, not the dynamics: the restoration is left the
+    defects."""
+    model = problem.model
+    (clearance,) = [c.term for c in problem.trajectory_constraints if isinstance(c.term, FlightClearance)]
+    data = mujoco.MjData(model)
+    nq, n = model.nq, len(guess.states)
+    states = guess.states.copy()
+    sites = ContactPointHeights(model).sites
+    knees = [model.joint(f"knee_{side}") for side in SIDES]
+
+    def lowest(qpos, foot: int) -> float:
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        return float(data.site_xpos[sites[foot], 2].min())
+
+    flexion = np.zeros((n, len(SIDES)))
+    for foot, nodes in enumerate(clearance.nodes(n)):
+        adr = knees[foot].qposadr[0]
+        for k in nodes:
+            if lowest(states[k, :nq], foot) >= height:
+                continue
+            low, high = 0.0, MAX_KNEE_FLEXION
+            for _ in range(40):  # to 1e-12 rad
+                mid = 0.5 * (low + high)
+                trial = states[k, :nq].copy()
+                trial[adr] -= mid  # the knee flexes to negative angles
+                low, high = (low, mid) if lowest(trial, foot) >= height else (mid, high)
+            flexion[k, foot] = high
+    t = np.linspace(0.0, guess.final_time, n)
+    for foot, knee in enumerate(knees):
+        states[:, knee.qposadr[0]] -= flexion[:, foot]
+        states[:, nq + knee.dofadr[0]] -= np.gradient(flexion[:, foot], t)
+    (periodicity,) = problem.periodicity
+    keep = [k for k in range(problem.layout.nx) if k not in periodicity.exclude]
+    states[-1, keep] = (periodicity.mapping.matrix() @ states[0])[keep]
+    return Guess(guess.final_time, states, guess.controls)
+
+
+def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folder: Path,
+               resume_from: dict | None = None) -> tuple[dict, dict]:
+    """Stage 2b (``settings.flight_liftoffs``): the 3.15 m/s run made to fly.  The run stage's
+    step keeps the landings of the stretched walking step it came from (``touchdowns_per_stride``
+    3: the swing foot taps the floor mid-step and both feet are down at the heel strike), and
+    that stalls the sprint's continuation (docs/model-notes.md).  Here the ``FlightClearance`` of
+    each liftoff in turn (the swing foot off the floor at every node but the last, the stance
+    foot from its liftoff on) is met from the previous end with the feet lifted
+    (``lifted_feet``), by Levenberg-Marquardt (``settings.restoration_iterations``); then
+    ``optimise_stage`` (a restoration, IPOPT minimising the squared activations) on the last.
+    ``resume_from``, the end of an infeasible flight stage, goes straight to that last problem."""
+    start, log = time.perf_counter(), []
+    n_nodes = settings.nodes
+    previous = solution_guess(run if resume_from is None else resume_from)
+    liftoffs = settings.flight_liftoffs
+    for liftoff in (liftoffs[:-1] if resume_from is None else ()):
+        problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
+                              liftoff=liftoff)
+        shooting = MultipleShooting(problem, threads=threads)
+        end = restore(shooting, shooting.check_guess(interior(problem, lifted_feet(problem, previous))),
+                      tolerance=PROJECTION_TOLERANCE, max_iterations=settings.restoration_iterations, verbose=True)
+        log.append({"liftoff": liftoff, "feasible": bool(end.converged), "iterations": end.iterations,
+                    "max_violation": max(end.max_defect, end.max_violation), "timestep": shooting.timestep(previous.final_time)})
+        print(f"flight continuation, liftoff {liftoff:g}: {'feasible' if end.converged else 'not feasible'} "
+              f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
+        previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
+        shooting.close()
+    problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
+                          liftoff=liftoffs[-1])
+    shooting = MultipleShooting(problem, threads=threads)
+    guess = interior(problem, previous if resume_from is not None else lifted_feet(problem, previous))
+    sol, info = optimise_stage(shooting, guess, settings=settings, iterations=settings.run_iterations, folder=folder,
+                               label="flight")
+    shooting.close()
+    info.update(liftoffs=list(liftoffs), continuation=log, wall_time=time.perf_counter() - start)
+    return sol, info
+
+
 # --- the study ---------------------------------------------------------------------------
+def liftoff_list(text: str) -> tuple[float, ...]:
+    """``--flight-liftoffs``: comma-separated shares of the step in (0, 1]."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of numbers, e.g. 1,0.9,0.8") from None
+    if not all(np.isfinite(x) and 0 < x <= 1 for x in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: each liftoff must be a share of the step in (0, 1]")
+    return values
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     d = ChainSettings()
     parser.add_argument("--nodes", type=int, default=None, help=f"nodes per step ({d.nodes}; --quick: {QUICK.nodes})")
@@ -408,8 +513,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"from the run)")
     parser.add_argument("--burst", type=int, default=None,
                         help=f"IPOPT iterations per restart while infeasible ({d.burst})")
+    parser.add_argument("--flight-liftoffs", type=liftoff_list, default=None,
+                        help="a flight stage between the run and the sprint: its stance-foot liftoffs as shares of the "
+                             "step, e.g. 1,0.9,0.8 (default: none, the sprint starts from the run)")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
-    parser.add_argument("--resume", action="store_true", help="reuse OUT's finished stages (walk, run, sprint)")
+    parser.add_argument("--resume", action="store_true", help="reuse OUT's finished stages (walk, run, flight, sprint)")
 
 
 def settings_from(args: argparse.Namespace) -> ChainSettings:
@@ -417,7 +525,8 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
     base = QUICK if args.quick else ChainSettings()
     given = {name: getattr(args, name) for name in ("nodes", "continuation_steps", "restoration_iterations",
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
-                                                    "verify_timestep", "burst", "speed_increment", "timestep")
+                                                    "verify_timestep", "burst", "speed_increment", "timestep",
+                                                    "flight_liftoffs")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
@@ -436,14 +545,6 @@ def interior(problem: ShootingProblem, guess: Guess) -> Guess:
     u_margin = GUESS_MARGIN * (problem.control_upper - problem.control_lower)
     return Guess(guess.final_time, np.clip(guess.states, problem.state_lower + s_margin, problem.state_upper - s_margin),
                  np.clip(guess.controls, problem.control_lower + u_margin, problem.control_upper - u_margin))
-
-
-def _feasible(shooting: MultipleShooting, w: np.ndarray, iterations: int):
-    """Levenberg-Marquardt restoration, then the max-norm Newton projection."""
-    restored = restore(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=iterations, verbose=True)
-    if restored.converged:
-        return restored
-    return project(shooting, restored.w, tolerance=PROJECTION_TOLERANCE, max_iterations=iterations, verbose=True)
 
 
 def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_length: float, final_time_max: float,
@@ -532,7 +633,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     iterations (``INFEASIBLE_SOLVER``), each restarted from the previous one's most feasible
     iterate (a fresh barrier and multipliers gain feasibility faster than one long run), until
     one's end projects onto the constraints.  From there one run of ``solver`` (``SOLVER``) and its
-    projection.  If nothing projects, the most feasible iterate's restoration is the end (then not
+    projection (a last iterate that Newton's steps do not project is restored first, at most
+    ``settings.restoration_iterations``).  If nothing projects, the most feasible iterate's restoration is the end (then not
     feasible)."""
     start = time.perf_counter()
     done, bursts, feasible, end, method, restoration, restored = 0, [], None, None, "ipopt", None, None
@@ -544,7 +646,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
         return budget - (time.perf_counter() - start)
 
     if settings.restoration_iterations:
-        restored = _feasible(shooting, shooting.check_guess(guess), settings.restoration_iterations)
+        restored = restore_then_project(shooting, shooting.check_guess(guess), tolerance=PROJECTION_TOLERANCE,
+                                        iterations=settings.restoration_iterations)
         restoration = {"iterations": restored.iterations, "max_defect": restored.max_defect,
                        "max_violation": restored.max_violation, "converged": bool(restored.converged)}
         w_guess = Guess(*shooting.unpack(shooting.unscale(restored.w)))
@@ -572,7 +675,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
         options = replace(solver, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
         done += result.iterations
-        end = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label) or feasible
+        end = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label,
+                             restoration_iterations=settings.restoration_iterations) or feasible
         method = "ipopt" if end is not feasible else method
     elif feasible is not None:
         end = feasible  # no IPOPT iterations asked for: the feasible point is the end
@@ -580,7 +684,9 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
         end, method = restored, "restoration"  # no IPOPT iterations: the restoration's end is the stage's
     elif end is None:
         last = result.w if result is not None else shooting.check_guess(guess)
-        end, method = _feasible(shooting, last, settings.restoration_iterations), "restoration"
+        end = restore_then_project(shooting, last, tolerance=PROJECTION_TOLERANCE,
+                                   iterations=settings.restoration_iterations)
+        method = "restoration"
     converged = result is not None and result.success and method == "ipopt"
     info = {"iterations": done, "status": result.status if result else "no iterations", "ipopt_converged": converged,
             "ipopt_objective": result.objective if result else None, "objective": _objective(shooting, end.w),
@@ -610,6 +716,7 @@ def run(args: argparse.Namespace) -> dict:
     clock = time.perf_counter()
     model = sprint_model()
     threads = int(args.threads)
+    _check_sprint_source(out / "sprint", "flight" if settings.flight_liftoffs else "run", args.resume)
 
     def walk_stage(folder, start):
         walk_model = load_model(MUSCULO_BIPED)
@@ -622,12 +729,21 @@ def run(args: argparse.Namespace) -> dict:
                             resume_from=start)
 
     run_sol, run_info = stage("run", out, args.resume, run_stage)
-    run_step_length = float(run_sol["qpos"][-1, 0] - run_sol["qpos"][0, 0])
+    stages = {"walk": walk_info, "run": run_info}
+    source, flight_sol = "run", None
+    if settings.flight_liftoffs:
+        def flight_stage(folder, start):
+            return flight_run(model, run_sol, settings, threads=threads, folder=folder, resume_from=start)
+
+        flight_sol, stages["flight"] = stage("flight", out, args.resume, flight_stage)
+        source = "flight"
+    guess_sol = run_sol if flight_sol is None else flight_sol
+    run_step_length = float(guess_sol["qpos"][-1, 0] - guess_sol["qpos"][0, 0])
     build = partial(_sprint_factory, model, step_length=run_step_length)
 
     def sprint_stage(folder, start):
-        guess = solution_guess(run_sol if start is None else start)
-        final_time_max = float(run_sol["t"][-1])  # t_f <= the run's
+        guess = solution_guess(guess_sol if start is None else start)
+        final_time_max = float(guess_sol["t"][-1])  # t_f <= the run's
         log, begun = [], time.perf_counter()
         if settings.speed_increment > 0:
             guess, log = speed_continuation(model, guess, settings=settings, step_length=run_step_length,
@@ -641,9 +757,10 @@ def run(args: argparse.Namespace) -> dict:
                                    iterations=settings.sprint_iterations, folder=folder, label="sprint",
                                    wall_time=max(settings.max_wall_time - (time.perf_counter() - begun), 1.0))
         shooting.close()
-        return sol, info | {"speed_continuation": log}
+        return sol, info | {"speed_continuation": log, "guess": source}
 
     sol, sprint_info = stage("sprint", out, args.resume, sprint_stage)
+    stages["sprint"] = sprint_info
     verification = None
     verify_step = (float(sol["timestep"][0]) / VERIFY_REFINEMENT if settings.verify_timestep is None
                    else settings.verify_timestep)
@@ -651,10 +768,20 @@ def run(args: argparse.Namespace) -> dict:
         driver = StageDriver(build, max_timestep=MAX_TIMESTEP, threads=threads, projection_tolerance=PROJECTION_TOLERANCE)
         verification = driver.verify(sol, max_timestep=verify_step)
     summary = report(model, sol, build=build, threads=threads, out=out, quick=bool(args.quick),
-                     stages={"walk": walk_info, "run": run_info, "sprint": sprint_info}, verification=verification,
-                     wall_time=time.perf_counter() - clock, video=args.video, run_sol=run_sol)
+                     stages=stages, verification=verification, wall_time=time.perf_counter() - clock, video=args.video,
+                     run_sol=run_sol, flight_sol=flight_sol)
     write_json(out / "summary.json", summary)
     return summary
+
+
+def _check_sprint_source(folder: Path, source: str, resume: bool) -> None:
+    """With ``resume``, a sprint stage in ``folder`` solved from another stage (run or flight) than
+    this chain's is an error, not a read-back."""
+    if resume and (folder / "stage.json").is_file():
+        solved_from = read_json(folder / "stage.json").get("guess", "run")
+        if solved_from != source:
+            raise ValueError(f"{folder} was solved from the {solved_from} stage, this chain starts the sprint from the "
+                             f"{source} stage: use another --out, or the same --flight-liftoffs")
 
 
 def _sprint_factory(model, *, n_nodes: int, substeps: int, final_time_max: float, step_length: float):
@@ -679,9 +806,10 @@ def run_readout(model, run_sol: dict) -> dict:
 
 
 def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, stages: dict, verification,
-           wall_time: float, video: Path | None = None, run_sol: dict | None = None) -> dict:
+           wall_time: float, video: Path | None = None, run_sol: dict | None = None,
+           flight_sol: dict | None = None) -> dict:
     """summary.json's content: the measures of the step, its checks and the active bounds (and
-    ``run_sol``'s read-out); writes solution.npz, the figures and (``video``) an MP4 of a few strides."""
+    ``run_sol``'s and ``flight_sol``'s read-outs); writes solution.npz, the figures and (``video``) an MP4 of a few strides."""
     from gait_envs.studies.musculo_figures import stride_video, write_all
 
     n = len(sol["t"])
@@ -697,7 +825,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
     audit = loophole_audit(model, fine)
     write_solution(out / "solution.npz", model=MUSCULO_BIPED, **{k: sol[k] for k in ("t", "qpos", "qvel", "act", "ctrl", "timestep")})
     figures = [str(p) for p in write_all(out, model=model, sol=sol, fine=fine)]
-    iterations = sum(int(stages[k].get("iterations", 0)) for k in ("run", "sprint"))
+    iterations = sum(int(stages[k].get("iterations", 0)) for k in ("run", "flight", "sprint") if k in stages)
     summary = {
         "study": "max-speed",
         "quick": quick,
@@ -712,9 +840,10 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "n_nodes": n, "n_variables": shooting.n_var, "substeps": substeps, "timestep": float(sol["timestep"][0]),
         "iterations": iterations,
         "wall_time": wall_time,
-        "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("run", "sprint"))),
+        "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("run", "flight", "sprint") if k in stages)),
         "stages": stages,
         "run": None if run_sol is None else run_readout(model, run_sol),
+        "flight": None if flight_sol is None else run_readout(model, flight_sol),
         "audit": audit,
         "active_bounds": active_bounds(shooting, w),
         "active_constraints": active_trajectory_constraints(problem, tf, states, controls),

@@ -8,6 +8,7 @@ A study adds its objective and its own constraints (e.g. an average speed) to th
 """
 from __future__ import annotations
 
+import casadi as ca
 import mujoco
 import numpy as np
 
@@ -15,8 +16,9 @@ from gait_envs import muscle as hill
 from gait_envs.contact import ContactParameters
 from gait_envs.gait import CONTACT_THRESHOLD
 from gait_envs.models import SIDES, body_mass, body_weight
-from gait_envs.models.musculo import LEG_JOINTS, MUSCLES
+from gait_envs.models.musculo import CONTACT_POINTS, LEG_JOINTS, MUSCLES
 from gait_envs.optimizers import ShootingProblem, StateLayout, SymmetryMapping
+from gait_envs.optimizers.readouts import NodeReadout, input_scales, node_values
 
 DEG = np.pi / 180.0  # rad per degree (the thesis' d2r)
 VELOCITY_BOUND = 25.0  # |generalised velocity| (m/s, rad/s), Appendix B: never active, for scaling
@@ -71,6 +73,53 @@ def step_problem(model, *, n_nodes: int, substeps: int, step_length: float,
     problem.fix_state("qpos.x", 0.0, nodes=0)
     problem.add_periodicity(symmetry(problem.layout), exclude=("qpos.x",))
     return problem
+
+
+class ContactPointHeights:
+    """Heights above the floor [m] of the feet's active contact points (those whose site_user
+    names a contact law; heel and ball in the sprint model): the right foot's, then the left's."""
+
+    def __init__(self, model: mujoco.MjModel):
+        sites = [[model.site(f"contact_{side}{i}").id for i in range(CONTACT_POINTS)] for side in SIDES]
+        self.sites = [[i for i in foot if model.site_user[i, 0] != 0] for foot in sites]
+        self.order = np.array(self.sites[0] + self.sites[1])
+
+    def __call__(self, model, data) -> np.ndarray:
+        return data.site_xpos[self.order, 2]
+
+
+class FlightClearance:
+    """The contact-point heights [m] a running step keeps off the floor, as one constraint
+    vector: the swing (left) foot's at every node but the last (it lands at t_f, the next
+    step's heel strike, mirrored), and the stance (right) foot's from node round(``liftoff``
+    (n - 1)) to the last but one (the last is the left's first, mirrored; ``liftoff`` 1: the
+    stance foot is held only there).  Bounded below by 0
+    (``run_problem(liftoff=)``) they give a step with one landing per foot and stride and a
+    flight phase: the chain's stretched walking step lands three times (docs/model-notes.md,
+    "A run guess that lands once").  The heights are read at the nodes only."""
+
+    def __init__(self, problem: ShootingProblem, liftoff: float):
+        if not 0.0 < liftoff <= 1.0:
+            raise ValueError(f"liftoff must be a share of the step in (0, 1], got {liftoff!r}")
+        heights = ContactPointHeights(problem.model)
+        self.n_right, self.n_left = len(heights.sites[0]), len(heights.sites[1])
+        self.liftoff = liftoff
+        self.readout = NodeReadout(problem.model, heights, size=len(heights.order), steps=input_scales(problem),
+                                   depends=("qpos",), name="contact_point_heights")
+
+    def nodes(self, n_nodes: int) -> tuple[range, range]:
+        """The nodes at which the (right, left) foot is held off the floor."""
+        return range(int(round(self.liftoff * (n_nodes - 1))), n_nodes - 1), range(0, n_nodes - 1)
+
+    def size(self, n_nodes: int) -> int:
+        right, left = self.nodes(n_nodes)
+        return len(right) * self.n_right + len(left) * self.n_left
+
+    def expression(self, v) -> ca.MX:
+        h = node_values(v, self.readout)  # (n, points)
+        right, left = self.nodes(v.problem.n_nodes)
+        parts = [h[k, :self.n_right].T for k in right] + [h[k, self.n_right:].T for k in left]
+        return ca.vertcat(*parts)
 
 
 def periodicity_violation(problem: ShootingProblem, states: np.ndarray) -> float:

@@ -23,7 +23,7 @@ from gait_envs.models import SIDES, body_mass, body_weight
 from gait_envs.models.musculo import LEG_JOINTS, MusculoBiped
 from gait_envs.optimizers import ShootingProblem
 from gait_envs.optimizers.objectives import Variables
-from gait_envs.optimizers.readouts import NodeReadout, node_values
+from gait_envs.optimizers.readouts import NodeReadout, input_scales, node_values
 
 EFFORTS = ("activation", "mechanical", "metabolic")  # eps1 (eq. 4.4), eps2 (eq. 4.5), eps3 (eq. 4.7)
 POWER_SMOOTHING = 0.1  # W: |p| is taken as sqrt(p^2 + c^2) - c in eq. 4.5 (|p| is not differentiable at 0)
@@ -68,15 +68,6 @@ class WholeBodyMetabolicRate(_PhysicsReadout):
 
     def __call__(self, model, data) -> np.ndarray:
         return np.array([self.physics(model, data).metabolic_rate()])
-
-
-def input_scales(problem: ShootingProblem) -> np.ndarray:
-    """Each node input's scale (qpos, qvel, act, ctrl): its widest bound range over the nodes (1
-    where a state is unbounded or fixed everywhere), for the readouts' difference steps."""
-    states = np.max(problem.state_upper - problem.state_lower, axis=0)
-    controls = np.max(problem.control_upper - problem.control_lower, axis=0)
-    scales = np.concatenate([states, controls])
-    return np.where(np.isfinite(scales) & (scales > 0), scales, 1.0)
 
 
 def _step_length(v: Variables) -> ca.MX:
