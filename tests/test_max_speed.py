@@ -316,8 +316,9 @@ def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
 
 def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
     """--flight-liftoffs puts the flight stage between the run and the sprint: the quick chain,
-    resumed from the quick run's walk and run stages, solves it and starts the sprint from it;
-    a sprint stage solved from the run is refused, not read back."""
+    resumed from the quick run's walk and run stages, solves it (``--stop-after flight``: and ends
+    there) and starts the sprint from it; a sprint stage solved from the run is refused, not read
+    back."""
     import argparse
     import shutil
 
@@ -326,11 +327,15 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
         shutil.copytree(out / name, tmp_path / name)
     parser = argparse.ArgumentParser()
     max_speed.add_arguments(parser)
-    args = parser.parse_args(["--threads", "2", "--resume", "--flight-liftoffs", "1,0.8"])
+    args = parser.parse_args(["--threads", "2", "--resume", "--flight-liftoffs", "1,0.8", "--stop-after", "flight"])
     args.out, args.quick, args.video = tmp_path, True, None
-    summary = max_speed.run(args)
-    flight = summary["stages"]["flight"]
-    assert flight["liftoffs"] == [1.0, 0.8] and [c["liftoff"] for c in flight["continuation"]] == [1.0]
+    stopped = max_speed.run(args)
+    assert stopped["stopped_after"] == "flight" and set(stopped["stages"]) == {"walk", "run", "flight"}
+    assert not (tmp_path / "sprint").exists() and stopped["flight"]["touchdowns_per_stride"] >= 0
+    args.stop_after = None
+    summary = max_speed.run(args)  # resumed: the flight stage is read back
+    assert [c["liftoff"] for c in stopped["stages"]["flight"]["continuation"]] == [1.0]
+    assert summary["stages"]["flight"]["liftoffs"] == [1.0, 0.8]
     assert summary["stages"]["sprint"]["guess"] == "flight" and (tmp_path / "flight" / "solution.npz").is_file()
     assert summary["flight"]["speed"] >= max_speed.RUN_SPEED - 0.1 and np.isfinite(summary["speed"])
     args.out = out
@@ -338,6 +343,9 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
         max_speed.run(args)
     with pytest.raises(SystemExit):
         parser.parse_args(["--flight-liftoffs", "1,1.5"])
+    args.flight_liftoffs, args.stop_after = None, "flight"
+    with pytest.raises(ValueError, match="needs --flight-liftoffs"):
+        max_speed.run(args)
     with pytest.raises(ValueError, match="flight_liftoffs"):
         max_speed.ChainSettings(flight_liftoffs=(0.0,))
 

@@ -447,14 +447,18 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
     foot from its liftoff on) is met from the previous end with the feet lifted
     (``lifted_feet``), by Levenberg-Marquardt (``settings.restoration_iterations``); then
     ``optimise_stage`` (a restoration, IPOPT minimising the squared activations) on the last.
-    ``resume_from``, the end of an infeasible flight stage, goes straight to that last problem."""
+    ``resume_from``, the end of an infeasible flight stage, goes straight to that last problem.
+    Every problem integrates at the run's RK4 step (or ``settings.timestep``): ``stable_substeps``
+    of the lifted, infeasible guesses asked for 0.0026 ms, 7 x finer than of the feasible run
+    (0.018 ms), as their interval samples start from nodes off the trajectory."""
     start, log = time.perf_counter(), []
     n_nodes = settings.nodes
     previous = solution_guess(run if resume_from is None else resume_from)
     liftoffs = settings.flight_liftoffs
+    timestep = float(run["timestep"][0]) if settings.timestep is None else settings.timestep
+    substeps = stable_substeps(model, previous, n_nodes, timestep)
     for liftoff in (liftoffs[:-1] if resume_from is None else ()):
-        problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
-                              liftoff=liftoff)
+        problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoff)
         shooting = MultipleShooting(problem, threads=threads)
         end = restore(shooting, shooting.check_guess(interior(problem, lifted_feet(problem, previous))),
                       tolerance=PROJECTION_TOLERANCE, max_iterations=settings.restoration_iterations, verbose=True)
@@ -464,8 +468,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
         previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
         shooting.close()
-    problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
-                          liftoff=liftoffs[-1])
+    problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoffs[-1])
     shooting = MultipleShooting(problem, threads=threads)
     guess = interior(problem, previous if resume_from is not None else lifted_feet(problem, previous))
     sol, info = optimise_stage(shooting, guess, settings=settings, iterations=settings.run_iterations, folder=folder,
@@ -516,6 +519,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flight-liftoffs", type=liftoff_list, default=None,
                         help="a flight stage between the run and the sprint: its stance-foot liftoffs as shares of the "
                              "step, e.g. 1,0.9,0.8 (default: none, the sprint starts from the run)")
+    parser.add_argument("--stop-after", choices=("run", "flight"), default=None,
+                        help="end the chain after this stage; summary.json then holds the stages and their read-outs")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
     parser.add_argument("--resume", action="store_true", help="reuse OUT's finished stages (walk, run, flight, sprint)")
 
@@ -716,6 +721,8 @@ def run(args: argparse.Namespace) -> dict:
     clock = time.perf_counter()
     model = sprint_model()
     threads = int(args.threads)
+    if args.stop_after == "flight" and not settings.flight_liftoffs:
+        raise ValueError("--stop-after flight needs --flight-liftoffs (there is no flight stage without them)")
     _check_sprint_source(out / "sprint", "flight" if settings.flight_liftoffs else "run", args.resume)
 
     def walk_stage(folder, start):
@@ -737,6 +744,13 @@ def run(args: argparse.Namespace) -> dict:
 
         flight_sol, stages["flight"] = stage("flight", out, args.resume, flight_stage)
         source = "flight"
+    if args.stop_after is not None:
+        summary = {"study": "max-speed", "quick": bool(args.quick), "stopped_after": args.stop_after,
+                   "stages": stages, "run": run_readout(model, run_sol),
+                   "flight": None if flight_sol is None else run_readout(model, flight_sol),
+                   "wall_time": time.perf_counter() - clock, "units": UNITS}
+        write_json(out / "summary.json", summary)
+        return summary
     guess_sol = run_sol if flight_sol is None else flight_sol
     run_step_length = float(guess_sol["qpos"][-1, 0] - guess_sol["qpos"][0, 0])
     build = partial(_sprint_factory, model, step_length=run_step_length)
