@@ -10,7 +10,7 @@ trajectory comes out of any stopped solve.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -151,7 +151,8 @@ def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance
     restored = restore(shooting, w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
     if restored.converged:
         return restored
-    return project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
+    projected = project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
+    return replace(projected, iterations=restored.iterations + projected.iterations)
 
 
 def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,
