@@ -431,9 +431,9 @@ def lifted_feet(problem: ShootingProblem, guess: Guess, *, height: float = FLIGH
     for foot, knee in enumerate(knees):
         states[:, knee.qposadr[0]] -= flexion[:, foot]
         states[:, nq + knee.dofadr[0]] -= np.gradient(flexion[:, foot], t)
-    (periodicity,) = problem.periodicity
-    keep = [k for k in range(problem.layout.nx) if k not in periodicity.exclude]
-    states[-1, keep] = (periodicity.mapping.matrix() @ states[0])[keep]
+    periodic = problem.periodicity[0]  # as periodicity_violation reads it
+    keep = [k for k in range(problem.layout.nx) if k not in periodic.exclude]
+    states[-1, keep] = periodic.mapping(states[0])[keep]
     return Guess(guess.final_time, states, guess.controls)
 
 
@@ -456,7 +456,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
     previous = solution_guess(run if resume_from is None else resume_from)
     liftoffs = settings.flight_liftoffs
     timestep = float(run["timestep"][0]) if settings.timestep is None else settings.timestep
-    substeps = stable_substeps(model, previous, n_nodes, timestep)
+    substeps = substeps_for(previous.final_time, n_nodes, timestep)
     for liftoff in (liftoffs[:-1] if resume_from is None else ()):
         problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoff)
         shooting = MultipleShooting(problem, threads=threads)
@@ -639,8 +639,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     iterate (a fresh barrier and multipliers gain feasibility faster than one long run), until
     one's end projects onto the constraints.  From there one run of ``solver`` (``SOLVER``) and its
     projection (a last iterate that Newton's steps do not project is restored first, at most
-    ``settings.restoration_iterations``).  If nothing projects, the most feasible iterate's restoration is the end (then not
-    feasible)."""
+    ``settings.restoration_iterations``).  If nothing projects, the most feasible iterate's
+    restoration is the end (then not feasible)."""
     start = time.perf_counter()
     done, bursts, feasible, end, method, restoration, restored = 0, [], None, None, "ipopt", None, None
     w_guess, result = guess, None
