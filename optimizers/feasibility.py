@@ -112,6 +112,15 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         e = np.asarray(node_fun(v)[0]).ravel()
         return np.concatenate([shooting.defects(v), e - np.clip(e, lower, upper)])
 
+    def jacobian(v, r):
+        # The residual's own Jacobian: a row of e - clip(e, lower, upper) is e's row where the
+        # constraint is an equality or violated, and zero where an inequality holds (taking e's row
+        # there would freeze that constraint's value, e.g. every foot height of a flight clearance).
+        e_jac = sp.csr_matrix(node_fun(v)[1].sparse())
+        binding = (lower == upper) | (r[n_defect:] != 0)
+        e_jac = sp.diags(binding.astype(float)) @ e_jac
+        return sp.vstack([shooting.jacobian_matrix(v), e_jac]).tocsc()
+
     def result(v, r, iteration, converged):
         return Projection(v, float(np.max(np.abs(r[:n_defect]))), float(np.max(np.abs(r[n_defect:]), initial=0.0)),
                           iteration, converged)
@@ -125,7 +134,7 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
                   f"damping {damping:.1e}", flush=True)
         if np.max(np.abs(r)) <= tolerance or iteration == max_iterations:
             break
-        jac = sp.vstack([shooting.jacobian_matrix(w), sp.csc_matrix(node_fun(w)[1].sparse())]).tocsc()
+        jac = jacobian(w, r)
         growth = 2.0
         for _ in range(LM_RETRIES):
             step = _bounded_step(jac, r, w, lo, hi, movable, damping)

@@ -149,6 +149,36 @@ def test_restoration_reaches_the_constraints_from_far_away():
     assert shooting.unscale(result.w)[0] == 3.0
 
 
+class _NodePositions:
+    """x at every node: a trajectory constraint term whose rows a guess meets with a margin."""
+
+    def expression(self, v: Variables) -> ca.MX:
+        return v.states[:, 0]
+
+
+def test_restoration_is_not_held_by_an_inequality_that_holds():
+    """-5 m <= x <= 5 m at every node holds with a margin of 3.7 m all along the shifted guess, so
+    Levenberg-Marquardt must take the same steps as without it: to 1e-9 in as many iterations.
+    Taking those rows' Jacobian where they hold would ask each step to leave every node's x as it
+    is, and the 0.3 m position defects would close only slowly (46 iterations)."""
+    model = mujoco.MjModel.from_xml_string(POINT_MASS)
+    bumped = line_guess(point_mass_problem(model, 1.0, 11), 1.0, 3.0).states.copy()
+    bumped[1:-1, 0] += 0.3 * np.sin(np.arange(1, 10))
+    results = []
+    for bounded in (False, True):
+        problem = point_mass_problem(model, 1.0, 11)
+        if bounded:
+            problem.add_constraint("node positions [m]", _NodePositions(), lower=np.full(11, -5.0),
+                                   upper=np.full(11, 5.0))
+        shooting = MultipleShooting(problem)
+        w = shooting.check_guess(Guess(3.0, bumped, np.full((10, 1), 0.2)))
+        results.append(restore(shooting, w, tolerance=1e-9, max_iterations=10, verbose=False))
+    free, bounded = results
+    assert free.converged and bounded.converged and bounded.max_violation == 0.0
+    assert bounded.iterations == free.iterations <= 3
+    np.testing.assert_allclose(bounded.w, free.w, atol=1e-9)
+
+
 def test_restoration_moves_the_final_time_when_free():
     """A mean speed of 0.45 m/s over the point mass' 1 m (rest to rest, |F| <= 1 N: at least 2 s)
     needs t_f <= 2.22 s: from a 3 s guess, Newton steps with t_f held cannot meet it, with t_f free
