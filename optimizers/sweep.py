@@ -21,6 +21,7 @@ import importlib
 import os
 import re
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -36,6 +37,7 @@ from gait_envs.io import read_json, write_json
 BACKENDS = ("local", "ray")
 # One BLAS/OpenMP thread per worker: a sweep's parallelism is across cases.
 SINGLE_THREAD_ENV = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+PARENT_POLL = 0.5  # s between a worker's checks that its parent is alive
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -143,13 +145,30 @@ def _environment(values: dict[str, str]) -> Iterator[None]:
                 os.environ[key] = value
 
 
+def _watch_parent(parent: int) -> None:
+    """A worker's watchdog: exit as soon as the process that started it is gone (its parent id
+    changes), so that a killed sweep leaves no worker running its case, or the next queued one,
+    into the sweep's folders."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL)
+    os._exit(1)
+
+
+def _start_worker(parent: int, initializer: Callable | None, initargs: tuple) -> None:
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="parent-watchdog").start()
+    if initializer is not None:
+        initializer(*initargs)
+
+
 @contextlib.contextmanager
 def worker_pool(workers: int, *, initializer: Callable | None = None, initargs: tuple = ()
                 ) -> Iterator[ProcessPoolExecutor]:
     """A spawn-context process pool of ``workers`` processes, each with one BLAS/OpenMP thread
-    (``SINGLE_THREAD_ENV``): the parallelism is across tasks."""
-    with _environment(SINGLE_THREAD_ENV), ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                                                              initializer=initializer, initargs=initargs) as pool:
+    (``SINGLE_THREAD_ENV``): the parallelism is across tasks.  Each worker ends itself when this
+    process dies (``_watch_parent``): a pool's workers outlive a killed parent otherwise."""
+    with _environment(SINGLE_THREAD_ENV), ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_start_worker,
+            initargs=(os.getpid(), initializer, initargs)) as pool:
         yield pool
 
 

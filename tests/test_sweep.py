@@ -2,6 +2,7 @@
 optima, t* = 2 sqrt(D m / F_max), each case a model edit; and the model edits themselves."""
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -90,6 +91,48 @@ def test_interrupted_sweep_resumes_to_the_same_table(tmp_path):
     assert read_json(first) == recorded  # skipped, not re-run
     fresh = run_sweep(TASK, CASES, tmp_path / "fresh", progress=False)
     assert table(resumed) == table(fresh)
+
+
+ORPHANED = """
+import os, time
+from gait_envs.optimizers.sweep import worker_pool
+with worker_pool(1) as pool:
+    print(pool.submit(os.getpid).result(), flush=True)
+    pool.submit(time.sleep, 120)
+    time.sleep(120)
+"""
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is a live process (a zombie, exited but not yet reaped, is not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads process states from /proc")
+def test_workers_end_with_a_killed_parent(tmp_path):
+    """A pool's parent killed alone (``kill PID``, not its process group) while a worker runs a
+    2-minute task: the worker ends within seconds instead of running it, and the next queued one,
+    into the sweep's folders."""
+    proc = subprocess.Popen([sys.executable, "-c", ORPHANED], cwd=tmp_path, stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        worker = int(proc.stdout.readline())
+        assert _running(worker)
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 30
+        while _running(worker) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _running(worker)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
 
 
 def test_failing_case_is_recorded_and_the_rest_run(tmp_path):
