@@ -317,6 +317,12 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
     audit = summary["audit"]
     assert audit["min_vertical_grf_n"] > -1.0  # the floor pulls only through eq. 5.8's 1 N/m term
     assert set(audit["max_joint_stop_moment_nm"]) == {f"{j}_{s}" for s in "RL" for j in ("hip", "knee", "ankle")}
+    # the run's read-out lists its problem's active bounds: the excitations at Appendix B's 0.01 are
+    # the run's interval controls within 1e-4 of the 0.01-1 range from it
+    run_ctrl = read_solution(out / "run" / "solution.npz")["ctrl"]
+    floor = [v for k, v in summary["run"]["active_bounds"].items() if k.startswith("control ") and k.endswith(" lower")]
+    assert sum(floor) == int(np.sum(run_ctrl <= 0.01 + 1e-4 * 0.99))
+    assert all(c.startswith("average speed") for c in summary["run"]["active_constraints"])
     for name in ("fig5-1_kinematics_kinetics.png", "fig5-2_activations.png", "fig5-3_energy_power.png",
                  "stick_figure.png", "walk/solution.npz", "run/solution.npz", "sprint/solution.npz"):
         assert (out / name).is_file(), name
@@ -362,6 +368,7 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
     stopped = max_speed.run(args)
     assert stopped["stopped_after"] == "flight" and set(stopped["stages"]) == {"walk", "run", "flight"}
     assert not (tmp_path / "sprint").exists() and stopped["flight"]["touchdowns_per_stride"] >= 0
+    assert all(c.startswith(("average speed", "flight clearance")) for c in stopped["flight"]["active_constraints"])
     args.stop_after = None
     summary = max_speed.run(args)  # resumed: the flight stage is read back
     assert [c["liftoff"] for c in stopped["stages"]["flight"]["continuation"]] == [1.0]

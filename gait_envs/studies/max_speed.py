@@ -747,7 +747,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.stop_after is not None:
         summary = {"study": "max-speed", "quick": bool(args.quick), "stopped_after": args.stop_after,
                    "stages": stages, "run": run_readout(model, run_sol),
-                   "flight": None if flight_sol is None else run_readout(model, flight_sol),
+                   "flight": None if flight_sol is None else run_readout(model, flight_sol,
+                                                                         liftoff=settings.flight_liftoffs[-1]),
                    "wall_time": time.perf_counter() - clock, "units": UNITS}
         write_json(out / "summary.json", summary)
         return summary
@@ -808,15 +809,24 @@ MEASURES = ("speed", "mean_node_hip_speed", "stride_length", "step_length", "str
             "peak_ankle_power", "touchdowns_per_stride")
 
 
-def run_readout(model, run_sol: dict) -> dict:
+def run_readout(model, run_sol: dict, *, liftoff: float | None = None) -> dict:
     """The 3.15 m/s run's measures, its objective (the trapezoid integral of the summed squared
-    activations) and loophole audit."""
+    activations), loophole audit, and the bounds and trajectory constraints active on its problem
+    (``run_problem``, with the flight stage's last ``liftoff``)."""
     fine = replay(model, run_sol, REPLAY_SUBSTEPS)
     measures = step_measures(model, run_sol, fine)
     act = run_sol["act"][:, model.actuator_actadr[np.arange(model.nu)] + 1]
+    problem = run_problem(model, n_nodes=len(run_sol["t"]), substeps=1, liftoff=liftoff)  # the bounds need no step
+    shooting = MultipleShooting(problem, threads=1)
+    guess = solution_guess(run_sol)
+    w = shooting.scale(shooting.pack(guess.final_time, guess.states, guess.controls))
+    active = {"active_bounds": active_bounds(shooting, w),
+              "active_constraints": active_trajectory_constraints(problem, guess.final_time, guess.states,
+                                                                  guess.controls)}
+    shooting.close()
     return {**{k: measures[k] for k in MEASURES}, "activation_integral": float(np.trapezoid((act ** 2).sum(axis=1),
                                                                                             run_sol["t"])),
-            "audit": loophole_audit(model, fine)}
+            "audit": loophole_audit(model, fine), **active}
 
 
 def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, stages: dict, verification,
@@ -857,7 +867,8 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("run", "flight", "sprint") if k in stages)),
         "stages": stages,
         "run": None if run_sol is None else run_readout(model, run_sol),
-        "flight": None if flight_sol is None else run_readout(model, flight_sol),
+        "flight": None if flight_sol is None else run_readout(model, flight_sol,
+                                                              liftoff=stages["flight"]["liftoffs"][-1]),
         "audit": audit,
         "active_bounds": active_bounds(shooting, w),
         "active_constraints": active_trajectory_constraints(problem, tf, states, controls),
