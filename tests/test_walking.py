@@ -245,3 +245,11 @@ def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     assert case["objective_terms"]["start"]["trunk"] == pytest.approx(
         np.mean(np.degrees(start["qpos"][:, 2]) ** 2), rel=1e-9)
     assert single["effort"] == "metabolic" and case["effort"] == "activation"
+    # --tabulate reads the recorded case back, whatever its settings, and runs nothing
+    argv = ["walking", "--all", "--tabulate", "--cases", "activation_101", "--max-wall-time", "5", "--out", str(out)]
+    assert main(argv) == 0
+    tabulated = json.loads((out / "summary.json").read_text())
+    assert "stage read from" not in capsys.readouterr().out and tabulated["tabulated"] is True
+    assert tabulated["runs"] == summary["runs"] and row["max_wall_time"] == walking.QUICK.max_wall_time
+    with pytest.raises(ValueError, match="no record of \\['metabolic_111'\\]"):
+        walking.recorded_cases(out, walking.chosen_cases("activation_101,metabolic_111"))

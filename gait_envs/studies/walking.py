@@ -35,7 +35,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from gait_envs.io import read_solution, write_json, write_solution
+from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped
 from gait_envs.optimizers import MeanVelocity, MultipleShooting, ShootingProblem, StageDriver, solution_guess, sweep
@@ -314,30 +314,46 @@ def chosen_cases(names: str | None) -> list[tuple[str, tuple[float, float, float
     return [every[n] for n in every if n in chosen]
 
 
+def recorded_cases(out: Path, chosen: list[tuple[str, tuple[float, float, float]]]) -> list[dict]:
+    """``--tabulate``: the sweep records in ``out`` of the ``chosen`` criteria, whatever settings
+    each was run with (each row keeps its own budget); ValueError naming those not recorded."""
+    names = [case_name(effort, weights) for effort, weights in chosen]
+    missing = [n for n in names if not sweep.case_path(out, n).is_file()]
+    if missing:
+        raise ValueError(f"--tabulate: {out} has no record of {missing} (run them with --all --cases first, or "
+                         f"leave them out of --cases)")
+    return [read_json(sweep.case_path(out, n)) for n in names]
+
+
 def run_all(args: argparse.Namespace, settings: WalkingSettings) -> dict:
-    """The twelve criteria from one start on the sweep runner; the table and figures 4-1 to 4-8."""
+    """The twelve criteria from one start on the sweep runner (``--tabulate``: none run, the
+    recorded ones read); the table and figures 4-1 to 4-8."""
     out = Path(args.out)
     clock = time.perf_counter()
     threads = max(1, (os.cpu_count() or 1) // args.workers) if args.backend == "local" else 1
     chosen = chosen_cases(args.cases)
-    chain_start(out, settings, threads=threads, resume=args.resume)  # OUT/start/solution.npz, read by every case
-    cases = []
-    for effort, weights in chosen:
-        name = case_name(effort, weights)
-        cases.append(sweep.Case(name, {"effort": effort, "weights": list(weights), "settings": asdict(settings),
-                                       "start": str((out / "start" / "solution.npz").resolve()),
-                                       "folder": str((out / "runs" / name).resolve()), "threads": threads,
-                                       "quick": bool(args.quick)}))
-    records = sweep.run_sweep(TASK, cases, out, backend=args.backend, workers=args.workers, address=args.address,
-                              resume=args.resume, retry_failed=args.retry_failed)
+    if args.tabulate:
+        records = recorded_cases(out, chosen)
+    else:
+        chain_start(out, settings, threads=threads, resume=args.resume)  # OUT/start/solution.npz, read by every case
+        cases = []
+        for effort, weights in chosen:
+            name = case_name(effort, weights)
+            cases.append(sweep.Case(name, {"effort": effort, "weights": list(weights), "settings": asdict(settings),
+                                           "start": str((out / "start" / "solution.npz").resolve()),
+                                           "folder": str((out / "runs" / name).resolve()), "threads": threads,
+                                           "quick": bool(args.quick)}))
+        records = sweep.run_sweep(TASK, cases, out, backend=args.backend, workers=args.workers, address=args.address,
+                                  resume=args.resume, retry_failed=args.retry_failed)
     rows = []
     for record in records:
         result = record.get("result") or {}
         rows.append({"name": record["name"], "status": record["status"], "error": record.get("error"),
-                     **{k: result.get(k) for k in ROW if k != "status"}, "ipopt_status": result.get("status")})
+                     **{k: result.get(k) for k in ROW if k != "status"}, "ipopt_status": result.get("status"),
+                     "max_wall_time": record["params"]["settings"]["max_wall_time"]})
     summary = {"study": "walking", "quick": bool(args.quick), "speed": SPEED, "runs": rows,
                "experiment": EXPERIMENT, "thesis": THESIS, "units": UNITS, "wall_time": time.perf_counter() - clock,
-               "settings": asdict(settings)}
+               "settings": None if args.tabulate else asdict(settings), "tabulated": bool(args.tabulate)}
     summary["figures"] = [str(p) for p in _overview_figures(out, rows)]
     write_json(out / "summary.json", summary)
     return summary
@@ -421,6 +437,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"project each optimum, t_f held, onto RK4 at this step [s] (its own / "
                              f"{max_speed.VERIFY_REFINEMENT}; 0 and --quick: skip)")
     parser.add_argument("--threads", type=int, default=None, help="rollout threads of a single run (all CPUs)")
+    parser.add_argument("--tabulate", action="store_true",
+                        help="with --all: write the table and figures of the cases recorded in --out, running none "
+                             "(cases run with other settings, e.g. another --max-wall-time, side by side)")
     sweep.add_arguments(parser)  # --backend, --workers, --address, --resume, --retry-failed (for --all)
 
 
@@ -438,8 +457,8 @@ def run(args: argparse.Namespace) -> dict:
         if args.effort is not None or args.weights is not None:
             raise ValueError("--all runs every effort and weight set: drop --effort and --weights")
         return run_all(args, settings)
-    if args.cases is not None:
-        raise ValueError("--cases chooses among the twelve of --all")
+    if args.cases is not None or args.tabulate:
+        raise ValueError("--cases and --tabulate are for --all (the twelve)")
     if args.effort is None or args.weights is None:
         raise ValueError("give --effort and --weights for one run, or --all for the twelve")
     weights = parse_weights(args.weights)
