@@ -21,6 +21,17 @@ def test_gait_cost_is_zero_on_target_and_one_per_scaled_miss():
     assert gait_cost(1.104, 0.682, 2.831, np.radians(10.4)) == pytest.approx(3.69 + 8.39 + 28.34 + 13.18, rel=1e-3)
 
 
+def test_clearance_term_costs_each_swing_below_the_target_toe_height():
+    on_target = dict(speed=1.3, stride_frequency=reflex_tune.STRIDE_FREQUENCY, peak_grf_bw=1.2, knee_max=-0.1)
+    clear = reflex_tune.CLEARANCE
+    assert gait_cost(**on_target, swing_clearance=[clear, clear + 0.02]) == 0.0
+    # one swing of two a scale short, the other two scales: mean of 1 and 4
+    scale = reflex_tune.CLEARANCE_SCALE
+    assert gait_cost(**on_target, swing_clearance=[clear - scale, clear - 2 * scale]) == pytest.approx(2.5)
+    # the walker of session 8 scuffs 11 mm into the floor in every swing: 4.2**2 = 17.64 each
+    assert gait_cost(**on_target, swing_clearance=[-0.011] * 3) == pytest.approx(((clear + 0.011) / scale) ** 2)
+
+
 def test_a_walk_without_two_strides_scores_as_a_fall():
     """0.3 s walks: too short for two strides, scored as a fall (time walked - FALL_PENALTY)."""
     from gait_envs.models import MUSCULO_BIPED, load_model
@@ -41,6 +52,24 @@ def test_parallel_search_gives_the_serial_records_and_refuses_other_settings(tmp
         search(budget=4, out=tmp_path / "one", eval_time=0.2, seed=1, objective="gait")
     with pytest.raises(ValueError, match="unknown objective"):
         search(budget=4, out=tmp_path / "three", eval_time=0.2, seed=1, objective="beauty")
+    with pytest.raises(ValueError, match="method"):
+        search(budget=4, out=tmp_path / "one", eval_time=0.2, seed=1, objective="distance", method="cma")
+
+
+def test_cma_search_resumes_with_the_same_samples(tmp_path):
+    """A CMA-ES search stopped after one generation and resumed writes the walks of an
+    uninterrupted one (its distribution is saved after each generation)."""
+    popsize = 4 + int(3 * np.log(len(reflex_tune.TUNED)))
+    whole = search(budget=1 + 2 * popsize, out=tmp_path / "whole", eval_time=0.1, seed=2, objective="distance",
+                   method="cma", sigma=0.3)
+    search(budget=1 + popsize, out=tmp_path / "parts", eval_time=0.1, seed=2, objective="distance",
+           method="cma", sigma=0.3)
+    resumed = search(budget=1 + 2 * popsize, out=tmp_path / "parts", eval_time=0.1, seed=2, objective="distance",
+                     method="cma", sigma=0.3)
+    a, b = (read_json(tmp_path / d / "search.json") for d in ("whole", "parts"))
+    assert len(a["evaluations"]) == 1 + 2 * popsize and a["evaluations"] == b["evaluations"]
+    assert a["cma"] == b["cma"] and a["cma"]["generation"] == 2
+    assert whole == resumed
 
 
 def test_walk_steps_must_divide_the_control_period():

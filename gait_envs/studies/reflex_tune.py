@@ -16,8 +16,16 @@ Each candidate walks ``--eval-time`` seconds from the GH start posture at the RK
   strides after ``SETTLE`` s: speed in ``SPEED_BAND``, stride frequency ``STRIDE_FREQUENCY``
   (scaled by 10 % of it), peak vertical GRF at most ``MAX_PEAK_GRF`` BW, and no knee
   hyperextension (Appendix B's upper bound 0; the passive stop begins at +5 deg).  0 meets all.
+- ``gait-clearance``: ``gait`` plus the swing foot's clearance: each mid-swing whose lowest
+  contact point passes below ``CLEARANCE`` (Winter 1992's 1.29 cm, rounded down) costs its
+  squared miss per ``CLEARANCE_SCALE``, averaged over the swings.  A toe that scuffs the floor
+  in every swing is what trips the walker when a gain moves (docs/model-notes.md).
 - ``distance`` (the first tune's): distance walked before a fall or the end, less a penalty
   for a mean speed above ``MAX_SPEED``.
+
+Two methods: ``es`` (the elitist one above) and ``cma`` (``optimizers.cmaes.CMAES`` in the
+tuned parameters scaled by their steps in ``TUNED``, initial step ``--sigma``; the distribution
+is saved after each generation, so a search resumes with the same samples).
 
 Every evaluation is appended to ``DIR/search.json`` (atomic), so an interrupted
 search resumes where it stopped; ``--workers`` walks a generation's children in parallel
@@ -45,9 +53,12 @@ STRIDE_FREQUENCY = 0.96  # Hz, Chao et al. 1983 (thesis Fig. 4-1); a miss of 10 
 MAX_PEAK_GRF = 1.5  # body weights; experiment 1.10 +- 0.08 (Chao et al. 1983)
 GRF_SCALE = 0.25  # BW above MAX_PEAK_GRF that costs 1
 KNEE_SCALE = 0.05  # rad of knee hyperextension (above Appendix B's 0) that costs 1
+CLEARANCE = 0.01  # m, mid-swing toe clearance aimed at (Winter 1992: 1.29 cm; thesis section 4.4)
+CLEARANCE_SCALE = 0.005  # m below CLEARANCE that costs 1
 SETTLE = 4.0  # s before the strides that are scored
 FALL_PENALTY = 100.0  # a fall scores -FALL_PENALTY + seconds walked: below any walk that stands
-OBJECTIVES = ("gait", "distance")
+OBJECTIVES = ("gait", "gait-clearance", "distance")
+METHODS = ("es", "cma")
 # Parameters searched, with the initial search step of each (in the parameter's unit).
 TUNED = {
     "G_SOL": 0.15, "G_GAS": 0.15, "G_VAS": 0.15, "S0_VAS": 0.03, "G_TA": 0.15, "l_off_TA": 0.03,
@@ -70,12 +81,13 @@ def score(model, params: dict, eval_time: float) -> dict:
     return {"score": value, "walked": walked, "speed": speed, "fell": bool(traj["fell"])}
 
 
-def gait_score(model, params: dict, eval_time: float) -> dict:
+def gait_score(model, params: dict, eval_time: float, *, clearance: bool = False) -> dict:
     """Walks ``eval_time`` s; the "gait" score (module docstring) with the measures it is made of:
     speed [m/s], stride frequency [Hz], peak vertical GRF [BW] and largest knee angle [rad]
-    over the strides after ``SETTLE`` s."""
+    over the strides after ``SETTLE`` s; with ``clearance`` ("gait-clearance") also the lowest
+    mid-swing toe height of each swing [m] (``reflex_walk.swing_clearance``)."""
     from gait_envs.models import body_weight
-    from gait_envs.studies.reflex_walk import analyse
+    from gait_envs.studies.reflex_walk import analyse, swing_clearance
 
     traj = walk(model, duration=eval_time, params=params)
     walked, fell = float(traj["duration"]), bool(traj["fell"])
@@ -85,18 +97,29 @@ def gait_score(model, params: dict, eval_time: float) -> dict:
     knee_max = float(traj["qpos"][traj["t"] >= settle][:, knees].max())
     record = {"walked": walked, "fell": fell, "speed": m["speed"], "stride_frequency": m["stride_frequency"],
               "peak_grf_bw": m["peak_grf_bw"], "knee_max": knee_max}
-    if fell or m["strides"] < 2:
+    swings = None
+    if clearance:
+        swings = swing_clearance(model, traj, body_weight=body_weight(model), settle=settle)
+        record["swing_clearance"] = swings.tolist()
+    if fell or m["strides"] < 2 or (swings is not None and len(swings) == 0):
         return record | {"score": -FALL_PENALTY + walked}
-    return record | {"score": -gait_cost(m["speed"], m["stride_frequency"], m["peak_grf_bw"], knee_max)}
+    return record | {"score": -gait_cost(m["speed"], m["stride_frequency"], m["peak_grf_bw"], knee_max,
+                                         swing_clearance=swings)}
 
 
-def gait_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_max: float) -> float:
-    """Sum of the squared, scaled misses of the "gait" targets by a walk that stands (0: all met)."""
+def gait_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_max: float, *,
+              swing_clearance=None) -> float:
+    """Sum of the squared, scaled misses of the "gait" targets by a walk that stands (0: all met);
+    with ``swing_clearance`` (each swing's lowest toe height [m]) also their mean squared miss of
+    ``CLEARANCE``."""
     low, high = SPEED_BAND
     cost = ((speed - np.clip(speed, low, high)) / SPEED_SCALE) ** 2
     cost += ((stride_frequency - STRIDE_FREQUENCY) / (0.1 * STRIDE_FREQUENCY)) ** 2
     cost += (max(peak_grf_bw - MAX_PEAK_GRF, 0.0) / GRF_SCALE) ** 2
     cost += (max(knee_max, 0.0) / KNEE_SCALE) ** 2
+    if swing_clearance is not None:
+        misses = np.maximum(CLEARANCE - np.asarray(swing_clearance, dtype=float), 0.0) / CLEARANCE_SCALE
+        cost += float(np.mean(misses ** 2)) if misses.size else 0.0
     return float(cost)
 
 
@@ -113,22 +136,30 @@ def _worker_init(timestep: float | None) -> None:
 
 
 def _evaluate(objective: str, params: dict, eval_time: float) -> dict:
-    return (gait_score if objective == "gait" else score)(_WORKER["model"], params, eval_time)
+    if objective == "distance":
+        return score(_WORKER["model"], params, eval_time)
+    return gait_score(_WORKER["model"], params, eval_time, clearance=objective == "gait-clearance")
 
 
 def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: str = "gait",
-           timestep: float | None = None, workers: int = 1) -> dict:
+           timestep: float | None = None, workers: int = 1, method: str = "es", sigma: float = 0.5) -> dict:
     """Runs (or resumes) the search; returns the best record."""
+    from gait_envs.optimizers.cmaes import CMAES
     from gait_envs.optimizers.sweep import worker_pool
 
     if objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
     base = load_params()
     log_path = out / "search.json"
-    settings = {"eval_time": eval_time, "objective": objective, "timestep": timestep}
+    settings = {"eval_time": eval_time, "objective": objective, "timestep": timestep, "method": method}
+    if method == "cma":
+        settings["sigma"] = sigma
     log = read_json(log_path) if log_path.exists() else settings | {"evaluations": []}
     made = {"eval_time": log["eval_time"], "objective": log.get("objective", "distance"),
-            "timestep": log.get("timestep")}
+            "timestep": log.get("timestep"), "method": log.get("method", "es")} | (
+        {"sigma": log.get("sigma")} if log.get("method") == "cma" else {})
     if made != settings:
         raise ValueError(f"{log_path} was made with {made}, not {settings}: use another --out")
     rng = np.random.default_rng(seed + len(log["evaluations"]))
@@ -146,30 +177,50 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
                 result = future.result() | {"delta": delta.tolist()}
                 log["evaluations"].append(result)
                 results.append(result)
-                print(f"reflex-tune {len(log['evaluations'])}/{budget}: score {result['score']:.2f} walked "
-                      f"{result['walked']:.2f} s at {result['speed']:.2f} m/s"
-                      + (f", SF {result['stride_frequency']:.2f} Hz, peak GRF {result['peak_grf_bw']:.2f} BW, "
-                         f"knee max {np.degrees(result['knee_max']):.1f} deg" if objective == "gait" else ""),
-                      file=sys.stderr, flush=True)
+                print(_progress_line(len(log["evaluations"]), budget, result), file=sys.stderr, flush=True)
             write_json(log_path, log)
             return results
 
         if not log["evaluations"]:
             record([np.zeros(len(names))])
-        log.setdefault("scale", INITIAL_SCALE)
-        while len(log["evaluations"]) < budget:
-            evals = log["evaluations"]
-            parent = max(evals, key=lambda e: e["score"])
-            children = record([np.asarray(parent["delta"]) + log["scale"] * step0 * rng.standard_normal(len(names))
-                               for _ in range(min(POPULATION, budget - len(evals)))])
-            improved = max(c["score"] for c in children) > parent["score"]
-            log["scale"] *= GROW if improved else SHRINK
-            write_json(log_path, log)
+        if method == "cma":
+            es = CMAES.from_state(log["cma"]) if "cma" in log else CMAES(np.zeros(len(names)), sigma, seed=seed)
+            while len(log["evaluations"]) + es.popsize <= budget:
+                x = es.ask()
+                children = record([row * step0 for row in x])
+                es.tell(x, [-c["score"] for c in children])
+                log["cma"] = es.state()
+                write_json(log_path, log)
+                best = max(log["evaluations"], key=lambda e: e["score"])
+                print(f"reflex-tune generation {es.generation}: best score {best['score']:.2f}, "
+                      f"step {es.sigma:.3f}", file=sys.stderr, flush=True)
+        else:
+            log.setdefault("scale", INITIAL_SCALE)
+            while len(log["evaluations"]) < budget:
+                evals = log["evaluations"]
+                parent = max(evals, key=lambda e: e["score"])
+                children = record([np.asarray(parent["delta"]) + log["scale"] * step0 * rng.standard_normal(len(names))
+                                   for _ in range(min(POPULATION, budget - len(evals)))])
+                improved = max(c["score"] for c in children) > parent["score"]
+                log["scale"] *= GROW if improved else SHRINK
+                write_json(log_path, log)
     best = max(log["evaluations"], key=lambda e: e["score"])
     best_params = candidate(best["delta"])
     log["best"] = best | {"params": best_params}
     write_json(log_path, log)
     return log["best"]
+
+
+def _progress_line(done: int, budget: int, result: dict) -> str:
+    line = f"reflex-tune {done}/{budget}: score {result['score']:.2f} walked {result['walked']:.2f} s"
+    if result.get("speed") is not None and np.isfinite(result["speed"]):
+        line += f" at {result['speed']:.2f} m/s"
+    if result.get("stride_frequency") is not None and np.isfinite(result["stride_frequency"]):
+        line += (f", SF {result['stride_frequency']:.2f} Hz, peak GRF {result['peak_grf_bw']:.2f} BW, "
+                 f"knee max {np.degrees(result['knee_max']):.1f} deg")
+    if result.get("swing_clearance"):
+        line += f", toe clearance min {1000 * min(result['swing_clearance']):.1f} mm"
+    return line
 
 
 def apply(best_params: dict[str, float], note: str) -> Path:
@@ -181,7 +232,7 @@ def apply(best_params: dict[str, float], note: str) -> Path:
         if abs(value - entry["value"]) <= 1e-9 * max(abs(value), 1.0):
             continue
         entry.setdefault("literature", {"value": entry["value"], "source": entry["source"]})
-        entry["value"] = round(float(value), 4)
+        entry["value"] = float(value)
         entry["source"] = f"tuned-here ({note}); literature value in 'literature'"
     write_json(path, table)
     return path
@@ -199,6 +250,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timestep", type=float, default=None,
                         help="RK4 step of the walks [s] (default: the model file's); must divide the 1 ms control period")
     parser.add_argument("--workers", type=int, default=1, help="children walked in parallel processes")
+    parser.add_argument("--method", choices=METHODS, default="es",
+                        help="es: the elitist (1+6)-ES; cma: CMA-ES (optimizers.cmaes)")
+    parser.add_argument("--sigma", type=float, default=0.5,
+                        help="cma: initial step, in units of each parameter's step in TUNED")
     parser.add_argument("--apply", action="store_true", help="write the best candidate into reflex_params.json")
     args = parser.parse_args(argv)
     if args.budget < 1:
@@ -207,11 +262,14 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--eval-time must be positive, got {args.eval_time}")
     if args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    if not (np.isfinite(args.sigma) and args.sigma > 0):
+        raise ValueError(f"--sigma must be positive, got {args.sigma}")
     if args.timestep is not None:
         control_substeps(args.timestep)  # ValueError unless it divides the control period
     args.out.mkdir(parents=True, exist_ok=True)
     best = search(budget=args.budget, out=args.out, eval_time=args.eval_time, seed=args.seed,
-                  objective=args.objective, timestep=args.timestep, workers=args.workers)
+                  objective=args.objective, timestep=args.timestep, workers=args.workers,
+                  method=args.method, sigma=args.sigma)
     print(json.dumps({k: v for k, v in best.items() if k != "delta"}, indent=2))
     if args.apply:
         apply(best["params"], f"reflex_tune budget {args.budget}, {args.eval_time} s walks, score {best['score']:.2f}")

@@ -35,6 +35,7 @@ REFERENCE = {
     "stride_frequency": 0.96,  # Hz
     "peak_grf_bw": [1.10, 0.08],  # mean, SD [body weights]
     "metabolic_rate": 4.7,  # W/kg
+    "toe_clearance": 0.0129,  # m, mean minimum toe clearance in swing (Winter 1992, cited in thesis section 4.4)
 }
 
 
@@ -79,6 +80,45 @@ def analyse(traj: dict[str, np.ndarray], *, body_weight: float, x_index: int, se
         "peak_grf_bw_sd": float(np.std(peaks)),
         "metabolic_rate": float(traj["metabolic"][a:b].mean()),  # W/kg
     }
+
+
+def swing_clearance(model, traj: dict[str, np.ndarray], *, body_weight: float, settle: float,
+                    every: int = 2) -> np.ndarray:
+    """Lowest height [m] of each swinging foot's contact points, per swing after ``settle`` s.
+
+    A swing runs between two heel strikes of a foot (``stance_starts``); its window opens 40 ms
+    after the foot is furthest behind the hip (push-off) and closes when the foot is 0.1 m ahead
+    of it (before it reaches for the floor), so it holds mid-swing, where a person's toe passes
+    1.29 cm above the floor (Winter 1992, thesis section 4.4).  Negative: the toe scuffs into the
+    floor.  Read every ``every``-th node."""
+    import mujoco
+
+    from gait_envs.models import SIDES
+    from gait_envs.models.musculo import MusculoBiped
+
+    data = mujoco.MjData(model)
+    biped = MusculoBiped(model, data)
+    t = traj["t"][:-1]
+    nodes = np.arange(0, len(t), every)
+    height, ahead = np.empty((len(nodes), 2)), np.empty((len(nodes), 2))
+    for row, k in enumerate(nodes):
+        data.qpos[:] = traj["qpos"][k]
+        mujoco.mj_kinematics(model, data)
+        for leg, side in enumerate(SIDES):
+            points = biped.foot_points(side)
+            height[row, leg], ahead[row, leg] = points[:, 1].min(), points[:, 0].mean() - biped.hip_position[0]
+    lag = max(int(round(0.04 / (every * (t[1] - t[0])))), 1) if len(t) > 1 else 1
+    out = []
+    for leg in range(2):
+        strikes = np.searchsorted(nodes, stance_starts(t, traj["grf"][:, leg, 1], body_weight))
+        for i, j in zip(strikes[:-1], strikes[1:]):
+            if t[nodes[i]] < settle:
+                continue
+            start = i + int(np.argmin(ahead[i:j, leg])) + lag
+            reach = np.flatnonzero(ahead[start:j, leg] > 0.1)
+            if len(reach) and reach[0] > 0:  # a foot already ahead 40 ms after push-off has no window
+                out.append(height[start:start + reach[0], leg].min())
+    return np.asarray(out, dtype=float)
 
 
 def left_foot_grf(traj: dict, *, body_mass: float, gravity: float) -> np.ndarray:
@@ -161,6 +201,7 @@ def run(args: argparse.Namespace) -> dict:
     if len(strikes) >= 2:
         figures = [str(p) for p in plot_cycle(traj, (strikes[-2], strikes[-1]), model=model,
                                               body_weight=body_weight, out=out)]
+    clearance = swing_clearance(model, traj, body_weight=body_weight, settle=min(5.0, 0.3 * walked))
     gravity = -float(model.opt.gravity[2])
     applied = impulse_grf(traj, body_mass=body_weight / gravity, gravity=gravity)
     sampled = traj["grf"].sum(axis=1)
@@ -175,13 +216,16 @@ def run(args: argparse.Namespace) -> dict:
         "duration": walked,
         "fell": bool(traj["fell"]),
         "strides_analysed": metrics["strides"],
+        # lowest mid-swing toe height per swing (swing_clearance); < 0: the toe scuffs into the floor
+        "toe_clearance": {"min": float(clearance.min()) if len(clearance) else None,
+                          "mean": float(clearance.mean()) if len(clearance) else None, "swings": len(clearance)},
         # Mean |contact law at the nodes - force the integrator applied| over the walk [BW]: the
         # stance-foot friction is not resolved at the 0.5 ms step (docs/model-notes.md).
         "grf_sampling_error_bw": {"x": float(np.mean(np.abs(sampled[:, 0] - applied[:, 0])) / body_weight),
                                   "z": float(np.mean(np.abs(sampled[:, 1] - applied[:, 1])) / body_weight)},
         "reference": REFERENCE,
         "units": {"speed": "m/s", "stride_length": "m", "stride_frequency": "Hz", "peak_grf_bw": "body weights",
-                  "metabolic_rate": "W/kg", "duration": "s"},
+                  "metabolic_rate": "W/kg", "duration": "s", "toe_clearance": "m"},
         "params": params,
         "figures": figures,
     }
