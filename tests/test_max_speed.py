@@ -134,15 +134,20 @@ def test_run_guess_meets_the_prescribed_speed_and_time():
     np.testing.assert_allclose(g.states[:, 3], np.sin(np.linspace(0, 0.7, 11)))  # positions kept
 
 
+def shifted_point_mass_guess(problem) -> Guess:
+    """The point mass' straight-line guess (1 m in 3 s, 11 nodes) with its inner nodes shifted by
+    0.3 sin(k) m: position defects of about 0.3 m to restore."""
+    states = line_guess(problem, 1.0, 3.0).states.copy()
+    states[1:-1, 0] += 0.3 * np.sin(np.arange(1, 10))
+    return Guess(3.0, states, np.full((10, 1), 0.2))
+
+
 def test_restoration_reaches_the_constraints_from_far_away():
     """From a guess whose nodes are all shifted (defects ~ 0.3 m), Levenberg-Marquardt lands on
     the point mass' constraints to 1e-9, t_f held."""
     problem = point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), 1.0, 11)
     shooting = MultipleShooting(problem)
-    guess = line_guess(problem, 1.0, 3.0)
-    bumped = guess.states.copy()
-    bumped[1:-1, 0] += 0.3 * np.sin(np.arange(1, 10))
-    w = shooting.check_guess(Guess(3.0, bumped, np.full((10, 1), 0.2)))
+    w = shooting.check_guess(shifted_point_mass_guess(problem))
     assert np.max(np.abs(shooting.defects(w))) > 0.2
     result = restore(shooting, w, tolerance=1e-9, verbose=False)
     assert result.converged and result.max_defect <= 1e-9
@@ -162,8 +167,6 @@ def test_restoration_is_not_held_by_an_inequality_that_holds():
     Taking those rows' Jacobian where they hold would ask each step to leave every node's x as it
     is, and the 0.3 m position defects would close only slowly (46 iterations)."""
     model = mujoco.MjModel.from_xml_string(POINT_MASS)
-    bumped = line_guess(point_mass_problem(model, 1.0, 11), 1.0, 3.0).states.copy()
-    bumped[1:-1, 0] += 0.3 * np.sin(np.arange(1, 10))
     results = []
     for bounded in (False, True):
         problem = point_mass_problem(model, 1.0, 11)
@@ -171,7 +174,7 @@ def test_restoration_is_not_held_by_an_inequality_that_holds():
             problem.add_constraint("node positions [m]", _NodePositions(), lower=np.full(11, -5.0),
                                    upper=np.full(11, 5.0))
         shooting = MultipleShooting(problem)
-        w = shooting.check_guess(Guess(3.0, bumped, np.full((10, 1), 0.2)))
+        w = shooting.check_guess(shifted_point_mass_guess(problem))
         results.append(restore(shooting, w, tolerance=1e-9, max_iterations=10, verbose=False))
     free, bounded = results
     assert free.converged and bounded.converged and bounded.max_violation == 0.0

@@ -479,6 +479,14 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
 
 
 # --- the study ---------------------------------------------------------------------------
+def flight_readout(model, flight_sol, stages: dict) -> dict | None:
+    """``run_readout`` of the flight stage on the clearance of its own last liftoff, as recorded in
+    its stage.json (a stage read back with ``--resume`` keeps the liftoffs it was solved with)."""
+    if flight_sol is None:
+        return None
+    return run_readout(model, flight_sol, liftoff=stages["flight"]["liftoffs"][-1])
+
+
 def liftoff_list(text: str) -> tuple[float, ...]:
     """``--flight-liftoffs``: comma-separated shares of the step in (0, 1]."""
     try:
@@ -747,8 +755,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.stop_after is not None:
         summary = {"study": "max-speed", "quick": bool(args.quick), "stopped_after": args.stop_after,
                    "stages": stages, "run": run_readout(model, run_sol),
-                   "flight": None if flight_sol is None else run_readout(model, flight_sol,
-                                                                         liftoff=settings.flight_liftoffs[-1]),
+                   "flight": flight_readout(model, flight_sol, stages),
                    "wall_time": time.perf_counter() - clock, "units": UNITS}
         write_json(out / "summary.json", summary)
         return summary
@@ -867,8 +874,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("run", "flight", "sprint") if k in stages)),
         "stages": stages,
         "run": None if run_sol is None else run_readout(model, run_sol),
-        "flight": None if flight_sol is None else run_readout(model, flight_sol,
-                                                              liftoff=stages["flight"]["liftoffs"][-1]),
+        "flight": flight_readout(model, flight_sol, stages),
         "audit": audit,
         "active_bounds": active_bounds(shooting, w),
         "active_constraints": active_trajectory_constraints(problem, tf, states, controls),
