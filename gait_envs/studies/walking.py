@@ -378,7 +378,7 @@ def _overview_figures(out: Path, rows: list[dict]) -> list[Path]:
     ax.set_xlabel("stride frequency [Hz]")
     ax.set_ylabel("stride length [m]")
     ax.legend(frameon=False, fontsize=6)
-    ax.set_title(f"Stride length against frequency at {SPEED} m/s (cf. thesis Fig. 4-1)")
+    ax.set_title(f"Stride length against frequency\nat {SPEED} m/s (cf. thesis Fig. 4-1)", fontsize=10)
     paths.append(plotting.save_figure(fig, out / "fig4-1_stride.png", dpi=110))
 
     model = walking_model()
