@@ -13,12 +13,13 @@ N = len(MUSCLES)
 
 
 def sensors(*, load=(1.0, 0.0), force=None, length=None, knee=(3.0, 3.0), knee_vel=(0.0, 0.0),
-            lean=0.105, lean_rate=0.0) -> Sensors:
+            lean=0.105, lean_rate=0.0, foot_ahead=None) -> Sensors:
     """A sensor sample: by default right leg loaded, left in the air, trunk at its reference lean."""
     return Sensors(force=np.zeros((2, N)) if force is None else np.asarray(force, float),
                    length=np.ones((2, N)) if length is None else np.asarray(length, float),
                    knee_angle=np.array(knee, float), knee_velocity=np.array(knee_vel, float),
-                   load=np.array(load, float), lean=lean, lean_rate=lean_rate)
+                   load=np.array(load, float), lean=lean, lean_rate=lean_rate,
+                   foot_ahead=None if foot_ahead is None else np.array(foot_ahead, float))
 
 
 def excitation(u: np.ndarray, leg: int, muscle: int) -> float:
@@ -78,15 +79,34 @@ def test_stance_swing_switch_on_contact_after_the_contact_delay():
     assert excitation(lift[-1], 0, SOL) == pytest.approx(p["S0_SOL"] + p["G_SOL"] * 0.5)  # right stays in stance
 
 
+def test_a_swinging_foot_lands_only_ahead_of_the_hip():
+    """A toe that scuffs the floor behind the hip leaves the leg in swing; the same load with the
+    foot ahead of the hip (``landing_threshold``) starts its stance, after the contact delay."""
+    ctrl = ReflexController(dt=DT)
+    m = round(ctrl.p["delay_medium"] / DT)
+    ctrl(sensors(load=(1.0, 0.0), foot_ahead=(0.1, -0.3)))
+    assert ctrl.stance.tolist() == [True, False]
+    for _ in range(3 * m):
+        ctrl(sensors(load=(0.8, 0.3), foot_ahead=(-0.1, -0.12)))
+    assert ctrl.stance.tolist() == [True, False]  # a scuff, and the stance leg stays in stance behind the hip
+    landing = ctrl.p["landing_threshold"] + 0.05
+    steps = []
+    for _ in range(m + 1):
+        ctrl(sensors(load=(0.8, 0.3), foot_ahead=(-0.1, landing)))
+        steps.append(bool(ctrl.stance[1]))
+    assert steps == [False] * m + [True]
+
+
 def test_ta_stretch_reflex_and_soleus_inhibition():
     ctrl = ReflexController(dt=DT)
     p = ctrl.p
     force, length = np.zeros((2, N)), np.ones((2, N))
-    length[:, TA] = 0.9
+    length[:, TA] = p["l_off_TA"] + 0.4 / p["G_TA"]  # a stretch reflex of 0.4, inside the excitation bounds
     force[:, SOL] = 0.2
     for _ in range(30):
         u = ctrl(sensors(force=force, length=length))
-    stretch = p["G_TA"] * (0.9 - p["l_off_TA"])
+    stretch = p["G_TA"] * (length[0, TA] - p["l_off_TA"])
+    assert stretch == pytest.approx(0.4)
     assert excitation(u, 0, TA) == pytest.approx(p["S0_TA"] + stretch - p["G_SOL_TA"] * 0.2)  # stance
     assert excitation(u, 1, TA) == pytest.approx(p["S0_TA"] + stretch)  # swing: no inhibition
     length[:, TA] = p["l_off_TA"] - 0.1  # below the offset: no stretch reflex
@@ -230,6 +250,24 @@ def test_quick_reflex_walk_moves_forward_without_falling(quick_walk, musculo_mod
         assert fz.max() > 0.8 and fz.min() < 0.01
     ctrl = traj["ctrl"]
     assert ctrl.min() >= 0.01 - 1e-12 and ctrl.max() <= 1.0 + 1e-12
+
+
+def test_swing_clearance_reads_the_swinging_foot_height(quick_walk, musculo_model):
+    """Each complete swing gives the lowest height of its foot in mid-swing; lifting the whole
+    walk by 5 cm (the GRF record kept) lifts every swing's clearance by exactly 5 cm, and the
+    clearance is below the foot's highest point in that swing (it is a minimum, not the start)."""
+    from gait_envs.models import body_weight
+    from gait_envs.studies.reflex_walk import swing_clearance
+
+    bw = body_weight(musculo_model)
+    low = swing_clearance(musculo_model, quick_walk, body_weight=bw, settle=0.0)
+    assert len(low) >= 2 and np.all(np.abs(low) < 0.05)
+    lifted = dict(quick_walk)
+    lifted["qpos"] = quick_walk["qpos"].copy()
+    lifted["qpos"][:, musculo_model.joint("y").qposadr[0]] += 0.05
+    np.testing.assert_allclose(swing_clearance(musculo_model, lifted, body_weight=bw, settle=0.0), low + 0.05,
+                               atol=1e-12)
+    assert len(swing_clearance(musculo_model, quick_walk, body_weight=bw, settle=2.9)) == 0
 
 
 def test_walk_obeys_sol_force_feedback_in_stance(musculo_model):

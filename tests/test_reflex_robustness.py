@@ -31,3 +31,15 @@ def test_short_walks_are_summarised(tmp_path):
     assert walked["leaning_back"]["fell"] and walked["leaning_back"]["walked"] < 0.3
     assert summary["fraction_walking"] == pytest.approx(2 / 3)
     assert summary["falls"][0][0] == "leaning_back"
+
+
+def test_cases_move_from_a_candidate_walker():
+    """With ``params`` each case keeps the candidate's other values and moves one of them from the
+    candidate's value; an unknown name is refused before any walk."""
+    candidate = {"G_SOL": 1.5, "k_p": 4.0}
+    made = {c.name: c.params["overrides"] for c in cases(0.05, 20.0, params=candidate)}
+    assert made["G_SOL+5pct"] == {"G_SOL": pytest.approx(1.575), "k_p": 4.0}
+    assert made["k_p-5pct"] == {"G_SOL": 1.5, "k_p": pytest.approx(3.8)}
+    assert made["G_TA+5pct"]["G_TA"] == pytest.approx(load_params()["G_TA"] * 1.05)
+    with pytest.raises(ValueError, match="G_SOLEUS"):
+        cases(0.05, 20.0, params={"G_SOLEUS": 1.0})

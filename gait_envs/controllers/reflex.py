@@ -67,15 +67,18 @@ class Sensors:
     load: np.ndarray  # (2,) vertical GRF / body weight
     lean: float  # trunk pitch from vertical [rad], forward positive
     lean_rate: float  # [rad/s]
+    foot_ahead: np.ndarray = None  # (2,) foot's mean contact point x - hip x [m]; None: unknown (always lands)
 
     def as_vector(self) -> np.ndarray:
+        ahead = np.full(2, np.inf) if self.foot_ahead is None else self.foot_ahead
         return np.concatenate([self.force.ravel(), self.length.ravel(), self.knee_angle,
-                               self.knee_velocity, self.load, [self.lean, self.lean_rate]])
+                               self.knee_velocity, self.load, [self.lean, self.lean_rate], ahead])
 
     @classmethod
     def from_vector(cls, v: np.ndarray) -> "Sensors":
         return cls(force=v[0:16].reshape(2, 8), length=v[16:32].reshape(2, 8), knee_angle=v[32:34],
-                   knee_velocity=v[34:36], load=v[36:38], lean=float(v[38]), lean_rate=float(v[39]))
+                   knee_velocity=v[34:36], load=v[36:38], lean=float(v[38]), lean_rate=float(v[39]),
+                   foot_ahead=v[40:42])
 
 
 # MusculoBiped.trunk_angle is the thesis' theta_t (negative leans forward); GH's lean is forward positive.
@@ -117,7 +120,8 @@ class SensorReader:
                        knee_velocity=np.array([b.joint_velocity(f"knee_{s}") for s in SIDES]),
                        load=self.vertical_grf() / self.body_weight,
                        lean=TRUNK_LEAN_SIGN * b.trunk_angle,
-                       lean_rate=TRUNK_LEAN_SIGN * b.trunk_angular_velocity)
+                       lean_rate=TRUNK_LEAN_SIGN * b.trunk_angular_velocity,
+                       foot_ahead=np.array([b.foot_points(s)[:, 0].mean() for s in SIDES]) - b.hip_position[0])
 
 
 class DelayLine:
@@ -201,7 +205,8 @@ class ReflexController:
 
     def _update_phase(self, medium: Sensors, short: Sensors) -> None:
         """Stance/swing from the delayed contact signal; records touch-down times and take-off lean."""
-        stance = medium.load > self.p["stance_load_threshold"]
+        loaded = medium.load > self.p["stance_load_threshold"]
+        stance = loaded & (self.stance | (medium.foot_ahead > self.p["landing_threshold"]))
         self.touchdown_time[stance & ~self.stance] = self.time
         took_off = ~stance & self.stance
         self.lean_takeoff[took_off] = short.lean - self.p["theta_ref"]

@@ -1,11 +1,12 @@
 """Robustness of the reflex walker: does it keep walking when one tuned parameter moves by ±5 %?
 
-``python -m gait_envs.studies.reflex_robustness [--change 0.05] [--duration 20] [--out DIR]
-[--workers N] [--backend local|ray] [--resume]``
+``python -m gait_envs.studies.reflex_robustness [--change 0.05] [--duration 20] [--params JSON]
+[--out DIR] [--workers N] [--backend local|ray] [--resume]``
 
 One case per parameter of ``reflex_tune.TUNED`` and sign (34 walks), run on the sweep runner;
 ``DIR/summary.json`` has the fraction that walks the whole duration and each case's time
-walked (issue 13's criterion for a usable initial guess).
+walked (issue 13's criterion for a usable initial guess).  ``--params`` moves from a candidate
+walker (overrides of ``reflex_params.json``, e.g. a search's best) instead of the packaged one.
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gait_envs.commandline import json_object
 from gait_envs.controllers.reflex import load_params
 from gait_envs.io import write_json
 from gait_envs.optimizers.sweep import Case, add_arguments, run_sweep
@@ -31,15 +33,17 @@ def walk_case(params: dict) -> dict:
     return {k: result[k] for k in ("walked", "fell", "speed")}
 
 
-def cases(change: float, duration: float, names=tuple(TUNED)) -> list[Case]:
-    """Each parameter moved by -change and +change (relative), the others at their values."""
-    base = load_params()
+def cases(change: float, duration: float, names=tuple(TUNED), params: dict | None = None) -> list[Case]:
+    """Each parameter moved by -change and +change (relative), the others at their values (the
+    packaged ones with ``params``' overrides)."""
+    params = dict(params or {})
+    base = load_params(params)  # unknown names raise here, before any walk
     out = []
     for name in names:
         for sign in (-1, 1):
             value = base[name] * (1.0 + sign * change)
             out.append(Case(f"{name}{'+' if sign > 0 else '-'}{change * 100:g}pct",
-                            {"overrides": {name: value}, "duration": duration}))
+                            {"overrides": params | {name: value}, "duration": duration}))
     return out
 
 
@@ -60,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--change", type=float, default=0.05, help="relative change of each parameter")
     parser.add_argument("--duration", type=float, default=20.0, help="seconds each walk lasts")
+    parser.add_argument("--params", type=json_object, default=None,
+                        help="the walker moved from: reflex parameter overrides, a JSON object or file")
     parser.add_argument("--out", type=Path, default=Path("out") / "reflex-robustness")
     add_arguments(parser)
     args = parser.parse_args(argv)
@@ -67,10 +73,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--change must be in (0, 1), got {args.change!r}")
     if not (np.isfinite(args.duration) and args.duration > 0):
         parser.error(f"--duration must be positive, got {args.duration!r}")
-    records = run_sweep(TASK, cases(args.change, args.duration), args.out, backend=args.backend,
+    try:
+        walks = cases(args.change, args.duration, params=args.params)
+    except ValueError as err:
+        parser.error(str(err))
+    records = run_sweep(TASK, walks, args.out, backend=args.backend,
                         workers=args.workers, address=args.address, resume=args.resume,
                         retry_failed=args.retry_failed)
-    summary = summarise(records, args.change, args.duration)
+    summary = summarise(records, args.change, args.duration) | {"params": args.params or {}}
     write_json(args.out / "summary.json", summary)
     print(f"reflex robustness: {summary['fraction_walking']:.0%} of {summary['completed']} walks at "
           f"±{args.change:.0%} keep walking {args.duration:g} s", file=sys.stderr)
