@@ -79,3 +79,14 @@ def test_walk_steps_must_divide_the_control_period():
     for bad in (0.0015, 0.002, 0.0, float("nan")):
         with pytest.raises(ValueError, match="does not divide the control period"):
             control_substeps(bad)
+
+
+def test_search_records_its_start_and_refuses_to_resume_from_another(tmp_path):
+    """The log keeps the start values its deltas are from: the first walk is the start itself,
+    and resuming without the same ``start`` names the parameter that differs."""
+    search(budget=1, out=tmp_path, eval_time=0.1, seed=0, objective="distance", start={"G_SOL": 1.3})
+    log = read_json(tmp_path / "search.json")
+    assert log["start"]["G_SOL"] == 1.3 and set(log["start"]) == set(reflex_tune.TUNED)
+    assert log["best"]["params"]["G_SOL"] == 1.3
+    with pytest.raises(ValueError, match="G_SOL"):
+        search(budget=2, out=tmp_path, eval_time=0.1, seed=0, objective="distance")

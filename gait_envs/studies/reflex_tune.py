@@ -1,9 +1,10 @@
 """Evolution-strategy search over the reflex gains, for a walker that walks like a person.
 
-``python -m gait_envs.studies.reflex_tune --budget N [--out DIR] [--eval-time S] [--objective gait|distance]
-[--timestep H] [--workers W] [--apply]``
+``python -m gait_envs.studies.reflex_tune --budget N [--out DIR] [--eval-time S]
+[--objective gait|gait-clearance|distance] [--method es|cma] [--sigma S] [--timestep H] [--workers W]
+[--params JSON] [--apply]``
 
-An elitist (1+lambda) evolution strategy from the values in the parameter file:
+An elitist (1+lambda) evolution strategy from the values in the parameter file (with ``--params``' overrides):
 each generation perturbs the best candidate so far with Gaussian steps (one
 scale per parameter, see ``TUNED``) times a global factor that grows after a
 generation that improved and shrinks after one that did not (a 1/5-rule-like
@@ -42,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gait_envs.commandline import json_object
 from gait_envs.controllers.reflex import PARAMS_FILE, control_substeps, load_params, walk
 from gait_envs.io import read_json, write_json
 
@@ -142,8 +144,11 @@ def _evaluate(objective: str, params: dict, eval_time: float) -> dict:
 
 
 def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: str = "gait",
-           timestep: float | None = None, workers: int = 1, method: str = "es", sigma: float = 0.5) -> dict:
-    """Runs (or resumes) the search; returns the best record."""
+           timestep: float | None = None, workers: int = 1, method: str = "es", sigma: float = 0.5,
+           start: dict | None = None) -> dict:
+    """Runs (or resumes) the search from the packaged parameters with ``start``'s overrides;
+    returns the best record.  The log records the tuned parameters' start values (its deltas are
+    from them), so a resume from another start is refused."""
     from gait_envs.optimizers.cmaes import CMAES
     from gait_envs.optimizers.sweep import worker_pool
 
@@ -151,12 +156,17 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
         raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
-    base = load_params()
+    base = load_params(start)
     log_path = out / "search.json"
     settings = {"eval_time": eval_time, "objective": objective, "timestep": timestep, "method": method}
     if method == "cma":
         settings["sigma"] = sigma
-    log = read_json(log_path) if log_path.exists() else settings | {"evaluations": []}
+    start_values = {name: base[name] for name in TUNED}
+    log = read_json(log_path) if log_path.exists() else settings | {"start": start_values, "evaluations": []}
+    if "start" in log and log["start"] != start_values:
+        changed = sorted(n for n in TUNED if log["start"].get(n) != start_values[n])
+        raise ValueError(f"{log_path} started from other values of {changed}: pass them with --params "
+                         f"(its 'start'), or use another --out")
     made = {"eval_time": log["eval_time"], "objective": log.get("objective", "distance"),
             "timestep": log.get("timestep"), "method": log.get("method", "es")} | (
         {"sigma": log.get("sigma")} if log.get("method") == "cma" else {})
@@ -254,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="es: the elitist (1+6)-ES; cma: CMA-ES (optimizers.cmaes)")
     parser.add_argument("--sigma", type=float, default=0.5,
                         help="cma: initial step, in units of each parameter's step in TUNED")
+    parser.add_argument("--params", type=json_object, default=None,
+                        help="start from the packaged parameters with these overrides (a JSON object or file)")
     parser.add_argument("--apply", action="store_true", help="write the best candidate into reflex_params.json")
     args = parser.parse_args(argv)
     if args.budget < 1:
@@ -269,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     best = search(budget=args.budget, out=args.out, eval_time=args.eval_time, seed=args.seed,
                   objective=args.objective, timestep=args.timestep, workers=args.workers,
-                  method=args.method, sigma=args.sigma)
+                  method=args.method, sigma=args.sigma, start=args.params)
     print(json.dumps({k: v for k, v in best.items() if k != "delta"}, indent=2))
     if args.apply:
         apply(best["params"], f"reflex_tune budget {args.budget}, {args.eval_time} s walks, score {best['score']:.2f}")
