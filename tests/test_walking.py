@@ -197,14 +197,12 @@ def quick_run(tmp_path_factory):
 
 def test_quick_run_meets_the_linear_constraints_and_reports(quick_run, model):
     """The quick variant (12 nodes, one iteration: not an optimum) of the metabolic criterion:
-    its end keeps the prescribed speed and the periodicity (the end projection's linear
-    constraints; far from feasible it may halve its one Newton step, which leaves half of their
-    residual: 3e-5 on the walker of session 10, whose quick end has a max defect of 0.4),
+    its end meets the prescribed speed and the periodicity (the projection's linear constraints),
     the replay's floor never pulls and friction stays in the cone, the rate is physiological, and
     the summary has every field the issue names, with units."""
     out, s = quick_run
-    assert s["speed"] == pytest.approx(walking.SPEED, abs=1e-4)
-    assert s["periodicity_violation"] < 1e-4
+    assert s["speed"] == pytest.approx(walking.SPEED, abs=1e-6)
+    assert s["periodicity_violation"] < 1e-6
     assert s["stride_frequency"] == pytest.approx(0.5 / s["step_time"])
     assert walking.STEP_TIME[0] <= s["step_time"] <= walking.STEP_TIME[1]
     # the floor pulls only through eq. 5.8's 1 N/m term (a foot just above it), and friction leaves
