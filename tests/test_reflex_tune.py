@@ -6,7 +6,7 @@ import pytest
 
 from gait_envs.io import read_json
 from gait_envs.studies import reflex_tune
-from gait_envs.studies.reflex_tune import gait_cost, search
+from gait_envs.studies.reflex_tune import gait_cost, goal_cost, search
 
 
 def test_gait_cost_is_zero_on_target_and_one_per_scaled_miss():
@@ -30,6 +30,21 @@ def test_clearance_term_costs_each_swing_below_the_target_toe_height():
     assert gait_cost(**on_target, swing_clearance=[clear - scale, clear - 2 * scale]) == pytest.approx(2.5)
     # the walker of session 8 scuffs 11 mm into the floor in every swing: 4.2**2 = 17.64 each
     assert gait_cost(**on_target, swing_clearance=[-0.011] * 3) == pytest.approx(((clear + 0.011) / scale) ** 2)
+
+
+def test_goal_cost_is_free_inside_the_bands_and_one_per_scaled_miss_outside():
+    """The "goals" objective: issue 13's goals as bands with margins (SF within 8 % of 0.96 Hz,
+    peak GRF at most 1.45 BW), so a stride frequency inside its band costs nothing."""
+    sf = reflex_tune.STRIDE_FREQUENCY
+    inside = dict(speed=1.25, stride_frequency=0.93 * sf, peak_grf_bw=1.44, knee_max=-0.1, swing_clearance=[0.02])
+    assert goal_cost(**inside) == 0.0 and gait_cost(**inside) > 0.2  # gait_cost charges the 7 % SF miss
+    edge = (1 - reflex_tune.SF_BAND - reflex_tune.SF_BAND_SCALE) * sf
+    assert goal_cost(**inside | {"stride_frequency": edge}) == pytest.approx(1.0)
+    grf = reflex_tune.GOAL_PEAK_GRF + 2 * reflex_tune.GOAL_GRF_SCALE
+    assert goal_cost(**inside | {"peak_grf_bw": grf}) == pytest.approx(4.0)
+    assert goal_cost(**inside | {"speed": 1.4 + reflex_tune.SPEED_SCALE}) == pytest.approx(1.0)
+    # the packaged walker's 1.71 BW costs (0.26 / 0.05)^2 = 27 here, 0.71 under "gait"
+    assert goal_cost(1.247, 0.917, 1.71, -0.1) == pytest.approx(27.04, rel=1e-3)
 
 
 def test_a_walk_without_two_strides_scores_as_a_fall():
@@ -70,6 +85,31 @@ def test_cma_search_resumes_with_the_same_samples(tmp_path):
     assert len(a["evaluations"]) == 1 + 2 * popsize and a["evaluations"] == b["evaluations"]
     assert a["cma"] == b["cma"] and a["cma"]["generation"] == 2
     assert whole == resumed
+
+
+def test_cma_search_killed_mid_generation_resumes_without_logging_a_walk_twice(tmp_path, monkeypatch):
+    """A generation's walks and the distribution they update are written together: a search
+    stopped after a generation's walks but before its update resumes with that generation's
+    samples and logs each walk once, as an uninterrupted search does."""
+    from gait_envs.optimizers import cmaes
+
+    popsize = 4 + int(3 * np.log(len(reflex_tune.TUNED)))
+    kwargs = dict(eval_time=0.1, seed=3, objective="distance", method="cma", sigma=0.3)
+    search(budget=1 + popsize, out=tmp_path / "whole", **kwargs)
+    tell = cmaes.CMAES.tell
+
+    def killed(self, *args, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cmaes.CMAES, "tell", killed)
+    with pytest.raises(KeyboardInterrupt):
+        search(budget=1 + popsize, out=tmp_path / "killed", **kwargs)
+    assert len(read_json(tmp_path / "killed" / "search.json")["evaluations"]) == 1  # only the start walk
+    monkeypatch.setattr(cmaes.CMAES, "tell", tell)
+    search(budget=1 + popsize, out=tmp_path / "killed", **kwargs)
+    a, b = (read_json(tmp_path / d / "search.json") for d in ("whole", "killed"))
+    assert len(b["evaluations"]) == 1 + popsize and a["evaluations"] == b["evaluations"]
+    assert a["cma"] == b["cma"]
 
 
 def test_walk_steps_must_divide_the_control_period():

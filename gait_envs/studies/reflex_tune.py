@@ -21,12 +21,19 @@ Each candidate walks ``--eval-time`` seconds from the GH start posture at the RK
   contact point passes below ``CLEARANCE`` (Winter 1992's 1.29 cm, rounded down) costs its
   squared miss per ``CLEARANCE_SCALE``, averaged over the swings.  A toe that scuffs the floor
   in every swing is what trips the walker when a gain moves (docs/model-notes.md).
+- ``goals``: issue 13's goals as bands, each aimed inside its limit by a margin: speed in
+  ``SPEED_BAND``; stride frequency within ``SF_BAND`` of ``STRIDE_FREQUENCY`` (the goal allows
+  10 %), a miss scaled by ``SF_BAND_SCALE``; peak vertical GRF at most ``GOAL_PEAK_GRF`` (the
+  goal allows 1.5 BW), scaled by ``GOAL_GRF_SCALE``; knee and toe clearance as in
+  ``gait-clearance``.  Inside the bands a walker's stride frequency costs nothing, so the search
+  may trade it for a lower peak GRF, which ``gait`` and ``gait-clearance`` do not allow.
 - ``distance`` (the first tune's): distance walked before a fall or the end, less a penalty
   for a mean speed above ``MAX_SPEED``.
 
 Two methods: ``es`` (the elitist one above) and ``cma`` (``optimizers.cmaes.CMAES`` in the
 tuned parameters scaled by their steps in ``TUNED``, initial step ``--sigma``; the distribution
-is saved after each generation, so a search resumes with the same samples).
+is saved with the generation's walks, in one write, so a search resumes with the same samples
+and a kill mid-generation walks that generation again without logging any walk twice).
 
 Every evaluation is appended to ``DIR/search.json`` (atomic), so an interrupted
 search resumes where it stopped; ``--workers`` walks a generation's children in parallel
@@ -57,9 +64,14 @@ GRF_SCALE = 0.25  # BW above MAX_PEAK_GRF that costs 1
 KNEE_SCALE = 0.05  # rad of knee hyperextension (above Appendix B's 0) that costs 1
 CLEARANCE = 0.01  # m, mid-swing toe clearance aimed at (Winter 1992: 1.29 cm; thesis section 4.4)
 CLEARANCE_SCALE = 0.005  # m below CLEARANCE that costs 1
+# Objective "goals": the bands of issue 13's goals, with margins inside them.
+SF_BAND = 0.08  # fraction of STRIDE_FREQUENCY: within 8 % costs nothing (the goal: within 10 %)
+SF_BAND_SCALE = 0.02  # fraction of STRIDE_FREQUENCY outside SF_BAND that costs 1
+GOAL_PEAK_GRF = 1.45  # body weights, 0.05 under the goal's 1.5
+GOAL_GRF_SCALE = 0.05  # BW above GOAL_PEAK_GRF that costs 1
 SETTLE = 4.0  # s before the strides that are scored
 FALL_PENALTY = 100.0  # a fall scores -FALL_PENALTY + seconds walked: below any walk that stands
-OBJECTIVES = ("gait", "gait-clearance", "distance")
+OBJECTIVES = ("gait", "gait-clearance", "goals", "distance")
 METHODS = ("es", "cma")
 # Parameters searched, with the initial search step of each (in the parameter's unit).
 TUNED = {
@@ -83,15 +95,16 @@ def score(model, params: dict, eval_time: float) -> dict:
     return {"score": value, "walked": walked, "speed": speed, "fell": bool(traj["fell"])}
 
 
-def gait_score(model, params: dict, eval_time: float, *, clearance: bool = False) -> dict:
+def gait_score(model, params: dict, eval_time: float, *, clearance: bool = False, goals: bool = False) -> dict:
     """Walks ``eval_time`` s; the "gait" score (module docstring) with the measures it is made of:
     speed [m/s], stride frequency [Hz], peak vertical GRF [BW] and largest knee angle [rad]
     over the strides after ``SETTLE`` s; with ``clearance`` ("gait-clearance") also the lowest
-    mid-swing toe height of each swing [m] (``reflex_walk.swing_clearance``)."""
+    mid-swing toe height of each swing [m] (``reflex_walk.swing_clearance``); with ``goals`` the
+    "goals" bands (``goal_cost``) instead of ``gait_cost``."""
     from gait_envs.models import body_weight
     from gait_envs.studies.reflex_walk import analyse, swing_clearance
 
-    traj = walk(model, duration=eval_time, params=params)
+    traj = walk(model, duration=eval_time, params=params, metabolic=False)  # the rate is not scored
     walked, fell = float(traj["duration"]), bool(traj["fell"])
     settle = min(SETTLE, 0.5 * walked)
     m = analyse(traj, body_weight=body_weight(model), x_index=model.joint("x").qposadr[0], settle=settle)
@@ -105,8 +118,9 @@ def gait_score(model, params: dict, eval_time: float, *, clearance: bool = False
         record["swing_clearance"] = swings.tolist()
     if fell or m["strides"] < 2 or (swings is not None and len(swings) == 0):
         return record | {"score": -FALL_PENALTY + walked}
-    return record | {"score": -gait_cost(m["speed"], m["stride_frequency"], m["peak_grf_bw"], knee_max,
-                                         swing_clearance=swings)}
+    cost = goal_cost if goals else gait_cost
+    return record | {"score": -cost(m["speed"], m["stride_frequency"], m["peak_grf_bw"], knee_max,
+                                    swing_clearance=swings)}
 
 
 def gait_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_max: float, *,
@@ -118,11 +132,27 @@ def gait_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_ma
     cost = ((speed - np.clip(speed, low, high)) / SPEED_SCALE) ** 2
     cost += ((stride_frequency - STRIDE_FREQUENCY) / (0.1 * STRIDE_FREQUENCY)) ** 2
     cost += (max(peak_grf_bw - MAX_PEAK_GRF, 0.0) / GRF_SCALE) ** 2
-    cost += (max(knee_max, 0.0) / KNEE_SCALE) ** 2
+    return float(cost + _knee_and_clearance_cost(knee_max, swing_clearance))
+
+
+def goal_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_max: float, *,
+              swing_clearance=None) -> float:
+    """The "goals" cost: squared, scaled misses of the bands (module docstring); 0 inside all."""
+    low, high = SPEED_BAND
+    cost = ((speed - np.clip(speed, low, high)) / SPEED_SCALE) ** 2
+    sf_miss = max(abs(stride_frequency / STRIDE_FREQUENCY - 1.0) - SF_BAND, 0.0)
+    cost += (sf_miss / SF_BAND_SCALE) ** 2
+    cost += (max(peak_grf_bw - GOAL_PEAK_GRF, 0.0) / GOAL_GRF_SCALE) ** 2
+    return float(cost + _knee_and_clearance_cost(knee_max, swing_clearance))
+
+
+def _knee_and_clearance_cost(knee_max: float, swing_clearance) -> float:
+    """Knee hyperextension, and the mean squared miss of ``CLEARANCE`` over the swings if given."""
+    cost = (max(knee_max, 0.0) / KNEE_SCALE) ** 2
     if swing_clearance is not None:
         misses = np.maximum(CLEARANCE - np.asarray(swing_clearance, dtype=float), 0.0) / CLEARANCE_SCALE
         cost += float(np.mean(misses ** 2)) if misses.size else 0.0
-    return float(cost)
+    return cost
 
 
 _WORKER: dict = {}
@@ -140,7 +170,8 @@ def _worker_init(timestep: float | None) -> None:
 def _evaluate(objective: str, params: dict, eval_time: float) -> dict:
     if objective == "distance":
         return score(_WORKER["model"], params, eval_time)
-    return gait_score(_WORKER["model"], params, eval_time, clearance=objective == "gait-clearance")
+    return gait_score(_WORKER["model"], params, eval_time, clearance=objective in ("gait-clearance", "goals"),
+                      goals=objective == "goals")
 
 
 def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: str = "gait",
@@ -180,7 +211,7 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
         return {n: base[n] + d if n in SIGNED else max(base[n] + d, 0.0) for n, d in zip(names, delta)}
 
     with worker_pool(workers, initializer=_worker_init, initargs=(timestep,)) as pool:
-        def record(deltas: list[np.ndarray]) -> list[dict]:
+        def record(deltas: list[np.ndarray], *, save: bool = True) -> list[dict]:
             futures = [pool.submit(_evaluate, objective, dict(base) | candidate(d), eval_time) for d in deltas]
             results = []
             for delta, future in zip(deltas, futures):
@@ -188,7 +219,8 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
                 log["evaluations"].append(result)
                 results.append(result)
                 print(_progress_line(len(log["evaluations"]), budget, result), file=sys.stderr, flush=True)
-            write_json(log_path, log)
+            if save:
+                write_json(log_path, log)
             return results
 
         if not log["evaluations"]:
@@ -197,10 +229,10 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
             es = CMAES.from_state(log["cma"]) if "cma" in log else CMAES(np.zeros(len(names)), sigma, seed=seed)
             while len(log["evaluations"]) + es.popsize <= budget:
                 x = es.ask()
-                children = record([row * step0 for row in x])
+                children = record([row * step0 for row in x], save=False)
                 es.tell(x, [-c["score"] for c in children])
                 log["cma"] = es.state()
-                write_json(log_path, log)
+                write_json(log_path, log)  # a generation's walks and the distribution they updated, together
                 best = max(log["evaluations"], key=lambda e: e["score"])
                 print(f"reflex-tune generation {es.generation}: best score {best['score']:.2f}, "
                       f"step {es.sigma:.3f}", file=sys.stderr, flush=True)
@@ -255,8 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-time", type=float, default=20.0, help="seconds each candidate walks")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--objective", choices=OBJECTIVES, default="gait",
-                        help="gait: issue 13's speed, stride frequency, peak GRF and knee targets; distance: the first "
-                             "tune's distance walked")
+                        help="gait: issue 13's speed, stride frequency, peak GRF and knee targets; gait-clearance: "
+                             "with the toe clearance; goals: issue 13's goals as bands, with the toe clearance; "
+                             "distance: the first tune's distance walked")
     parser.add_argument("--timestep", type=float, default=None,
                         help="RK4 step of the walks [s] (default: the model file's); must divide the 1 ms control period")
     parser.add_argument("--workers", type=int, default=1, help="children walked in parallel processes")
