@@ -270,6 +270,23 @@ def test_swing_clearance_reads_the_swinging_foot_height(quick_walk, musculo_mode
     assert len(swing_clearance(musculo_model, quick_walk, body_weight=bw, settle=2.9)) == 0
 
 
+def test_a_walk_without_the_metabolic_read_out_is_the_same_walk(quick_walk, musculo_model):
+    """``walk(metabolic=False)`` (the tuner's: the rate is not scored) only skips the read-out:
+    the states and GRFs are the recorded walk's, and the gait analysis gives the rate as nan."""
+    from gait_envs.controllers.reflex import walk
+    from gait_envs.models import body_weight
+    from gait_envs.studies.reflex_walk import analyse
+
+    lean = walk(musculo_model, duration=3.0, metabolic=False)
+    assert lean["metabolic"].size == 0 and quick_walk["metabolic"].shape == (3000,)
+    np.testing.assert_array_equal(lean["qpos"], quick_walk["qpos"])
+    np.testing.assert_array_equal(lean["grf"], quick_walk["grf"])
+    kwargs = dict(body_weight=body_weight(musculo_model), x_index=musculo_model.joint("x").qposadr[0], settle=0.5)
+    with_rate, without = analyse(quick_walk, **kwargs), analyse(lean, **kwargs)
+    assert np.isfinite(with_rate["metabolic_rate"]) and np.isnan(without["metabolic_rate"])
+    assert without["peak_grf_bw"] == with_rate["peak_grf_bw"] and without["speed"] == with_rate["speed"]
+
+
 def test_walk_obeys_sol_force_feedback_in_stance(musculo_model):
     """In closed loop, SOL's excitation in stance is S0 + G F_SOL/F_max of 20 ms before."""
     import mujoco

@@ -307,7 +307,7 @@ def control_substeps(timestep: float) -> int:
 
 
 def walk(model, *, duration: float, params: Mapping[str, float] | None = None, stop_on_fall: bool = True,
-         record: bool = True, progress=None) -> dict[str, np.ndarray]:
+         record: bool = True, metabolic: bool = True, progress=None) -> dict[str, np.ndarray]:
     """Simulates reflex walking from ``walking_posture`` for ``duration`` seconds.
 
     The controller runs every ``CONTROL_DT``; its excitations are held in between.
@@ -318,7 +318,8 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
     forces), ``com_velocity`` (whole-body COM (x, z) at the nodes, m/s); ``fell``
     and ``duration`` (time walked).  ``grf`` samples the contact law at the
     nodes; ``impulse_grf`` gives the interval-mean total GRF from the momentum change.  ``progress(t)`` is called
-    every simulated second.  ``record=False`` keeps only ``t``, ``qpos`` (fast, for searches).
+    every simulated second.  ``record=False`` keeps only ``t``, ``qpos`` (fast, for searches);
+    ``metabolic=False`` leaves ``metabolic`` empty (its Python read-out is a third of a recorded walk's time).
     """
     import mujoco
 
@@ -348,7 +349,8 @@ def walk(model, *, duration: float, params: Mapping[str, float] | None = None, s
             rec["act"].append(data.act.copy())
             rec["ctrl"].append(data.ctrl.copy())
             rec["grf"].append([biped.contact_force(s) for s in SIDES])
-            rec["metabolic"].append(biped.metabolic_rate())
+            if metabolic:
+                rec["metabolic"].append(biped.metabolic_rate())
             rec["activation"].append(biped.activations[activation_order])
             rec["moment"].append(data.qfrc_actuator.copy())
             mujoco.mj_subtreeVel(model, data)

@@ -78,7 +78,8 @@ def analyse(traj: dict[str, np.ndarray], *, body_weight: float, x_index: int, se
         "stride_frequency": float(1.0 / durations.mean()),
         "peak_grf_bw": float(np.mean(peaks)),
         "peak_grf_bw_sd": float(np.std(peaks)),
-        "metabolic_rate": float(traj["metabolic"][a:b].mean()),  # W/kg
+        # W/kg; nan for a walk made without the rate (``walk(metabolic=False)``)
+        "metabolic_rate": float(traj["metabolic"][a:b].mean()) if len(traj["metabolic"]) else float("nan"),
     }
 
 
