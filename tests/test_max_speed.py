@@ -256,6 +256,29 @@ def test_audit_reports_the_knee_stop_and_the_velocity_clamp(model):
     assert set(audit["fibre_velocity_clamp_samples"]) == {"shortening", "lengthening", "of"}
 
 
+def test_a_slack_tendon_reads_as_an_unloaded_fibre_not_the_clamp(model):
+    """A fibre longer than its musculotendon less the slack length carries no tendon force; with
+    no passive force either it shortens at v_max (vbar -1, f_v's argument 0): the audit counts it
+    as a slack tendon, not as the velocity clamp (the max-speed flight end's vbar minimum)."""
+    from gait_envs import muscle as hill
+
+    sol = simulated(model, n_nodes=3)
+    params = hill.parameters(model)
+    sol_r = list(params.names).index("SOL_R")
+    data = mujoco.MjData(model)
+    data.qpos[:], data.act[:] = sol["qpos"][0], sol["act"][0]
+    mujoco.mj_forward(model, data)
+    l_mt = hill.musculotendon_length(model, data, params)[sol_r]
+    l_slack, l_opt = params.bias[sol_r, 0], params.l_opt[sol_r]
+    fibre = min(l_mt - 0.9 * l_slack, 1.0 * l_opt)  # tendon 10 % short of slack, fibre at most l_opt
+    assert l_mt - fibre < l_slack
+    sol["act"][:, model.actuator_actadr[params.actuator[sol_r]]] = fibre
+    audit = loophole_audit(model, replay(model, sol, substeps=1))
+    assert audit["slack_tendon_samples"] >= 1 and "SOL_R" in audit["slack_tendon_muscles"]
+    assert audit["vbar_range"][0] == pytest.approx(-1.0)
+    assert "SOL_R" not in audit["fibre_velocity_clamp_muscles"]
+
+
 def test_step_measures_of_a_mirrored_stride(model):
     """Measures of a simulated piece against their definitions; the stride's second half is the
     first mirrored."""

@@ -203,7 +203,8 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
     """What an optimum must not lean on (issue 11): friction beyond the Coulomb cone at any
     contact point, a floor that pulls, the fibre-velocity clamp of muscle.c (the f_v inverse's
     argument outside [f_v(-1), f_v(2)]) and the passive joint stops (moments beyond the range),
-    each against the largest muscle moment at that joint.  Also the friction impulse of points
+    each against the largest muscle moment at that joint; the samples of fibres with a slack
+    tendon (vbar -1 exactly, legal, at the clamp's edge but not beyond it).  Also the friction impulse of points
     that slide (load above ``SLIDING_LOAD``, friction at ``SLIDING_SHARE`` of the cone or more):
     legal Coulomb friction, but a gait that pushes on sliding feet is a warning sign.  Forces in
     N, moments in N m."""
@@ -232,6 +233,10 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
                                          "of": int(arg.size)},
         "fibre_velocity_clamp_muscles": sorted({str(params.names[k]) for k in np.flatnonzero((below | above).any(axis=0))}),
         "vbar_range": [float(fine["vbar"].min()), float(fine["vbar"].max())],
+        # Unloaded fibres (slack tendon, no passive force: argument 0 = f_v(-1)) shorten at -v_max
+        # by the Hill relation itself, not by the clamp: the vbar_range minimum of -1 they give.
+        "slack_tendon_samples": int((arg == 0.0).sum()),
+        "slack_tendon_muscles": sorted({str(params.names[k]) for k in np.flatnonzero((arg == 0.0).any(axis=0))}),
         "max_joint_stop_moment_nm": {str(j): float(v) for j, v in zip(fine["leg_joints"], stop)},
         "max_joint_moment_nm": {str(j): float(v) for j, v in zip(fine["leg_joints"], muscle_peak)},
     }
