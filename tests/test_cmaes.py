@@ -14,14 +14,26 @@ def run(es: CMAES, f, generations: int) -> CMAES:
     return es
 
 
+def run_to(es: CMAES, f, tolerance: float, budget: int) -> tuple[CMAES, int]:
+    """Generations until f(mean) < tolerance (or the budget): the count, not one generation's
+    value, is what a rounding difference between numpy builds cannot move across a threshold."""
+    for generation in range(1, budget + 1):
+        x = es.ask()
+        es.tell(x, [f(row) for row in x])
+        if f(es.mean) < tolerance:
+            return es, generation
+    return es, budget + 1
+
+
 def test_minimises_an_ill_conditioned_ellipsoid():
     """f = sum (10^(2i/(n-1)) (x_i - 1))^2 in 8-D: condition 1e4, minimum 0 at x = 1; CMA-ES
-    learns the axes' scales and reaches it from x = 0 (a fixed-step ES would not in this budget)."""
+    learns the axes' scales and reaches it from x = 0 (seeds 0-7 take 299-336 generations to
+    1e-10; a fixed-step ES would not in this budget)."""
     n = 8
     scale = 10.0 ** (2 * np.arange(n) / (n - 1))
     f = lambda x: float(np.sum((scale * (x - 1)) ** 2))  # noqa: E731
-    es = run(CMAES(np.zeros(n), 0.5, seed=3), f, 300)
-    assert f(es.mean) < 1e-8
+    es, generations = run_to(CMAES(np.zeros(n), 0.5, seed=3), f, 1e-10, 450)
+    assert generations <= 450 and f(es.mean) < 1e-10
     assert np.allclose(es.mean, 1.0, atol=1e-5)
     # the learnt covariance's axes follow the inverse scales: the longest is the first coordinate's
     values, vectors = np.linalg.eigh(es.cov)
@@ -30,8 +42,8 @@ def test_minimises_an_ill_conditioned_ellipsoid():
 
 def test_rosenbrock_is_solved():
     f = lambda x: float(np.sum(100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2))  # noqa: E731
-    es = run(CMAES(np.zeros(5), 0.3, seed=0), f, 600)
-    assert f(es.mean) < 1e-8
+    es, generations = run_to(CMAES(np.zeros(5), 0.3, seed=0), f, 1e-10, 450)  # seeds 0-7: 242-300
+    assert generations <= 450 and f(es.mean) < 1e-10
 
 
 def test_state_round_trip_gives_the_same_generations():
