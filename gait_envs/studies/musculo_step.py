@@ -216,6 +216,7 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
     high = hill.force_velocity(hill.VBAR_MAX, params.gain[:, 5], params.gain[:, 6])
     arg = fine["force_velocity_argument"]
     below, above = arg < low - VBAR_MARGIN, arg > high + VBAR_MARGIN
+    slack = arg == 0.0  # no tendon and no passive force: vbar -1 by the Hill relation, not the clamp
     stop = np.abs(fine["stop_moment"]).max(axis=0)
     muscle_peak = np.abs(fine["moment"]).max(axis=0)
     weight = body_weight(model)
@@ -233,10 +234,8 @@ def loophole_audit(model: mujoco.MjModel, fine: dict) -> dict:
                                          "of": int(arg.size)},
         "fibre_velocity_clamp_muscles": sorted({str(params.names[k]) for k in np.flatnonzero((below | above).any(axis=0))}),
         "vbar_range": [float(fine["vbar"].min()), float(fine["vbar"].max())],
-        # Unloaded fibres (slack tendon, no passive force: argument 0 = f_v(-1)) shorten at -v_max
-        # by the Hill relation itself, not by the clamp: the vbar_range minimum of -1 they give.
-        "slack_tendon_samples": int((arg == 0.0).sum()),
-        "slack_tendon_muscles": sorted({str(params.names[k]) for k in np.flatnonzero((arg == 0.0).any(axis=0))}),
+        "slack_tendon_samples": int(slack.sum()),
+        "slack_tendon_muscles": sorted({str(params.names[k]) for k in np.flatnonzero(slack.any(axis=0))}),
         "max_joint_stop_moment_nm": {str(j): float(v) for j, v in zip(fine["leg_joints"], stop)},
         "max_joint_moment_nm": {str(j): float(v) for j, v in zip(fine["leg_joints"], muscle_peak)},
     }

@@ -33,7 +33,8 @@ Each candidate walks ``--eval-time`` seconds from the GH start posture at the RK
 Two methods: ``es`` (the elitist one above) and ``cma`` (``optimizers.cmaes.CMAES`` in the
 tuned parameters scaled by their steps in ``TUNED``, initial step ``--sigma``; the distribution
 is saved with the generation's walks, in one write, so a search resumes with the same samples
-and a kill mid-generation walks that generation again without logging any walk twice).
+and a kill mid-generation walks that generation again without logging any walk twice; the
+``es`` step factor is written with its generation likewise).
 
 Every evaluation is appended to ``DIR/search.json`` (atomic), so an interrupted
 search resumes where it stopped; ``--workers`` walks a generation's children in parallel
@@ -128,27 +129,26 @@ def gait_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_ma
     """Sum of the squared, scaled misses of the "gait" targets by a walk that stands (0: all met);
     with ``swing_clearance`` (each swing's lowest toe height [m]) also their mean squared miss of
     ``CLEARANCE``."""
-    low, high = SPEED_BAND
-    cost = ((speed - np.clip(speed, low, high)) / SPEED_SCALE) ** 2
-    cost += ((stride_frequency - STRIDE_FREQUENCY) / (0.1 * STRIDE_FREQUENCY)) ** 2
+    cost = ((stride_frequency - STRIDE_FREQUENCY) / (0.1 * STRIDE_FREQUENCY)) ** 2
     cost += (max(peak_grf_bw - MAX_PEAK_GRF, 0.0) / GRF_SCALE) ** 2
-    return float(cost + _knee_and_clearance_cost(knee_max, swing_clearance))
+    return float(cost + _speed_knee_and_clearance_cost(speed, knee_max, swing_clearance))
 
 
 def goal_cost(speed: float, stride_frequency: float, peak_grf_bw: float, knee_max: float, *,
               swing_clearance=None) -> float:
     """The "goals" cost: squared, scaled misses of the bands (module docstring); 0 inside all."""
+    sf_miss = max(abs(stride_frequency / STRIDE_FREQUENCY - 1.0) - SF_BAND, 0.0)
+    cost = (sf_miss / SF_BAND_SCALE) ** 2
+    cost += (max(peak_grf_bw - GOAL_PEAK_GRF, 0.0) / GOAL_GRF_SCALE) ** 2
+    return float(cost + _speed_knee_and_clearance_cost(speed, knee_max, swing_clearance))
+
+
+def _speed_knee_and_clearance_cost(speed: float, knee_max: float, swing_clearance) -> float:
+    """The terms both gait costs share: speed outside ``SPEED_BAND``, knee hyperextension, and the
+    mean squared miss of ``CLEARANCE`` over the swings if given."""
     low, high = SPEED_BAND
     cost = ((speed - np.clip(speed, low, high)) / SPEED_SCALE) ** 2
-    sf_miss = max(abs(stride_frequency / STRIDE_FREQUENCY - 1.0) - SF_BAND, 0.0)
-    cost += (sf_miss / SF_BAND_SCALE) ** 2
-    cost += (max(peak_grf_bw - GOAL_PEAK_GRF, 0.0) / GOAL_GRF_SCALE) ** 2
-    return float(cost + _knee_and_clearance_cost(knee_max, swing_clearance))
-
-
-def _knee_and_clearance_cost(knee_max: float, swing_clearance) -> float:
-    """Knee hyperextension, and the mean squared miss of ``CLEARANCE`` over the swings if given."""
-    cost = (max(knee_max, 0.0) / KNEE_SCALE) ** 2
+    cost += (max(knee_max, 0.0) / KNEE_SCALE) ** 2
     if swing_clearance is not None:
         misses = np.maximum(CLEARANCE - np.asarray(swing_clearance, dtype=float), 0.0) / CLEARANCE_SCALE
         cost += float(np.mean(misses ** 2)) if misses.size else 0.0
@@ -211,7 +211,8 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
         return {n: base[n] + d if n in SIGNED else max(base[n] + d, 0.0) for n, d in zip(names, delta)}
 
     with worker_pool(workers, initializer=_worker_init, initargs=(timestep,)) as pool:
-        def record(deltas: list[np.ndarray], *, save: bool = True) -> list[dict]:
+        def record(deltas: list[np.ndarray]) -> list[dict]:
+            """Walks the candidates and appends their records to the log (its caller writes it)."""
             futures = [pool.submit(_evaluate, objective, dict(base) | candidate(d), eval_time) for d in deltas]
             results = []
             for delta, future in zip(deltas, futures):
@@ -219,20 +220,21 @@ def search(*, budget: int, out: Path, eval_time: float, seed: int, objective: st
                 log["evaluations"].append(result)
                 results.append(result)
                 print(_progress_line(len(log["evaluations"]), budget, result), file=sys.stderr, flush=True)
-            if save:
-                write_json(log_path, log)
             return results
 
+        # Each write holds a generation's walks with the search state they updated (the CMA
+        # distribution, the ES step factor): a search killed between them walks that generation again.
         if not log["evaluations"]:
             record([np.zeros(len(names))])
+            write_json(log_path, log)
         if method == "cma":
             es = CMAES.from_state(log["cma"]) if "cma" in log else CMAES(np.zeros(len(names)), sigma, seed=seed)
             while len(log["evaluations"]) + es.popsize <= budget:
                 x = es.ask()
-                children = record([row * step0 for row in x], save=False)
+                children = record([row * step0 for row in x])
                 es.tell(x, [-c["score"] for c in children])
                 log["cma"] = es.state()
-                write_json(log_path, log)  # a generation's walks and the distribution they updated, together
+                write_json(log_path, log)
                 best = max(log["evaluations"], key=lambda e: e["score"])
                 print(f"reflex-tune generation {es.generation}: best score {best['score']:.2f}, "
                       f"step {es.sigma:.3f}", file=sys.stderr, flush=True)
