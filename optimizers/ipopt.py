@@ -246,10 +246,33 @@ class _Monitor(ca.Callback):
         return a.objective < b.objective if fa else a.violation < b.violation
 
 
+def pushed_start(w: np.ndarray, lower: np.ndarray, upper: np.ndarray, options: SolverOptions) -> np.ndarray:
+    """``w`` moved off its bounds as IPOPT's initialisation moves it (by bound_push x max(1, |bound|),
+    at most bound_frac of a two-sided range).  IPOPT pushes off bounds it has first relaxed by
+    bound_relax_factor (1e-8), so it leaves this start where it is.  IPOPT takes its gradient-based
+    scaling at the start it is given and iterates from the pushed one: given an unpushed start it
+    evaluates the defect Jacobian (1 + nx + nu rollouts of every interval) at both.  Fixed
+    variables (lower == upper) are left alone."""
+    w = np.asarray(w, dtype=float).copy()
+    frac = min(options.bound_frac, 0.5)
+    width = upper - lower
+    free = width > 0
+    with np.errstate(invalid="ignore"):
+        p_lo = options.bound_push * np.maximum(1.0, np.abs(lower))
+        p_hi = options.bound_push * np.maximum(1.0, np.abs(upper))
+        two_sided = np.isfinite(width)
+        p_lo = np.where(two_sided, np.minimum(p_lo, frac * width), p_lo)
+        p_hi = np.where(two_sided, np.minimum(p_hi, frac * width), p_hi)
+        lo = np.where(free & np.isfinite(lower), lower + p_lo, -np.inf)
+        hi = np.where(free & np.isfinite(upper), upper - p_hi, np.inf)
+    return np.where(free, np.minimum(np.maximum(w, lo), hi), w)
+
+
 def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = SolverOptions(), *,
           out_dir: Path | None = None, resume: bool = False) -> SolveResult:
-    """Solves the NLP from ``guess`` (or from ``out_dir``'s checkpoint with ``resume``)."""
-    w0 = shooting.check_guess(guess)
+    """Solves the NLP from ``guess`` (or from ``out_dir``'s checkpoint with ``resume``), the
+    guess first moved off its bounds as IPOPT would move it (``pushed_start``)."""
+    w0 = pushed_start(shooting.check_guess(guess), shooting.scaled_lower, shooting.scaled_upper, options)
     w = ca.MX.sym("w", shooting.n_var)
     defects = _Defects(shooting)
     extra, lbe, ube, _ = shooting.constraints(w)

@@ -282,6 +282,37 @@ def test_bad_settings_raise_before_solving():
         SolverOptions(constraint_tolerance=0.0)
 
 
+def test_one_ipopt_iteration_takes_a_defect_jacobian_per_iterate(monkeypatch):
+    """IPOPT takes its gradient scaling at the start it is given and iterates from that start
+    pushed off its bounds; ``solve`` pushes it first (``pushed_start``), so one Jacobian serves
+    both: two for one iteration, not three (each is 1 + nx + nu rollouts of every interval)."""
+    from dataclasses import replace
+
+    from gait_envs.optimizers import ipopt
+
+    distance = 1.5
+    p = point_mass_problem(distance)
+    line = line_guess(p, distance, 3.0)
+    guess = Guess(line.final_time, line.states, np.full_like(line.controls, FORCE))  # on the bound
+
+    def points(push) -> int:
+        monkeypatch.setattr(ipopt, "pushed_start", push)
+        shooting = MultipleShooting(p)
+        seen, jacobian = set(), shooting.jacobian
+        shooting.jacobian = lambda w: seen.add(np.asarray(w).tobytes()) or jacobian(w)
+        solve(shooting, guess, replace(QUIET, max_iterations=1))
+        return len(seen)
+
+    pushed_start = ipopt.pushed_start
+    assert points(pushed_start) == 2
+    assert points(lambda w, lower, upper, options: w) == 3  # IPOPT's own push: one Jacobian more
+    w = np.array([0.0, 0.5, -0.5, 0.2, 0.3])
+    lower, upper = np.array([0.0, -0.5, -0.5, -np.inf, 0.3]), np.array([1.0, 0.5, np.inf, np.inf, 0.3])
+    pushed = pushed_start(w, lower, upper, QUIET)
+    push = QUIET.bound_push
+    np.testing.assert_allclose(pushed, [push, 0.5 - push, -0.5 + push, 0.2, 0.3])
+
+
 def test_ipopt_sees_the_sparse_defect_jacobian(slip_model):
     """CasADi's Jacobian of the defect callback has the declared sparsity, not a dense
     block (a dense one made IPOPT factor a dense KKT matrix: 860k instead of 16k nonzeros
