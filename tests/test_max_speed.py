@@ -357,13 +357,14 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
 def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
     """--resume reads the finished walk stage back and continues the run and sprint stages, which
     ended infeasible, from their ends (the quick variant is infeasible by design), the sprint's
-    speed continuation from its checkpoint."""
+    speed continuation from its checkpoint.  No iterations this time: what is tested is what is
+    read back and where each stage goes on from."""
     import argparse
 
     out, first = quick_run
     parser = argparse.ArgumentParser()
     max_speed.add_arguments(parser)
-    args = parser.parse_args(["--threads", "2", "--resume"])
+    args = parser.parse_args(["--threads", "2", "--resume", "--run-iterations", "0", "--sprint-iterations", "0"])
     args.out, args.quick, args.video = out, True, None
     again = max_speed.run(args)
     printed = capsys.readouterr().out
@@ -380,7 +381,7 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
     """--flight-liftoffs puts the flight stage between the run and the sprint: the quick chain,
     resumed from the quick run's walk and run stages, solves it (``--stop-after flight``: and ends
     there) and starts the sprint from it; a sprint stage solved from the run is refused, not read
-    back."""
+    back.  No IPOPT iterations: the stages' order and records are tested, not their solves."""
     import argparse
     import shutil
 
@@ -389,7 +390,8 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
         shutil.copytree(out / name, tmp_path / name)
     parser = argparse.ArgumentParser()
     max_speed.add_arguments(parser)
-    args = parser.parse_args(["--threads", "2", "--resume", "--flight-liftoffs", "1,0.8", "--stop-after", "flight"])
+    args = parser.parse_args(["--threads", "2", "--resume", "--flight-liftoffs", "1,0.8", "--stop-after", "flight",
+                              "--run-iterations", "0", "--sprint-iterations", "0"])
     args.out, args.quick, args.video = tmp_path, True, None
     stopped = max_speed.run(args)
     assert stopped["stopped_after"] == "flight" and set(stopped["stages"]) == {"walk", "run", "flight"}

@@ -113,8 +113,10 @@ class ChainSettings:
 # From an infeasible start (a restoration that did not converge): IPOPT's own barrier start and bound push,
 # so that variables on their bounds (activations and excitations at 0.01, the knee at 0) move freely.
 INFEASIBLE_SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6)
-QUICK = ChainSettings(nodes=12, continuation_steps=1, restoration_iterations=1, run_iterations=1, sprint_iterations=1,
-                      speed_steps=1, timestep=MAX_TIMESTEP, verify_timestep=0.0)  # a pipeline check, not a solve
+# A pipeline check, not a solve: one IPOPT iteration per stage and no Levenberg-Marquardt steps (each
+# costs a Jacobian, 1 + nx + nu rollouts of the whole step: 15 s at 12 nodes and 0.1 ms on 2 cores).
+QUICK = ChainSettings(nodes=12, continuation_steps=1, restoration_iterations=0, run_iterations=1, sprint_iterations=1,
+                      speed_steps=1, timestep=MAX_TIMESTEP, verify_timestep=0.0)
 WALK_MODEL_NOTE = "walk stage on the 11-point walking model (the reflex walk's own), later stages on heel and ball"
 THESIS = {  # Ch. 5, nominal maximum-speed sprint (§5.3)
     "speed": 6.10, "stride_length": 2.78, "stride_frequency": 2.19, "peak_grf_bw": 3.96, "contact_fraction": 0.279,
