@@ -257,12 +257,9 @@ def pushed_start(w: np.ndarray, lower: np.ndarray, upper: np.ndarray, options: S
     frac = min(options.bound_frac, 0.5)
     width = upper - lower
     free = width > 0
-    with np.errstate(invalid="ignore"):
-        p_lo = options.bound_push * np.maximum(1.0, np.abs(lower))
-        p_hi = options.bound_push * np.maximum(1.0, np.abs(upper))
-        two_sided = np.isfinite(width)
-        p_lo = np.where(two_sided, np.minimum(p_lo, frac * width), p_lo)
-        p_hi = np.where(two_sided, np.minimum(p_hi, frac * width), p_hi)
+    with np.errstate(invalid="ignore"):  # an infinite bound's push is inf, and masked below
+        p_lo = np.minimum(options.bound_push * np.maximum(1.0, np.abs(lower)), frac * width)  # one-sided: width inf
+        p_hi = np.minimum(options.bound_push * np.maximum(1.0, np.abs(upper)), frac * width)
         lo = np.where(free & np.isfinite(lower), lower + p_lo, -np.inf)
         hi = np.where(free & np.isfinite(upper), upper - p_hi, np.inf)
     return np.where(free, np.minimum(np.maximum(w, lo), hi), w)
