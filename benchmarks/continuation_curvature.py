@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from gait_envs.io import read_solution
-from gait_envs.optimizers import MeanVelocity, MultipleShooting, solution_guess
+from gait_envs.optimizers import MeanVelocity, MultipleShooting, solution_guess, solution_substeps
 from gait_envs.optimizers.feasibility import _bounded_step, _setup
 from gait_envs.studies import max_speed
 
@@ -38,7 +38,7 @@ def main() -> None:
     sol, run = read_solution(args.solution), read_solution(args.run)
     guess = solution_guess(sol)
     n = len(guess.states)
-    substeps = int(round((sol["t"][1] - sol["t"][0]) / sol["timestep"][0]))
+    substeps = solution_substeps(sol)
     speed = (guess.states[-1, 0] - guess.states[0, 0]) / guess.final_time
     problem = max_speed.sprint_problem(model, n_nodes=n, substeps=substeps,
                                        step_length=float(run["qpos"][-1, 0] - run["qpos"][0, 0]),

@@ -83,7 +83,7 @@ def main(argv=None) -> None:
     print(f"{'contact':<8} {'integrator':<10} {'step [ms]':>9} {'median gain':>11} {'max gain':>10} amplifying")
     if args.solution is not None:
         sol = read_solution(args.solution)
-        own = float(sol["timestep"][0])
+        own = float(np.min(sol["timestep"]))  # the finest interval's
         interval = float(sol["t"][1] - sol["t"][0])
         for timestep in sorted({interval / max(1, round(interval / h)) for h in (1e-4, own, own / 2)}, reverse=True):
             model = load_model(MUSCULO_BIPED)

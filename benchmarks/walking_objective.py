@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from gait_envs.io import read_solution
-from gait_envs.optimizers import MultipleShooting, solution_guess
+from gait_envs.optimizers import MultipleShooting, solution_guess, solution_substeps
 from gait_envs.studies import walking
 from gait_envs.studies.walking_terms import EFFORTS
 
@@ -30,7 +30,7 @@ def main() -> None:
     sol = read_solution(args.solution)
     guess = solution_guess(sol)
     n = len(guess.states)
-    substeps = int(round((sol["t"][1] - sol["t"][0]) / sol["timestep"][0]))
+    substeps = solution_substeps(sol)
     model = walking.walking_model()
     step_length = float(guess.states[-1, 0] - guess.states[0, 0])
     rng = np.random.default_rng(0)

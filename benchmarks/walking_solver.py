@@ -19,7 +19,7 @@ from dataclasses import replace
 import casadi as ca
 
 from gait_envs.io import read_solution
-from gait_envs.optimizers import MultipleShooting, project_result, solution_guess, solve
+from gait_envs.optimizers import MultipleShooting, project_result, solution_guess, solution_substeps, solve
 from gait_envs.studies import max_speed, walking
 
 
@@ -36,7 +36,7 @@ def main() -> None:
     args = parser.parse_args()
     sol = read_solution(args.solution)
     guess = solution_guess(sol)
-    substeps = int(round((sol["t"][1] - sol["t"][0]) / sol["timestep"][0]))
+    substeps = solution_substeps(sol)
     problem, _ = walking.declare(walking.walking_model(), n_nodes=len(guess.states), substeps=substeps,
                                  step_length=float(guess.states[-1, 0] - guess.states[0, 0]), effort=args.effort,
                                  weights=walking.parse_weights(args.weights))

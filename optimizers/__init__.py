@@ -11,11 +11,12 @@ from gait_envs.optimizers.ipopt import SolveResult, SolverOptions, solve
 from gait_envs.optimizers.objectives import (AverageSpeed, ControlEffort, Displacement, FinalTime, MeanVelocity,
                                              SquaredStateIntegral)
 from gait_envs.optimizers.problem import ShootingProblem, StateLayout, SymmetryMapping
-from gait_envs.optimizers.shooting import Guess, MultipleShooting, resample, solution_arrays, solution_guess
+from gait_envs.optimizers.shooting import (Guess, MultipleShooting, resample, solution_arrays, solution_guess,
+                                          solution_substeps)
 
 __all__ = [
     "AverageSpeed", "ControlEffort", "Displacement", "FinalTime", "Guess", "MeanVelocity", "MultipleShooting",
     "ProblemFactory", "ProjectedStart", "ShootingProblem", "SolveResult", "SolverOptions", "SquaredStateIntegral",
     "StageDriver", "StageSettings", "StagedSolution", "StateLayout", "SymmetryMapping", "Verification", "project_result",
-    "resample", "solution_arrays", "solution_guess", "solve", "substeps_for",
+    "resample", "solution_arrays", "solution_guess", "solution_substeps", "solve", "substeps_for",
 ]

@@ -29,9 +29,10 @@ from gait_envs.optimizers.shooting import Guess, MultipleShooting, solution_arra
 
 
 class ProblemFactory(Protocol):
-    """Builds the problem for a node count, RK4 substeps per interval and an upper bound on t_f."""
+    """Builds the problem for a node count, RK4 substeps (one count, or one per interval) and an
+    upper bound on t_f."""
 
-    def __call__(self, *, n_nodes: int, substeps: int, final_time_max: float) -> ShootingProblem: ...
+    def __call__(self, *, n_nodes: int, substeps, final_time_max: float) -> ShootingProblem: ...
 
 
 @dataclass(frozen=True)
@@ -284,13 +285,17 @@ class StageDriver:
             return info["final_time"] > (1 - settings.stall) * info["start_final_time"]
         return iterations <= settings.min_stage_iterations
 
-    def verify(self, solution: dict, *, max_timestep: float, max_iterations: int = 20) -> Verification:
+    def verify(self, solution: dict, *, max_timestep: float | None = None, substeps=None,
+               max_iterations: int = 20) -> Verification:
         """Is the solution's t_f feasible for finer dynamics?  Newton-projects it, t_f held, onto
-        RK4 at <= ``max_timestep`` (a coarse step may leave stiff contact unresolved, so an
-        optimum could exploit integration error)."""
+        RK4 at <= ``max_timestep`` in every interval, or at the given ``substeps`` (one count or
+        one per interval; a coarse step may leave stiff contact unresolved, so an optimum could
+        exploit integration error)."""
+        if (max_timestep is None) == (substeps is None):
+            raise ValueError("verify needs exactly one of max_timestep and substeps")
         guess = solution_guess(solution)
         tf, n = guess.final_time, len(guess.states)
-        substeps = substeps_for(tf, n, max_timestep)
+        substeps = substeps_for(tf, n, max_timestep) if substeps is None else substeps
         shooting = self.transcribe(n_nodes=n, substeps=substeps, final_time_max=tf)
         start = time.perf_counter()
         try:

@@ -151,22 +151,41 @@ class Periodicity:
     exclude: tuple[int, ...]
 
 
+def interval_substeps(substeps, intervals: int) -> np.ndarray:
+    """Integrator steps of each of ``intervals`` intervals: one integer >= 1 for all, or one per
+    interval; ValueError naming the bad value."""
+    if isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool):
+        counts = np.full(intervals, int(substeps))
+    else:
+        try:
+            counts = np.asarray(substeps)
+        except (TypeError, ValueError):
+            counts = np.asarray([None])
+        if counts.shape != (intervals,) or not np.issubdtype(counts.dtype, np.integer):
+            raise ValueError(f"substeps must be an integer >= 1 or {intervals} integers (one per interval), "
+                             f"got {substeps!r}")
+        counts = counts.astype(np.int64)
+    if np.any(counts < 1):
+        raise ValueError(f"substeps must be >= 1, got {substeps!r}")
+    return counts
+
+
 class ShootingProblem:
     """n nodes, free t_f, piecewise-constant controls, ``substeps`` integrator steps per
-    interval (so the timestep is t_f / ((n - 1) substeps)), bounds, objective, constraints."""
+    interval (so interval j's timestep is t_f / ((n - 1) substeps_j)), bounds, objective,
+    constraints.  ``substeps`` is one count for every interval or one per interval: a stiff
+    stance interval needs a finer RK4 step than a swing (``optimizers.stability``)."""
 
-    def __init__(self, model: mujoco.MjModel, *, n_nodes: int, substeps: int,
+    def __init__(self, model: mujoco.MjModel, *, n_nodes: int, substeps,
                  final_time_bounds: tuple[float, float]):
         if not isinstance(n_nodes, (int, np.integer)) or n_nodes < 2:
             raise ValueError(f"n_nodes must be an integer >= 2, got {n_nodes!r}")
-        if not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.interval_substeps = interval_substeps(substeps, int(n_nodes) - 1)
         lo, hi = (float(v) for v in final_time_bounds)
         if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
             raise ValueError(f"final_time_bounds must satisfy 0 < lower <= upper < inf, got {final_time_bounds!r}")
         self.model = model
         self.n_nodes = int(n_nodes)
-        self.substeps = int(substeps)
         self.final_time_bounds = (lo, hi)
         self.layout = StateLayout(model)
         nx, nu = self.layout.nx, self.layout.nu
@@ -185,6 +204,15 @@ class ShootingProblem:
         self.node_constraints: list[NodeConstraint] = []
         self.trajectory_constraints: list[TrajectoryConstraint] = []
         self.periodicity: list[Periodicity] = []
+
+    @property
+    def substeps(self) -> int:
+        """The largest count of integrator steps per interval (every interval's, if uniform)."""
+        return int(self.interval_substeps.max())
+
+    @property
+    def uniform_substeps(self) -> bool:
+        return bool(np.all(self.interval_substeps == self.interval_substeps[0]))
 
     # --- bounds -----------------------------------------------------------------------
     def _nodes(self, nodes: NodeSelection, count: int) -> np.ndarray:

@@ -4,8 +4,9 @@ NLP variables (eq. 3.26) q = [t_f; s_1 .. s_n; z_1 .. z_{n-1}], each scaled by i
 bounds into [-0.5, 0.5] ([0, 1] for t_f), as the thesis does.  Continuity defects
 (eqs. 3.24-3.25) d_j = s_hat_j(s_j, z_j, t_f) - s_{j+1} are in physical units, so the
 1e-6 tolerance reads in m, rad, m/s, rad/s.  Every interval is integrated by
-``mujoco.rollout`` with ``substeps`` steps of the model's own integrator (RK4) at
-dt = t_f / ((n - 1) substeps); the native callbacks keep its threads parallel.
+``mujoco.rollout`` with its ``substeps`` steps of the model's own integrator (RK4) at
+dt_j = t_f / ((n - 1) substeps_j), one count per interval (stiff stance intervals take more);
+the native callbacks keep its threads parallel.
 
 The Jacobian is the thesis' sparse forward difference: interval j depends only on
 s_j, z_j and t_f, so one column of *all* intervals is perturbed at once, and the
@@ -95,7 +96,7 @@ class MultipleShooting:
         self._model = copy.copy(p.model)
         # Energy read-outs change no dynamics; skipping them saves ~15 % per step.
         self._model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_ENERGY)
-        self._model_tf = copy.copy(self._model)
+        self._models: dict[tuple[int, int], mujoco.MjModel] = {}
         self._datas = [mujoco.MjData(self._model) for _ in range(int(threads))]
         self._pool = rollout.Rollout(nthread=int(threads) if threads > 1 else 0)
         template = mujoco.MjData(self._model)
@@ -155,30 +156,68 @@ class MultipleShooting:
         return np.clip(self.scale(z), self.scaled_lower, self.scaled_upper)
 
     def timestep(self, final_time: float) -> float:
+        """The finest interval's integrator step at ``final_time`` (every interval's, if uniform)."""
         return final_time / (self.m * self.problem.substeps)
 
+    def interval_timesteps(self, final_time: float) -> np.ndarray:
+        """Each interval's integrator step (m,) at ``final_time``."""
+        return final_time / (self.m * self.problem.interval_substeps)
+
     # --- dynamics ----------------------------------------------------------------------
-    def _integrate(self, starts: np.ndarray, controls: np.ndarray, models: list) -> np.ndarray:
-        """End states of intervals integrated from ``starts`` (b, nx) under ``controls`` (b, nu)."""
+    def _model_for(self, substeps: int, final_time: float, slot: int) -> mujoco.MjModel:
+        """A model copy (one per step count and ``slot``: 0 nominal, 1 perturbed t_f) stepping
+        an interval of ``final_time`` in ``substeps`` steps."""
+        key = (int(substeps), slot)
+        if key not in self._models:
+            self._models[key] = copy.copy(self._model)
+        model = self._models[key]
+        model.opt.timestep = final_time / (self.m * substeps)
+        return model
+
+    def _integrate(self, starts: np.ndarray, controls: np.ndarray, intervals: np.ndarray, final_time: float,
+                   perturbed: tuple[np.ndarray, float] | None = None) -> np.ndarray:
+        """End states of intervals ``intervals`` (b,) integrated from ``starts`` (b, nx) under
+        ``controls`` (b, nu), each in its own substeps at ``final_time`` (rows of the mask
+        ``perturbed[0]`` at t_f ``perturbed[1]``); one rollout per step count."""
         b = len(starts)
+        counts = self.problem.interval_substeps[intervals]
         initial = np.tile(self._state_template, (b, 1))
         initial[:, self._x0:self._x0 + self.nx] = starts
-        ctrl = np.repeat(controls[:, None, :], self.problem.substeps, axis=1)
-        state, _ = self._pool.rollout(models, self._datas, initial, ctrl, nstep=self.problem.substeps)
+        end = np.empty((b, self.nx))
+        for k in np.unique(counts):
+            rows = np.flatnonzero(counts == k)
+            nominal = self._model_for(k, final_time, 0)
+            if perturbed is not None and perturbed[0][rows].any():
+                shifted = self._model_for(k, perturbed[1], 1)
+                models = [shifted if perturbed[0][r] else nominal for r in rows]
+            else:
+                models = [nominal]
+            ctrl = np.repeat(controls[rows, None, :], k, axis=1)
+            state, _ = self._pool.rollout(models, self._datas, initial[rows], ctrl, nstep=int(k))
+            end[rows] = state[:, -1, self._x0:self._x0 + self.nx]
+            # MuJoCo resets a diverged simulation (time restarts): mark such intervals NaN.
+            expected = k * np.array([mm.opt.timestep for mm in models])
+            diverged = (~np.isclose(state[:, -1, 0], expected, rtol=1e-9, atol=0.0)
+                        | ~np.all(np.isfinite(end[rows]), axis=1))
+            end[rows[diverged]] = np.nan
         self.rollout_count += b
-        end = state[:, -1, self._x0:self._x0 + self.nx]
-        # MuJoCo resets a diverged simulation (time restarts): mark such intervals NaN.
-        expected = self.problem.substeps * np.array([mm.opt.timestep for mm in models]) if len(models) > 1 \
-            else self.problem.substeps * models[0].opt.timestep
-        diverged = ~np.isclose(state[:, -1, 0], expected, rtol=1e-9, atol=0.0) | ~np.all(np.isfinite(end), axis=1)
-        end[diverged] = np.nan
         return end
 
-    def integrate(self, final_time: float, starts: np.ndarray, controls: np.ndarray) -> np.ndarray:
+    def integrate(self, final_time: float, starts: np.ndarray, controls: np.ndarray,
+                  intervals=None) -> np.ndarray:
         """End states (b, nx) of b intervals from ``starts`` (b, nx) under ``controls`` (b, nu)
-        at the timestep of ``final_time``."""
-        self._model.opt.timestep = self.timestep(final_time)
-        return self._integrate(np.atleast_2d(starts), np.atleast_2d(controls), [self._model])
+        at ``final_time``; ``intervals`` (b,) says whose substeps each takes (default: all m
+        in order, or any one if the substeps are uniform)."""
+        starts, controls = np.atleast_2d(starts), np.atleast_2d(controls)
+        if intervals is None:
+            if len(starts) != self.m and not self.problem.uniform_substeps:
+                raise ValueError(f"integrate: {len(starts)} intervals of a problem with per-interval substeps "
+                                 f"need their interval indices")
+            intervals = np.arange(len(starts)) if len(starts) == self.m else np.zeros(len(starts), dtype=int)
+        intervals = np.atleast_1d(np.asarray(intervals, dtype=int))
+        if intervals.shape != (len(starts),) or np.any((intervals < 0) | (intervals >= self.m)):
+            raise ValueError(f"intervals must be {len(starts)} indices in 0..{self.m - 1}, got {intervals!r}")
+        return self._integrate(starts, controls, intervals, final_time)
 
     def simulate(self, z: np.ndarray) -> np.ndarray:
         """End states s_hat_j of all intervals (m, nx) from a physical vector."""
@@ -234,10 +273,10 @@ class MultipleShooting:
             starts[1 + k, :, k] += h * range_s[:-1, k]
         for a in range(nu):
             ctrls[1 + nx + a, :, a] += h * range_u[:, a]
-        self._model.opt.timestep = self.timestep(tf)
-        self._model_tf.opt.timestep = self.timestep(tf + h * self.range[0])
-        models = [self._model_tf] * m + [self._model] * ((g - 1) * m)
-        ends = self._integrate(starts.reshape(-1, nx), ctrls.reshape(-1, nu), models).reshape(g, m, nx)
+        shifted = np.zeros(g * m, dtype=bool)
+        shifted[:m] = True  # the t_f column's rollouts
+        ends = self._integrate(starts.reshape(-1, nx), ctrls.reshape(-1, nu), np.tile(np.arange(m), g), tf,
+                               perturbed=(shifted, tf + h * self.range[0])).reshape(g, m, nx)
         blocks = np.empty((m, nx, g + 1))
         blocks[..., :g] = ((ends - s_hat[None]) / h).transpose(1, 2, 0)
         blocks[..., g] = -range_s[1:]
@@ -299,7 +338,13 @@ def solution_arrays(shooting: MultipleShooting, w: np.ndarray) -> dict[str, np.n
     tf, s, u = shooting.unpack(shooting.unscale(w))
     nq, nv = shooting.problem.layout.nq, shooting.problem.layout.nv
     return {"t": np.linspace(0.0, tf, shooting.n), "qpos": s[:, :nq], "qvel": s[:, nq:nq + nv],
-            "act": s[:, nq + nv:], "ctrl": u, "timestep": np.full(shooting.m, shooting.timestep(tf))}
+            "act": s[:, nq + nv:], "ctrl": u, "timestep": shooting.interval_timesteps(tf)}
+
+
+def solution_substeps(sol: dict) -> np.ndarray:
+    """Integrator steps per interval (m,) of a ``solution_arrays`` dict: its interval over its
+    recorded step."""
+    return np.rint(np.diff(sol["t"]) / np.asarray(sol["timestep"], dtype=float)).astype(np.int64)
 
 
 def solution_guess(sol: dict) -> Guess:

@@ -10,7 +10,7 @@ import pytest
 from test_optimizer import FORCE, MASS, POINT_MASS, line_guess
 
 from gait_envs.optimizers import (FinalTime, ShootingProblem, SolverOptions, StageDriver, StageSettings,
-                                  solution_arrays, substeps_for)
+                                  solution_arrays, solution_substeps, substeps_for)
 from gait_envs.optimizers.checkpoint import finished_stages
 from gait_envs.optimizers.diagnostics import active_bounds, active_node_constraints, replay_defects
 
@@ -129,6 +129,13 @@ def test_verification_and_read_outs_of_the_optimum(tmp_path):
     assert check.report["converged"] and check.report["substeps"] == 2 * solved.stages[-1]["substeps"]
     assert check.report["initial_max_defect"] < 1e-9 and check.report["timestep"] <= MAX_TIMESTEP / 2
     assert check.solution["t"][-1] == pytest.approx(OPTIMUM, rel=1e-6)
+    counts = 2 * solution_substeps(sol)  # the same refinement, given per interval
+    counts[0] += 1
+    per_interval = driver.verify(sol, substeps=counts)
+    assert per_interval.report["converged"] and per_interval.report["substeps"].tolist() == counts.tolist()
+    np.testing.assert_allclose(per_interval.solution["timestep"], np.diff(sol["t"]) / counts)
+    with pytest.raises(ValueError, match="exactly one"):
+        driver.verify(sol, max_timestep=MAX_TIMESTEP, substeps=counts)
     assert np.max(replay_defects(driver.build(n_nodes=2, substeps=1, final_time_max=1.0).model, sol)) < 1e-9
     half = (N_NODES - 1) // 2  # t_f is at its bound too: the last stage started at t*
     assert active_bounds(solved.shooting, solved.w) == {"control F lower": half, "control F upper": half,

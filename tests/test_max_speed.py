@@ -9,10 +9,11 @@ import pytest
 
 from gait_envs.models import body_weight, load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, set_contact_points, standing_state
-from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral
+from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral, solution_guess
 from gait_envs.optimizers.examples import POINT_MASS, line_guess, point_mass_problem
 from gait_envs.optimizers.feasibility import restore
 from gait_envs.optimizers.objectives import Variables
+from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_figures import strides
 from gait_envs.studies.musculo_step import loophole_audit, replay, step_measures, symmetry, touchdowns
@@ -25,11 +26,11 @@ def model():
     return m
 
 
-def simulated(model, *, n_nodes=6, interval=0.01, excitation=0.05, vx=0.0):
-    """A standing start simulated with constant excitations, recorded at its nodes: a solution
-    without defects (the replay's and the transcription's reference)."""
+def simulated(model, *, n_nodes=6, interval=0.01, excitation=0.05, vx=0.0, start=None):
+    """A standing start (or ``start``, a (qpos, qvel, act)) simulated with constant excitations,
+    recorded at its nodes: a solution without defects (the replay's and the transcription's reference)."""
     data = mujoco.MjData(model)
-    data.qpos[:], data.qvel[:], data.act[:] = standing_state(model, excitation)
+    data.qpos[:], data.qvel[:], data.act[:] = standing_state(model, excitation) if start is None else start
     data.qvel[0] = vx
     steps = int(round(interval / model.opt.timestep))
     q, v, a = [data.qpos.copy()], [data.qvel.copy()], [data.act.copy()]
@@ -197,6 +198,30 @@ def test_restoration_moves_the_final_time_when_free():
     assert not held.converged and shooting.unscale(held.w)[0] == 3.0
     assert free.converged and free.max_defect <= 1e-9
     assert 2.0 - 1e-6 <= shooting.unscale(free.w)[0] <= 1.0 / 0.45 + 1e-9
+
+
+def test_stable_substeps_follow_each_intervals_stiffness(model):
+    """A drop from 3 cm: the flight intervals take MAX_TIMESTEP, the landing's (contact damping
+    under load) a finer step, and every interval's step keeps RK4 stable at its own stiffest
+    point, at its nodes within STABILITY_SAFETY of the limit."""
+    lifted = standing_state(model, 0.05)
+    lifted[0][1] += 0.03
+    sol = simulated(model, n_nodes=7, interval=0.02, start=lifted)
+    guess = solution_guess(sol)
+    counts = max_speed.stable_substeps(model, guess, 7)
+    steps = 0.02 / counts
+    assert np.all(steps <= max_speed.MAX_TIMESTEP * (1 + 1e-9))
+    assert np.allclose(steps[:2], max_speed.MAX_TIMESTEP)  # in flight the cap holds
+    assert counts[-1] > 2 * counts[0]  # on landing the contact stiffens the dynamics
+    nodes = stiffest_rates(model, guess.states, guess.controls)
+    assert np.all(steps * np.maximum(nodes[:-1], nodes[1:]) <= max_speed.STABILITY_SAFETY * RK4_LIMIT * (1 + 1e-9))
+    shooting = MultipleShooting(max_speed.run_problem(model, n_nodes=7, substeps=counts))
+    record = max_speed.step_record(shooting, guess)
+    shooting.close()
+    assert record["rk4_stability_ratio"] < 1
+    assert record["timestep"] == pytest.approx(steps.min()) and record["timestep_max"] == pytest.approx(steps.max())
+    uniform = max_speed.stable_substeps(model, guess, 7, timestep=1e-4)
+    assert uniform.tolist() == [200] * 6
 
 
 def test_replay_is_the_integrator(model):

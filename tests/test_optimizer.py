@@ -10,6 +10,7 @@ from gait_envs.io import read_solution, write_solution
 from gait_envs.optimizers import (AverageSpeed, ControlEffort, Displacement, FinalTime, Guess, MeanVelocity,
                         MultipleShooting,
                         ShootingProblem, SolverOptions, StateLayout, SymmetryMapping, resample, solution_arrays,
+                        solution_substeps,
                         solve)
 from gait_envs.optimizers import examples
 from gait_envs.optimizers.checkpoint import CHECKPOINT
@@ -159,7 +160,7 @@ def test_symmetry_mapping_swaps_and_is_an_involution(slip_model):
         SymmetryMapping.from_pairs(layout, [("theta_R", "knee_L")])
 
 
-def slip_stance_problem(slip_model, n_nodes: int = 4, substeps: int = 10) -> tuple[ShootingProblem, Guess]:
+def slip_stance_problem(slip_model, n_nodes: int = 4, substeps=10) -> tuple[ShootingProblem, Guess]:
     """A short SLIP-biped problem whose nodes are a forward simulation in double stance."""
     p = ShootingProblem(slip_model, n_nodes=n_nodes, substeps=substeps, final_time_bounds=(0.01, 1.0))
     for name in p.layout.state_names:
@@ -177,8 +178,7 @@ def slip_stance_problem(slip_model, n_nodes: int = 4, substeps: int = 10) -> tup
     shooting = MultipleShooting(p)
     states = [state]
     for j in range(n_nodes - 1):
-        z = shooting.pack(final_time, np.tile(states[-1], (n_nodes, 1)), controls)
-        states.append(shooting.simulate(z)[0])
+        states.append(shooting.integrate(final_time, states[-1], controls[j], intervals=[j])[0])
     shooting.close()
     return p, Guess(final_time, np.array(states), controls)
 
@@ -212,6 +212,48 @@ def test_rollout_intervals_equal_mj_step(slip_model):
     data.ctrl[:] = guess.controls[0]
     mujoco.mj_step(slip_model, data, nstep=8)
     np.testing.assert_allclose(np.concatenate([data.qpos, data.qvel]), guess.states[1], atol=1e-12)
+
+
+def test_each_interval_steps_at_its_own_substeps(slip_model):
+    """Per-interval substeps: interval j takes substeps_j RK4 steps of t_f/((n-1) substeps_j), as plain
+    mj_step does; its defects and Jacobian rows are those of the problem with substeps_j in every
+    interval (whose Jacobian the test above checks against central differences), and the solution
+    file records each interval's step."""
+    counts = [8, 12, 10]
+    p, guess = slip_stance_problem(slip_model, n_nodes=4, substeps=counts)
+    assert p.substeps == 12 and not p.uniform_substeps
+    shooting = MultipleShooting(p)
+    w = shooting.check_guess(guess)
+    assert np.max(np.abs(shooting.defects(w))) < 1e-12
+    nq, data = slip_model.nq, mujoco.MjData(slip_model)
+    for j, k in enumerate(counts):
+        slip_model.opt.timestep = guess.final_time / (3 * k)
+        data.qpos[:], data.qvel[:] = guess.states[j, :nq], guess.states[j, nq:]
+        data.ctrl[:] = guess.controls[j]
+        mujoco.mj_step(slip_model, data, nstep=k)
+        np.testing.assert_allclose(np.concatenate([data.qpos, data.qvel]), guess.states[j + 1], atol=1e-12)
+    jac = shooting.jacobian_matrix(w).toarray()
+    for j, k in enumerate(counts):  # interval j's rows: those of the problem with k substeps everywhere
+        uniform = MultipleShooting(slip_stance_problem(slip_model, n_nodes=4, substeps=k)[0])
+        rows = slice(j * shooting.nx, (j + 1) * shooting.nx)
+        np.testing.assert_array_equal(uniform.defects(w)[rows], shooting.defects(w)[rows])
+        np.testing.assert_array_equal(uniform.jacobian_matrix(w).toarray()[rows], jac[rows])
+        if k != counts[0]:
+            assert np.max(np.abs(uniform.defects(w)[:shooting.nx])) > 1e-9  # interval 0 does not take k steps
+        uniform.close()
+    sol = solution_arrays(shooting, w)
+    np.testing.assert_allclose(sol["timestep"], guess.final_time / (3 * np.array(counts)))
+    assert solution_substeps(sol).tolist() == counts
+    assert shooting.timestep(guess.final_time) == pytest.approx(guess.final_time / 36)  # the finest
+    with pytest.raises(ValueError, match="interval indices"):
+        shooting.integrate(guess.final_time, guess.states[:2], guess.controls[:2])
+    shooting.close()
+
+
+@pytest.mark.parametrize("bad", [[3, 0, 5], [3, 8], [1.5, 2, 2], "4"])
+def test_per_interval_substeps_name_the_bad_value(slip_model, bad):
+    with pytest.raises(ValueError, match="substeps"):
+        ShootingProblem(slip_model, n_nodes=4, substeps=bad, final_time_bounds=(0.1, 1))
 
 
 def test_objective_terms_evaluate_their_definitions():

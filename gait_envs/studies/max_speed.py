@@ -43,11 +43,11 @@ from gait_envs.models import SIDES, body_weight, load_model
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED, set_contact_points
 from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleShooting, ShootingProblem,
                                   SolverOptions, SquaredStateIntegral, StageDriver, project_result, resample,
-                                  solution_arrays, solution_guess, solve, substeps_for)
+                                  solution_arrays, solution_guess, solution_substeps, solve, substeps_for)
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.optimizers.feasibility import project, restore, restore_then_project
 from gait_envs.optimizers.ipopt import default_threads
-from gait_envs.optimizers.stability import RK4_LIMIT, stable_timestep, stiffest_rates
+from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies.musculo_step import (ContactPointHeights, FlightClearance, loophole_audit, periodicity_violation, replay, step_measures,
                                            step_problem)
 from gait_envs.studies.reflex_walk import stance_starts
@@ -60,6 +60,7 @@ SPRINT_FINAL_TIME = (0.1, 0.6)  # s, bounds of one sprint step's t_f (never acti
 MAX_TIMESTEP = 1e-4  # s: the optimiser's largest RK4 step (at the MJCF's 0.25 ms RK4 is unstable in stance, model-notes)
 STABILITY_SAFETY = 0.7  # each stage's RK4 step: this share of the stability limit at its guess' stiffest point
 STIFFNESS_SAMPLES = 8  # points per interval at which the stiffest mode is also evaluated
+STIFFNESS_SPREAD = 1  # intervals on each side of a stiff one that take its RK4 step too
 RESTORATION_ITERATIONS = 20  # Levenberg-Marquardt iterations per continuation step (default)
 PROJECTION_TOLERANCE = 1e-7  # max violation after a projection [m, rad, m/s, rad/s, m]
 GUESS_MARGIN = 1e-3  # the resampled walk is clipped this fraction of each range inside the bounds
@@ -216,60 +217,101 @@ def simulated_nodes(shooting: MultipleShooting, guess: Guess) -> Guess:
     under the guess' controls: no continuity defects, the mismatch moves to the periodicity."""
     states = guess.states.copy()
     for j in range(len(states) - 1):
-        states[j + 1] = shooting.integrate(guess.final_time, states[j], guess.controls[j])[0]
+        states[j + 1] = shooting.integrate(guess.final_time, states[j], guess.controls[j], intervals=[j])[0]
     return Guess(guess.final_time, states, guess.controls)
 
 
-def interval_samples(model, guess: Guess, timestep: float) -> tuple[np.ndarray, np.ndarray]:
-    """``STIFFNESS_SAMPLES`` states (qpos, qvel, act) evenly inside each interval of ``guess``,
-    integrated from its node under its held control at ``timestep``, and those controls: the heel
-    strike's load peak falls between nodes."""
+def _interval_samples(model, guess: Guess, timestep) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``interval_samples`` and the interval of each sample."""
     data = mujoco.MjData(model)
     nq, nv = model.nq, model.nv
-    interval = guess.final_time / (len(guess.states) - 1)
-    steps = max(1, int(np.ceil(interval / timestep - 1e-9)))
+    m = len(guess.states) - 1
+    interval = guess.final_time / m
+    steps = np.maximum(1, np.ceil(interval / np.broadcast_to(np.asarray(timestep, float), (m,)) - 1e-9)).astype(int)
     saved = model.opt.timestep
-    model.opt.timestep = interval / steps
-    keep = set(np.linspace(0, steps, STIFFNESS_SAMPLES, endpoint=False).astype(int))
-    states, controls = [], []
+    states, controls, index = [], [], []
     try:
-        for x, u in zip(guess.states[:-1], guess.controls):
+        for j, (x, u) in enumerate(zip(guess.states[:-1], guess.controls)):
+            model.opt.timestep = interval / steps[j]
+            keep = set(np.linspace(0, steps[j], STIFFNESS_SAMPLES, endpoint=False).astype(int))
             data.qpos[:], data.qvel[:], data.act[:] = x[:nq], x[nq:nq + nv], x[nq + nv:]
             data.ctrl[:] = u
-            for k in range(steps):
+            for k in range(steps[j]):
                 if k in keep:
                     states.append(np.concatenate([data.qpos, data.qvel, data.act]))
                     controls.append(u)
+                    index.append(j)
                 mujoco.mj_step(model, data)
     finally:
         model.opt.timestep = saved
-    return np.array(states), np.array(controls)
+    return np.array(states), np.array(controls), np.array(index)
 
 
-def stable_substeps(model, guess: Guess, n_nodes: int, timestep: float | None = None) -> int:
-    """RK4 steps per interval of ``guess``' step time that keep the step within ``STABILITY_SAFETY`` of
-    RK4's stability limit at its stiffest node and at ``interval_samples`` between them (at the
-    nodes' step halved), and at most ``MAX_TIMESTEP``: the contact damping stiffens with the load
-    (the first 3.15 m/s run reached -5.6e4 1/s at its nodes and -6.4e4 1/s at a heel strike between
-    them, past the limit of its own step), and past the limit the Jacobians are noise
-    (``optimizers.stability``).  A given ``timestep`` is used as it is."""
+def interval_samples(model, guess: Guess, timestep) -> tuple[np.ndarray, np.ndarray]:
+    """``STIFFNESS_SAMPLES`` states (qpos, qvel, act) evenly inside each interval of ``guess``,
+    integrated from its node under its held control at ``timestep`` (one step, or one per
+    interval), and those controls: the heel strike's load peak falls between nodes."""
+    states, controls, _ = _interval_samples(model, guess, timestep)
+    return states, controls
+
+
+def interval_rates(model, guess: Guess, timestep) -> np.ndarray:
+    """The stiffest rate [1/s] of each interval of ``guess``: at its two nodes and at its
+    ``interval_samples`` integrated at ``timestep`` (one step, or one per interval)."""
+    nodes = stiffest_rates(model, guess.states, guess.controls)
+    states, controls, index = _interval_samples(model, guess, timestep)
+    rates = np.maximum(nodes[:-1], nodes[1:])
+    np.maximum.at(rates, index, stiffest_rates(model, states, controls))
+    return rates
+
+
+def stable_substeps(model, guess: Guess, n_nodes: int, timestep: float | None = None) -> np.ndarray:
+    """RK4 steps for each of the ``n_nodes - 1`` intervals of ``guess``' step time, each within
+    ``STABILITY_SAFETY`` of RK4's stability limit at the stiffest of its nodes and of its
+    ``interval_samples`` (at the nodes' step halved) and of its ``STIFFNESS_SPREAD`` neighbours on
+    each side (a solve moves the heel strike), and at most ``MAX_TIMESTEP``.  The contact damping
+    stiffens with the load (the first 3.15 m/s run reached -5.6e4 1/s at its nodes and -6.4e4 1/s
+    at a heel strike between them, past the limit of its own step), and past the limit the
+    Jacobians are noise (``optimizers.stability``); a swing interval is 5-25 times less stiff than
+    the heel strike, and one step for all would cost it as much.  A given ``timestep`` is used
+    for every interval."""
     if timestep is not None:
-        return substeps_for(guess.final_time, n_nodes, timestep)
-    h = stable_timestep(model, guess.states, guess.controls, max_timestep=MAX_TIMESTEP, safety=STABILITY_SAFETY)
-    inside = interval_samples(model, guess, 0.5 * h)
-    h = stable_timestep(model, *inside, max_timestep=h, safety=STABILITY_SAFETY)
-    return substeps_for(guess.final_time, n_nodes, h)
+        return np.full(n_nodes - 1, substeps_for(guess.final_time, n_nodes, timestep))
+    nodes = stiffest_rates(model, guess.states, guess.controls)
+    node_step = np.minimum(MAX_TIMESTEP, STABILITY_SAFETY * RK4_LIMIT / np.maximum(nodes[:-1], nodes[1:]))
+    rates = interval_rates(model, guess, 0.5 * node_step)
+    spread = rates.copy()
+    for k in range(1, STIFFNESS_SPREAD + 1):
+        spread[k:] = np.maximum(spread[k:], rates[:-k])
+        spread[:-k] = np.maximum(spread[:-k], rates[k:])
+    on_grid = _on_grid(spread, n_nodes - 1)
+    step = np.minimum(MAX_TIMESTEP, STABILITY_SAFETY * RK4_LIMIT / on_grid)
+    return np.maximum(1, np.ceil(guess.final_time / ((n_nodes - 1) * step) - 1e-9)).astype(np.int64)
+
+
+def _on_grid(rates: np.ndarray, intervals: int) -> np.ndarray:
+    """Per-interval ``rates`` of one grid on ``intervals`` equal intervals of the same span: each
+    new interval takes the largest rate of the old intervals it overlaps."""
+    old = len(rates)
+    if old == intervals:
+        return rates
+    j = np.arange(intervals)
+    first = np.floor(j * old / intervals + 1e-9).astype(int)
+    last = np.maximum(first, np.ceil((j + 1) * old / intervals - 1e-9).astype(int) - 1)
+    return np.array([rates[a:b + 1].max() for a, b in zip(first, last)])
 
 
 def step_record(shooting: MultipleShooting, guess: Guess) -> dict:
-    """The RK4 step of ``shooting`` at ``guess``' t_f, the stiffest rate at ``guess``' nodes and
-    between them (``interval_samples``), and its product with the step over RK4's limit (< 1:
+    """The RK4 steps of ``shooting`` at ``guess``' t_f (the finest and the coarsest interval's),
+    the stiffest rate at ``guess``' nodes and between them (``interval_rates`` at each interval's
+    own step), and the largest product of an interval's step and its rate over RK4's limit (< 1:
     stable along the whole step)."""
-    h = shooting.timestep(guess.final_time)
+    steps = shooting.interval_timesteps(guess.final_time)
     model = shooting.problem.model
     nodes = float(np.max(stiffest_rates(model, guess.states, guess.controls)))
-    rate = max(nodes, float(np.max(stiffest_rates(model, *interval_samples(model, guess, h)))))
-    return {"timestep": h, "stiffest_rate_nodes": nodes, "stiffest_rate": rate, "rk4_stability_ratio": h * rate / RK4_LIMIT}
+    rates = interval_rates(model, guess, steps)
+    return {"timestep": float(steps.min()), "timestep_max": float(steps.max()), "stiffest_rate_nodes": nodes,
+            "stiffest_rate": float(rates.max()), "rk4_stability_ratio": float(np.max(steps * rates)) / RK4_LIMIT}
 
 
 def walk_nodes(model, step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_nodes: int,
@@ -457,8 +499,8 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
     n_nodes = settings.nodes
     previous = solution_guess(run if resume_from is None else resume_from)
     liftoffs = settings.flight_liftoffs
-    timestep = float(run["timestep"][0]) if settings.timestep is None else settings.timestep
-    substeps = substeps_for(previous.final_time, n_nodes, timestep)
+    substeps = (solution_substeps(run) if settings.timestep is None
+                else substeps_for(previous.final_time, n_nodes, settings.timestep))
     for liftoff in (liftoffs[:-1] if resume_from is None else ()):
         problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoff)
         shooting = MultipleShooting(problem, threads=threads)
@@ -786,16 +828,22 @@ def run(args: argparse.Namespace) -> dict:
     sol, sprint_info = stage("sprint", out, args.resume, sprint_stage)
     stages["sprint"] = sprint_info
     verification = None
-    verify_step = (float(sol["timestep"][0]) / VERIFY_REFINEMENT if settings.verify_timestep is None
-                   else settings.verify_timestep)
-    if verify_step > 0 and sprint_info["feasible"]:
+    if settings.verify_timestep != 0 and sprint_info["feasible"]:
         driver = StageDriver(build, max_timestep=MAX_TIMESTEP, threads=threads, projection_tolerance=PROJECTION_TOLERANCE)
-        verification = driver.verify(sol, max_timestep=verify_step)
+        verification = driver.verify(sol, **verify_steps(sol, settings.verify_timestep))
     summary = report(model, sol, build=build, threads=threads, out=out, quick=bool(args.quick),
                      stages=stages, verification=verification, wall_time=time.perf_counter() - clock, video=args.video,
                      run_sol=run_sol, flight_sol=flight_sol)
     write_json(out / "summary.json", summary)
     return summary
+
+
+def verify_steps(sol: dict, verify_timestep: float | None) -> dict:
+    """``StageDriver.verify``'s step keyword: each interval at ``VERIFY_REFINEMENT`` times its
+    solved substeps, or every interval at <= ``verify_timestep``."""
+    if verify_timestep is None:
+        return {"substeps": VERIFY_REFINEMENT * solution_substeps(sol)}
+    return {"max_timestep": verify_timestep}
 
 
 def _check_sprint_source(folder: Path, source: str, resume: bool) -> None:
@@ -846,7 +894,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
     from gait_envs.studies.musculo_figures import stride_video, write_all
 
     n = len(sol["t"])
-    substeps = int(round((sol["t"][1] - sol["t"][0]) / sol["timestep"][0]))
+    substeps = solution_substeps(sol)
     shooting = MultipleShooting(build(n_nodes=n, substeps=substeps, final_time_max=float(sol["t"][-1])),
                                 threads=threads)
     w = shooting.check_guess(solution_guess(sol), tolerance=1e-6)
@@ -870,7 +918,8 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "converged": bool(stages["sprint"]["ipopt_converged"]),
         "verified": None if verification is None else bool(verification.report["converged"]),
         "verification": None if verification is None else verification.report,
-        "n_nodes": n, "n_variables": shooting.n_var, "substeps": substeps, "timestep": float(sol["timestep"][0]),
+        "n_nodes": n, "n_variables": shooting.n_var, "substeps": substeps, "timestep": float(np.min(sol["timestep"])),
+        "timestep_max": float(np.max(sol["timestep"])),
         "iterations": iterations,
         "wall_time": wall_time,
         "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("run", "flight", "sprint") if k in stages)),

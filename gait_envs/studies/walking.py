@@ -38,7 +38,8 @@ import numpy as np
 from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped
-from gait_envs.optimizers import MeanVelocity, MultipleShooting, ShootingProblem, StageDriver, solution_guess, sweep
+from gait_envs.optimizers import (MeanVelocity, MultipleShooting, ShootingProblem, StageDriver, solution_guess,
+                                  solution_substeps, sweep)
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures, step_problem
@@ -201,12 +202,10 @@ def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings
 
     sol, info = max_speed.stage("run", out, resume, run_stage, study="walking")
     verification = None
-    verify_step = (float(sol["timestep"][0]) / max_speed.VERIFY_REFINEMENT if settings.verify_timestep is None
-                   else settings.verify_timestep)
-    if verify_step > 0 and info["feasible"]:
+    if settings.verify_timestep != 0 and info["feasible"]:
         driver = StageDriver(build, max_timestep=max_speed.MAX_TIMESTEP, threads=threads,
                              projection_tolerance=max_speed.PROJECTION_TOLERANCE)
-        verification = driver.verify(sol, max_timestep=verify_step).report
+        verification = driver.verify(sol, **max_speed.verify_steps(sol, settings.verify_timestep)).report
     summary = report(model, sol, start_sol, effort=effort, weights=weights, step_length=step_length, info=info,
                      verification=verification, threads=threads, out=out, quick=quick,
                      wall_time=time.perf_counter() - clock)
@@ -239,7 +238,7 @@ def report(model, sol: dict, start_sol: dict, *, effort: str, weights, step_leng
     from gait_envs.studies.musculo_figures import write_all
 
     n = len(sol["t"])
-    substeps = int(round((sol["t"][1] - sol["t"][0]) / sol["timestep"][0]))
+    substeps = solution_substeps(sol)
     problem, terms = declare(model, n_nodes=n, substeps=substeps, step_length=step_length, effort=effort,
                              weights=weights)
     shooting = MultipleShooting(problem, threads=threads)
@@ -276,7 +275,8 @@ def report(model, sol: dict, start_sol: dict, *, effort: str, weights, step_leng
         "status": info["status"],
         "verified": None if verification is None else bool(verification["converged"]),
         "verification": verification,
-        "n_nodes": n, "n_variables": n_variables, "substeps": substeps, "timestep": float(sol["timestep"][0]),
+        "n_nodes": n, "n_variables": n_variables, "substeps": substeps, "timestep": float(np.min(sol["timestep"])),
+        "timestep_max": float(np.max(sol["timestep"])),
         "iterations": int(info["iterations"]), "stage": info, "wall_time": wall_time,
         "audit": loophole_audit(model, fine), "active_bounds": bounds, "active_constraints": constraints,
         "experiment": EXPERIMENT, "units": UNITS, "figures": [str(p) for p in figures],
