@@ -255,10 +255,12 @@ def interval_samples(model, guess: Guess, timestep) -> tuple[np.ndarray, np.ndar
     return states, controls
 
 
-def interval_rates(model, guess: Guess, timestep) -> np.ndarray:
-    """The stiffest rate [1/s] of each interval of ``guess``: at its two nodes and at its
-    ``interval_samples`` integrated at ``timestep`` (one step, or one per interval)."""
-    nodes = stiffest_rates(model, guess.states, guess.controls)
+def interval_rates(model, guess: Guess, timestep, nodes: np.ndarray | None = None) -> np.ndarray:
+    """The stiffest rate [1/s] of each interval of ``guess``: at its two nodes (``nodes``, the
+    ``stiffest_rates`` of its nodes if already computed) and at its ``interval_samples``
+    integrated at ``timestep`` (one step, or one per interval)."""
+    if nodes is None:
+        nodes = stiffest_rates(model, guess.states, guess.controls)
     states, controls, index = _interval_samples(model, guess, timestep)
     rates = np.maximum(nodes[:-1], nodes[1:])
     np.maximum.at(rates, index, stiffest_rates(model, states, controls))
@@ -279,7 +281,7 @@ def stable_substeps(model, guess: Guess, n_nodes: int, timestep: float | None = 
         return np.full(n_nodes - 1, substeps_for(guess.final_time, n_nodes, timestep))
     nodes = stiffest_rates(model, guess.states, guess.controls)
     node_step = np.minimum(MAX_TIMESTEP, STABILITY_SAFETY * RK4_LIMIT / np.maximum(nodes[:-1], nodes[1:]))
-    rates = interval_rates(model, guess, 0.5 * node_step)
+    rates = interval_rates(model, guess, 0.5 * node_step, nodes)
     spread = rates.copy()
     for k in range(1, STIFFNESS_SPREAD + 1):
         spread[k:] = np.maximum(spread[k:], rates[:-k])
@@ -308,9 +310,9 @@ def step_record(shooting: MultipleShooting, guess: Guess) -> dict:
     stable along the whole step)."""
     steps = shooting.interval_timesteps(guess.final_time)
     model = shooting.problem.model
-    nodes = float(np.max(stiffest_rates(model, guess.states, guess.controls)))
-    rates = interval_rates(model, guess, steps)
-    return {"timestep": float(steps.min()), "timestep_max": float(steps.max()), "stiffest_rate_nodes": nodes,
+    nodes = stiffest_rates(model, guess.states, guess.controls)
+    rates = interval_rates(model, guess, steps, nodes)
+    return {"timestep": float(steps.min()), "timestep_max": float(steps.max()), "stiffest_rate_nodes": float(nodes.max()),
             "stiffest_rate": float(rates.max()), "rk4_stability_ratio": float(np.max(steps * rates)) / RK4_LIMIT}
 
 
