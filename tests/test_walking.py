@@ -225,9 +225,11 @@ def test_quick_run_meets_the_linear_constraints_and_reports(quick_run, model):
 def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     """--all on the same folder with --resume reads the walk stage back (and the start's
     restorations) and runs the chosen case on the sweep runner; the table has its row, the overview
-    figures are drawn."""
+    figures are drawn.  No restoration or IPOPT iteration (each costs a Jacobian, 40-60 s here):
+    the sweep's path and records are tested, the quick run above tests a solve's."""
     out, single = quick_run
-    argv = ["walking", "--quick", "--all", "--cases", "activation_101", "--resume", "--out", str(out)]
+    argv = ["walking", "--quick", "--all", "--cases", "activation_101", "--resume", "--iterations", "0",
+            "--restoration-iterations", "0", "--out", str(out)]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "walking: walk stage read from" in printed
@@ -238,7 +240,7 @@ def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     assert row["name"] == "activation_101" and row["status"] == "ok", row
     assert row["weights"] == [1.0, 0.0, 1.0] and row["stride_frequency"] > 0
     case = json.loads((out / "runs" / "activation_101" / "summary.json").read_text())
-    assert case["speed"] == pytest.approx(walking.SPEED, abs=1e-6)
+    assert case["speed"] == pytest.approx(walking.SPEED, abs=1e-6) and case["iterations"] == 0
     assert all((out / f).is_file() for f in ("fig4-1_stride.png", "fig4-2_kinematics_kinetics.png",
                                              "fig4-8_metabolic_rate.png"))
     start = read_solution(out / "start" / "solution.npz")  # the case started from the start stage as continued
