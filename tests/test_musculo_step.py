@@ -105,3 +105,38 @@ def test_bad_step_length_is_named():
     with pytest.raises(ValueError, match="step_length"):
         step_problem(load_model(MUSCULO_BIPED), n_nodes=5, substeps=1, step_length=-1.0,
                      final_time_bounds=(0.2, 0.8))
+
+
+def test_an_added_actuator_keeps_its_ctrlrange_and_the_muscles_their_bounds():
+    """A what-if edit (an ankle exoskeleton motor, +-40 N m, added to the MJCF) is bounded by its own
+    ctrlrange, the muscles by Appendix B; the native muscle callbacks leave the motor alone, so its
+    moment adds to the muscles' at the ankle and nowhere else."""
+    import mujoco
+
+    from gait_envs.models import asset_text, check_sites
+
+    load_model(MUSCULO_BIPED)  # installs the native callbacks
+    spec = mujoco.MjSpec.from_string(asset_text(MUSCULO_BIPED))
+    spec.add_actuator(name="exo_ankle_R", target="ankle_R", trntype=mujoco.mjtTrn.mjTRN_JOINT, ctrllimited=True,
+                      ctrlrange=[-40.0, 40.0])
+    model = spec.compile()
+    check_sites(model)
+    problem = step_problem(model, n_nodes=5, substeps=1, step_length=STEP, final_time_bounds=(0.2, 0.8))
+    exo = model.actuator("exo_ankle_R").id
+    assert np.all(problem.control_lower[:, exo] == -40.0) and np.all(problem.control_upper[:, exo] == 40.0)
+    muscles = [model.actuator(f"{m}_{side}").id for m in MUSCLES for side in ("R", "L")]
+    assert np.all(problem.control_lower[:, muscles] == 0.01) and np.all(problem.control_upper[:, muscles] == 1.0)
+    assert problem.layout.state_names == step_problem(load_model(MUSCULO_BIPED), n_nodes=5, substeps=1,
+                                                      step_length=STEP, final_time_bounds=(0.2, 0.8)).layout.state_names
+    data = mujoco.MjData(model)
+    qpos, qvel, act = standing_state(model)
+    data.qpos[:], data.qvel[:], data.act[:] = qpos, qvel, act
+    data.ctrl[muscles] = 0.2
+    mujoco.mj_forward(model, data)
+    off = data.qfrc_actuator.copy()
+    data.ctrl[exo] = 25.0
+    mujoco.mj_forward(model, data)
+    ankle = model.joint("ankle_R").dofadr[0]
+    expected = off.copy()
+    expected[ankle] += 25.0
+    np.testing.assert_allclose(data.qfrc_actuator, expected, rtol=0, atol=1e-9)

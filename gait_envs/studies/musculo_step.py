@@ -56,7 +56,7 @@ def state_bounds(problem: ShootingProblem, step_length: float) -> None:
     for name in layout.state_names:
         if name.startswith("qvel."):
             problem.bound_state(name, -VELOCITY_BOUND, VELOCITY_BOUND)
-    for a in range(model.nu):
+    for a in np.flatnonzero(hill.is_muscle(model)):  # other actuators (reserves) keep their ctrlrange
         muscle = model.actuator(a).name
         l_opt = float(model.actuator_gainprm[a, 1])
         problem.bound_state(f"act.{muscle}[0]", FIBRE_BOUNDS[0] * l_opt, FIBRE_BOUNDS[1] * l_opt)
