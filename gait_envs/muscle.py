@@ -129,15 +129,30 @@ def muscle_state(gain, bias, l_mt, l_ce, a) -> np.ndarray:
     F_SEE = a F_max f_l f_v + F_HPE - F_LPE (eq. 5.1)."""
     gain, bias = np.asarray(gain, float), np.asarray(bias, float)
     f_max, l_opt, v_max, w, c, K, N = (gain[..., i] for i in range(7))
+    demand, f_see, f_l, f_hpe, f_lpe = _force_balance(gain, bias, l_mt, l_ce, a)
+    vbar = force_velocity_inverse(demand, K, N)
+    f_v = force_velocity(vbar, K, N)
+    return np.stack(np.broadcast_arrays(f_see, a * f_max * f_l * f_v, vbar * v_max * l_opt, f_l, f_v, f_hpe, f_lpe), axis=-1)
+
+
+def _force_balance(gain, bias, l_mt, l_ce, a):
+    """(f_v demanded, F_SEE, f_l, F_HPE, F_LPE): the f_v at which eq. 5.1 balances, before the
+    inversion limits it to [VBAR_MIN, VBAR_MAX]."""
+    f_max, l_opt, w, c = gain[..., 0], gain[..., 1], gain[..., 3], gain[..., 4]
     l_slack, eps_ref = bias[..., 0], bias[..., 1]
     lbar = np.asarray(l_ce) / l_opt
     f_see = tendon_force(np.asarray(l_mt) - l_ce, l_slack, eps_ref, f_max)
     f_hpe, f_lpe = parallel_forces(lbar, w, f_max)
     f_l = force_length(lbar, w, c)
     active = np.maximum(a * f_l, ACTIVE_FLOOR)
-    vbar = force_velocity_inverse((f_see - f_hpe + f_lpe) / (f_max * active), K, N)
-    f_v = force_velocity(vbar, K, N)
-    return np.stack(np.broadcast_arrays(f_see, a * f_max * f_l * f_v, vbar * v_max * l_opt, f_l, f_v, f_hpe, f_lpe), axis=-1)
+    return (f_see - f_hpe + f_lpe) / (f_max * active), f_see, f_l, f_hpe, f_lpe
+
+
+def force_velocity_demand(gain, bias, l_mt, l_ce, a) -> np.ndarray:
+    """The force-velocity factor f_v that the tendon asks of each fibre, (F_SEE - F_HPE + F_LPE)
+    / (a F_max f_l), not limited.  Above f_v(VBAR_MAX) the fibre velocity sits at its lengthening
+    cap, where it no longer changes with the state."""
+    return _force_balance(np.asarray(gain, float), np.asarray(bias, float), l_mt, l_ce, a)[0]
 
 
 def activation_rate(dyn, u, a):

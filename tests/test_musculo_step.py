@@ -8,7 +8,7 @@ import pytest
 
 from gait_envs.models import MUSCULO_BIPED, load_model
 from gait_envs.models.musculo import MUSCLES, standing_state
-from gait_envs.optimizers import MultipleShooting
+from gait_envs.optimizers import Guess, MultipleShooting
 from gait_envs.studies.musculo_step import DEG, step_problem, symmetry
 
 STEP = 1.39  # m, a step length of the guess
@@ -140,3 +140,64 @@ def test_an_added_actuator_keeps_its_ctrlrange_and_the_muscles_their_bounds():
     expected = off.copy()
     expected[ankle] += 25.0
     np.testing.assert_allclose(data.qfrc_actuator, expected, rtol=0, atol=1e-9)
+
+
+def test_eccentric_limit_reads_where_the_native_fibre_velocity_is_capped(problem):
+    """EccentricLimit's rows are each muscle's demanded f_v over f_v(VBAR_MAX): at rest at the
+    equilibrium fibre length the demand is f_v(0) = 1 (and the fibre static); with one fibre 6 mm
+    short of it, its tendon pulls past the cap, its row turns positive and the native fibre
+    velocity is the cap's 2 v_max l_opt; the others' rows do not move.  As a constraint it has one
+    row per node and muscle, and its Jacobian is the finite difference of its values."""
+    import mujoco
+
+    from gait_envs import muscle as hill
+    from gait_envs.studies.musculo_step import ECCENTRIC_LIMIT, EccentricLimit, add_eccentric_limit
+
+    model = problem.model
+    limit = EccentricLimit(problem)
+    p = limit.muscles
+    data = mujoco.MjData(model)
+    qpos, qvel, act = standing_state(model, activation=0.3)
+    data.qpos[:], data.qvel[:], data.act[:] = qpos, qvel, act
+    mujoco.mj_forward(model, data)
+    rest = limit._excess(model, data)
+    np.testing.assert_allclose(rest, 1.0 - limit.cap, atol=1e-9)  # static fibres: f_v(0) = 1
+    assert np.all(limit.cap == pytest.approx(hill.force_velocity(2.0, p.K, p.N)))
+    adr = model.actuator_actadr[p.actuator]
+    np.testing.assert_allclose(data.act_dot[adr], 0.0, atol=1e-9)
+    k = list(p.names).index("HFL_L")
+    data.act[adr[k]] -= 6e-3
+    mujoco.mj_forward(model, data)
+    short = limit._excess(model, data)
+    assert short[k] > 0 and np.allclose(np.delete(short, k), np.delete(rest, k), atol=1e-12)
+    assert data.act_dot[adr[k]] == pytest.approx(hill.VBAR_MAX * p.v_max[k] * p.l_opt[k], rel=1e-12)
+
+    small = step_problem(model, n_nodes=4, substeps=1, step_length=STEP, final_time_bounds=(0.2, 0.8))
+    assert not small.trajectory_constraints  # a step problem does not have it: it is added
+    add_eccentric_limit(small)
+    (c,) = small.trajectory_constraints
+    assert c.name == ECCENTRIC_LIMIT
+    assert c.upper.shape == (4 * 16,) and np.all(c.upper == 0) and np.all(c.lower == -np.inf)
+    shooting = MultipleShooting(small)
+    states = np.tile(np.concatenate([qpos, qvel, act]), (4, 1))
+    column = model.nq + model.nv + adr[k]
+    states[2, column] -= 6e-3
+    w = shooting.check_guess(Guess(0.5, states, np.full((3, 16), 0.3)))
+    sym = ca.MX.sym("w", shooting.n_var)
+    expr = ca.vec(c.term.expression(shooting.variables(sym)))
+    f = ca.Function("f", [sym], [expr, ca.jacobian(expr, sym)])
+    values, jac = (np.asarray(x) for x in f(w))
+    rows = values.reshape(4, 16)  # node-major
+    np.testing.assert_allclose(limit.at_nodes(states), rows, atol=1e-12)  # the stage read-out's
+    np.testing.assert_allclose(rows[[0, 1, 3]], np.tile(rest, (3, 1)), atol=1e-9)
+    np.testing.assert_allclose(rows[2], short, atol=1e-9)
+    # the column of that node's HFL_L fibre length, against a central difference of the values
+    h = 1e-6
+    plus, minus = w.copy(), w.copy()
+    col = 1 + 2 * small.layout.nx + column  # t_f first, then the nodes' states
+    plus[col] += h
+    minus[col] -= h
+    fd = (np.asarray(f(plus)[0]) - np.asarray(f(minus)[0])).ravel() / (2 * h)
+    np.testing.assert_allclose(jac[:, col], fd, rtol=1e-4, atol=1e-6)
+    assert np.count_nonzero(jac[:, col]) == np.count_nonzero(fd) >= 1 and np.all(jac[:16 * 2, col] == 0)
+    shooting.close()

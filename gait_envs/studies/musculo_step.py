@@ -122,6 +122,58 @@ class FlightClearance:
         return ca.vertcat(*parts)
 
 
+class EccentricLimit:
+    """Each muscle's demanded force-velocity factor over its cap, f_v(demand) - f_v(VBAR_MAX), at
+    every node (node-major, muscles in actuator order), bounded above by 0: the tendon never pulls
+    harder than the fibre resists at its fastest lengthening, so the native fibre velocity is never
+    at its cap at a node.  At the cap the fibre rate stops changing with the state; Levenberg-
+    Marquardt parked node fibre lengths there, 3-8 mm short of equilibrium with tendon forces of up
+    to 6 F_max, and stalled; as a constraint of the run's continuation it stalled that earlier
+    (docs/model-notes.md, "The eccentric cap"), so no study adds it: each stage's record counts
+    its nodes at the cap (``at_nodes``), and between the nodes the audit counts the cap's samples."""
+
+    def __init__(self, problem: ShootingProblem):
+        model = problem.model
+        self.muscles = hill.parameters(model)
+        self.cap = hill.force_velocity(hill.VBAR_MAX, self.muscles.K, self.muscles.N)
+        self.readout = NodeReadout(model, self._excess, size=len(self.muscles.names), steps=input_scales(problem),
+                                   depends=("qpos", "act"), name="eccentric_excess")
+
+    def _excess(self, model, data) -> np.ndarray:
+        p = self.muscles
+        adr = model.actuator_actadr[p.actuator]
+        a = np.clip(data.act[adr + 1], p.a_min, 1.0)  # as the native force uses it
+        demand = hill.force_velocity_demand(p.gain, p.bias, hill.musculotendon_length(model, data, p), data.act[adr], a)
+        return demand - self.cap
+
+    def at_nodes(self, states: np.ndarray) -> np.ndarray:
+        """The rows at each of ``states``' nodes, (n, muscles): a stage's read-out."""
+        model, data = self.readout.model, mujoco.MjData(self.readout.model)
+        nq, nv = model.nq, model.nv
+        rows = []
+        for s in np.atleast_2d(states):
+            data.qpos[:], data.qvel[:], data.act[:] = s[:nq], s[nq:nq + nv], s[nq + nv:]
+            mujoco.mj_forward(model, data)
+            rows.append(self._excess(model, data))
+        return np.array(rows)
+
+    def size(self, n_nodes: int) -> int:
+        return n_nodes * len(self.muscles.names)
+
+    def expression(self, v) -> ca.MX:
+        return ca.vec(node_values(v, self.readout).T)
+
+
+ECCENTRIC_LIMIT = "eccentric limit [f_v]"  # the constraint's name in a problem and its reports
+
+
+def add_eccentric_limit(problem: ShootingProblem) -> None:
+    """``EccentricLimit`` <= 0 at every node, as a trajectory constraint of ``problem``."""
+    limit = EccentricLimit(problem)
+    problem.add_constraint(ECCENTRIC_LIMIT, limit, lower=np.full(limit.size(problem.n_nodes), -np.inf),
+                           upper=np.zeros(limit.size(problem.n_nodes)))
+
+
 def periodicity_violation(problem: ShootingProblem, states: np.ndarray) -> float:
     """max |s_n - mirror(s_1)| over the states the problem's (first) periodicity constrains."""
     periodic = problem.periodicity[0]
