@@ -222,6 +222,15 @@ def test_stable_substeps_follow_each_intervals_stiffness(model):
     assert record["timestep"] == pytest.approx(steps.min()) and record["timestep_max"] == pytest.approx(steps.max())
     uniform = max_speed.stable_substeps(model, guess, 7, timestep=1e-4)
     assert uniform.tolist() == [200] * 6
+    # the record counts the node muscles at the fibre's lengthening cap: one fibre 6 mm short of
+    # its equilibrium at one node is one more
+    fibre = 2 * model.nq + model.actuator_actadr[model.actuator("HFL_L").id]
+    short = guess.states.copy()
+    short[3, fibre] -= 6e-3
+    shooting = MultipleShooting(max_speed.run_problem(model, n_nodes=7, substeps=counts))
+    moved = max_speed.step_record(shooting, Guess(guess.final_time, short, guess.controls))
+    shooting.close()
+    assert moved["eccentric_cap_nodes"] == record["eccentric_cap_nodes"] + 1 and moved["eccentric_excess_max"] > 0
 
 
 def test_replay_is_the_integrator(model):

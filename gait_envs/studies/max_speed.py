@@ -48,8 +48,8 @@ from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_co
 from gait_envs.optimizers.feasibility import project, restore, restore_then_project
 from gait_envs.optimizers.ipopt import default_threads
 from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
-from gait_envs.studies.musculo_step import (ContactPointHeights, FlightClearance, loophole_audit, periodicity_violation, replay, step_measures,
-                                           step_problem)
+from gait_envs.studies.musculo_step import (ContactPointHeights, EccentricLimit, FlightClearance, loophole_audit,
+                                           periodicity_violation, replay, step_measures, step_problem)
 from gait_envs.studies.reflex_walk import stance_starts
 
 N_NODES = 50  # thesis: 50 nodes per step (3301 variables with one excitation per node)
@@ -306,14 +306,17 @@ def _on_grid(rates: np.ndarray, intervals: int) -> np.ndarray:
 def step_record(shooting: MultipleShooting, guess: Guess) -> dict:
     """The RK4 steps of ``shooting`` at ``guess``' t_f (the finest and the coarsest interval's),
     the stiffest rate at ``guess``' nodes and between them (``interval_rates`` at each interval's
-    own step), and the largest product of an interval's step and its rate over RK4's limit (< 1:
-    stable along the whole step)."""
+    own step), the largest product of an interval's step and its rate over RK4's limit (< 1:
+    stable along the whole step), and the node muscles whose fibre velocity is at its lengthening
+    cap (``EccentricLimit``: where a restoration stalls)."""
     steps = shooting.interval_timesteps(guess.final_time)
     model = shooting.problem.model
     nodes = stiffest_rates(model, guess.states, guess.controls)
     rates = interval_rates(model, guess, steps, nodes)
+    excess = EccentricLimit(shooting.problem).at_nodes(guess.states)
     return {"timestep": float(steps.min()), "timestep_max": float(steps.max()), "stiffest_rate_nodes": float(nodes.max()),
-            "stiffest_rate": float(rates.max()), "rk4_stability_ratio": float(np.max(steps * rates)) / RK4_LIMIT}
+            "stiffest_rate": float(rates.max()), "rk4_stability_ratio": float(np.max(steps * rates)) / RK4_LIMIT,
+            "eccentric_cap_nodes": int(np.sum(excess > 0)), "eccentric_excess_max": float(excess.max())}
 
 
 def walk_nodes(model, step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_nodes: int,
