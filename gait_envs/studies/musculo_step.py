@@ -147,15 +147,10 @@ class EccentricLimit:
         return demand - self.cap
 
     def at_nodes(self, states: np.ndarray) -> np.ndarray:
-        """The rows at each of ``states``' nodes, (n, muscles): a stage's read-out."""
-        model, data = self.readout.model, mujoco.MjData(self.readout.model)
-        nq, nv = model.nq, model.nv
-        rows = []
-        for s in np.atleast_2d(states):
-            data.qpos[:], data.qvel[:], data.act[:] = s[:nq], s[nq:nq + nv], s[nq + nv:]
-            mujoco.mj_forward(model, data)
-            rows.append(self._excess(model, data))
-        return np.array(rows)
+        """The rows at each of ``states``' nodes, (n, muscles): a stage's read-out (the excess
+        does not depend on the controls)."""
+        controls = np.zeros(self.readout.nu)
+        return np.array([self.readout.value(np.concatenate([s, controls])) for s in np.atleast_2d(states)])
 
     def size(self, n_nodes: int) -> int:
         return n_nodes * len(self.muscles.names)
@@ -221,8 +216,10 @@ def replay(model: mujoco.MjModel, solution: dict, substeps: int = 4) -> dict[str
         rec["stop_moment"].append(stiff * (np.maximum(ranges[:, 0] - theta, 0) ** 2
                                            - np.maximum(theta - ranges[:, 1], 0) ** 2))
         st = hill.state(model, data, params)
-        a = np.clip(data.act[model.actuator_actadr[params.actuator] + 1], params.a_min, 1.0)
-        rec["fv_arg"].append((st[:, 0] - st[:, 5] + st[:, 6]) / (params.f_max * np.maximum(a * st[:, 3], hill.ACTIVE_FLOOR)))
+        adr = model.actuator_actadr[params.actuator]
+        a = np.clip(data.act[adr + 1], params.a_min, 1.0)
+        rec["fv_arg"].append(hill.force_velocity_demand(params.gain, params.bias,
+                                                        hill.musculotendon_length(model, data, params), data.act[adr], a))
         rec["vbar"].append(st[:, 2] / (params.gain[:, 2] * params.l_opt))
 
     t_nodes, timestep = solution["t"], solution["timestep"]
