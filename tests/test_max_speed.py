@@ -2,6 +2,8 @@
 the problems' declarations, the restoration, and the read-outs and loophole checks of a step."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import mujoco
 import numpy as np
@@ -379,6 +381,14 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
     assert set(audit["max_joint_stop_moment_nm"]) == {f"{j}_{s}" for s in "RL" for j in ("hip", "knee", "ankle")}
     # the run's read-out lists its problem's active bounds: the excitations at Appendix B's 0.01 are
     # the run's interval controls within 1e-4 of the 0.01-1 range from it
+    # the contact stage: the walk stage's step (defect-free on the reflex walk's 11 contact points) on
+    # the sprint's heel and ball at its own speed and step time, where it is not continuous
+    walk, contact = summary["stages"]["walk"], summary["stages"]["contact"]
+    assert contact["step_time"] == walk["step_time"]
+    assert contact["speed"] == pytest.approx(walk["step_length"] / walk["step_time"], rel=1e-12)
+    assert contact["start_max_violation"] > 1e-3 and contact["iterations"] == 0 and not contact["feasible"]
+    contact_sol = read_solution(out / "contact" / "solution.npz")
+    assert contact_sol["t"][-1] == pytest.approx(walk["step_time"], rel=1e-12)
     run_ctrl = read_solution(out / "run" / "solution.npz")["ctrl"]
     floor = [v for k, v in summary["run"]["active_bounds"].items() if k.startswith("control ") and k.endswith(" lower")]
     assert sum(floor) == int(np.sum(run_ctrl <= 0.01 + 1e-4 * 0.99))
@@ -411,6 +421,44 @@ def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
     assert again["n_nodes"] == first["n_nodes"] and np.isfinite(again["speed"])
 
 
+def test_run_continuation_resumes_after_its_last_written_step(quick_run, tmp_path, monkeypatch, capsys):
+    """Each continuation step's end is written as it is reached: a run interrupted in its second
+    step goes on from the first one's end on --resume and logs what an uninterrupted run logs; a
+    resume that asks for another number of steps is refused.  No iterations: the bookkeeping is
+    tested, not the restorations."""
+    from gait_envs.io import read_json, read_solution
+
+    out, _ = quick_run
+    start = read_solution(out / "contact" / "solution.npz")
+    settings = max_speed.ChainSettings(nodes=max_speed.QUICK.nodes, continuation_steps=2, restoration_iterations=0,
+                                       run_iterations=0, timestep=max_speed.MAX_TIMESTEP, verify_timestep=0.0)
+    whole, interrupted = tmp_path / "whole", tmp_path / "interrupted"
+    whole.mkdir(), interrupted.mkdir()
+    _, info = max_speed.periodic_run(max_speed.sprint_model(), start, settings, threads=2, folder=whole)
+    calls, restore_within = [], max_speed.restore_within
+
+    def second_fails(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return restore_within(*args, **kwargs)
+
+    monkeypatch.setattr(max_speed, "restore_within", second_fails)
+    with pytest.raises(KeyboardInterrupt):
+        max_speed.periodic_run(max_speed.sprint_model(), start, settings, threads=2, folder=interrupted)
+    assert len(read_json(interrupted / "continuation.json")["continuation"]) == 1
+    monkeypatch.setattr(max_speed, "restore_within", restore_within)
+    capsys.readouterr()
+    _, resumed = max_speed.periodic_run(max_speed.sprint_model(), start, settings, threads=2, folder=interrupted,
+                                        resume=True)
+    assert "run continuation: 1 of 2 steps read from" in capsys.readouterr().out
+    assert resumed["continuation"] == info["continuation"]
+    assert [s["speed"] for s in info["continuation"]][-1] == max_speed.RUN_SPEED
+    with pytest.raises(ValueError, match="continuation_steps=3"):
+        max_speed.periodic_run(max_speed.sprint_model(), start, replace(settings, continuation_steps=3), threads=2,
+                               folder=interrupted, resume=True)
+
+
 def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
     """--flight-liftoffs puts the flight stage between the run and the sprint: the quick chain,
     resumed from the quick run's walk and run stages, solves it (``--stop-after flight``: and ends
@@ -420,7 +468,7 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
     import shutil
 
     out, _ = quick_run
-    for name in ("walk", "run"):
+    for name in ("walk", "contact", "run"):
         shutil.copytree(out / name, tmp_path / name)
     parser = argparse.ArgumentParser()
     max_speed.add_arguments(parser)
@@ -428,7 +476,7 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
                               "--run-iterations", "0", "--sprint-iterations", "0"])
     args.out, args.quick, args.video = tmp_path, True, None
     stopped = max_speed.run(args)
-    assert stopped["stopped_after"] == "flight" and set(stopped["stages"]) == {"walk", "run", "flight"}
+    assert stopped["stopped_after"] == "flight" and set(stopped["stages"]) == {"walk", "contact", "run", "flight"}
     assert not (tmp_path / "sprint").exists() and stopped["flight"]["touchdowns_per_stride"] >= 0
     assert all(c.startswith(("average speed", "flight clearance")) for c in stopped["flight"]["active_constraints"])
     args.stop_after = None

@@ -6,11 +6,14 @@ guesses (§5.2.3):
 
 1. one step of the Geyer-Herr reflex walk, right heel strike to left heel strike, resampled
    at the nodes and re-simulated (no continuity defects);
-2. a periodic run at 3.15 m/s with Cavanagh & Kram's stride frequency 1.38 Hz (so t_f and the
+2. that step restored on the sprint's heel and ball contact at its own speed and step time
+   (``contact_walk``: the change of contact model is most of the run continuation's first
+   violation, ``benchmarks/run_start.py``);
+3. a periodic run at 3.15 m/s with Cavanagh & Kram's stride frequency 1.38 Hz (so t_f and the
    step length are prescribed) that minimises the integral of the summed squared activations:
    Levenberg-Marquardt restorations along a continuation from the walk's speed, step time and
    (widened) bounds to the run's, then IPOPT;
-3. from that run, the step that maximises the mean forward hip speed at the nodes (eq. 5.14).
+4. from that run, the step that maximises the mean forward hip speed at the nodes (eq. 5.14).
 
 From an infeasible start each optimisation stage restores feasibility first (Levenberg-Marquardt,
 then restarted IPOPT bursts if that stops short), then runs IPOPT from the first feasible point;
@@ -20,7 +23,7 @@ the step that keeps its guess' stiffest mode within ``STABILITY_SAFETY`` of RK4'
 (at most ``MAX_TIMESTEP`` = 0.1 ms, never the MJCF's 0.25 ms): the contact damping stiffens with
 the load, and past the limit RK4 amplifies perturbations in stance by up to 6e7, so the
 finite-difference Jacobians are noise (docs/model-notes.md, "Maximum-speed sprint").  Writes
-``walk/``, ``run/`` and ``sprint/`` (each stage's solution.npz, stage.json and IPOPT
+``walk/``, ``contact/``, ``run/`` and ``sprint/`` (each stage's solution.npz, stage.json and IPOPT
 checkpoints; ``--resume`` reads finished stages back and continues one that ended infeasible from
 its end), summary.json, solution.npz (the sprint step) and figures.
 """
@@ -118,7 +121,7 @@ INFEASIBLE_SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6)
 # costs a Jacobian, 1 + nx + nu rollouts of the whole step: 15 s at 12 nodes and 0.1 ms on 2 cores).
 QUICK = ChainSettings(nodes=12, continuation_steps=1, restoration_iterations=0, run_iterations=1, sprint_iterations=1,
                       speed_steps=1, timestep=MAX_TIMESTEP, verify_timestep=0.0)
-WALK_MODEL_NOTE = "walk stage on the 11-point walking model (the reflex walk's own), later stages on heel and ball"
+WALK_MODEL_NOTE = "walk stage on the 11-point walking model (the reflex walk's own), the contact stage and later on heel and ball"
 THESIS = {  # Ch. 5, nominal maximum-speed sprint (§5.3)
     "speed": 6.10, "stride_length": 2.78, "stride_frequency": 2.19, "peak_grf_bw": 3.96, "contact_fraction": 0.279,
     "propulsive_work": 59.49, "peak_ankle_power": 17.93, "iterations": 69, "wall_time": 34 * 60.0,
@@ -137,7 +140,7 @@ UNITS = {
     "max_continuity_violation": "max |defect| [m, rad, m/s, rad/s, m, -]",
     "periodicity_violation": "max |s_n - mirror(s_1)| over every state but x",
     "wall_time": "s of this invocation (stages read back with --resume cost nothing)",
-    "stages_wall_time": "s, the run and sprint stages' own restorations and IPOPT (each stage's last computation; "
+    "stages_wall_time": "s, the contact, run and sprint stages' own restorations and IPOPT (each stage's last computation; "
                         "the sprint's continuation is in its log)",
     "audit.*_n": "N", "audit.max_joint_*_nm": "N m", "audit.impulse_beyond_friction_cone_bw_s": "body weights x s",
     "audit.sliding_friction_impulse_bw_s": "body weights x s of friction at points sliding at >= 0.95 of the cone",
@@ -367,7 +370,7 @@ def relaxed_bounds(problem: ShootingProblem, states: np.ndarray, fraction: float
 
 
 def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.ndarray, np.ndarray], *,
-                   max_iterations: int = RESTORATION_ITERATIONS):
+                   max_iterations: int = RESTORATION_ITERATIONS, verbose: bool = True):
     """``restore`` of ``guess`` (clipped inside ``bounds``) under the state bounds ``bounds``
     instead of the transcription's; the ``Projection``."""
     lo, hi = bounds
@@ -378,7 +381,7 @@ def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.nd
               shooting.scale(shooting.pack(shooting.upper[0], hi, u_hi)))
     w = shooting.scale(shooting.pack(guess.final_time, np.clip(guess.states, lo + margin, hi - margin),
                                      np.clip(guess.controls, u_lo, u_hi)))
-    return restore(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=max_iterations, verbose=True,
+    return restore(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=max_iterations, verbose=verbose,
                    bounds=scaled)
 
 
@@ -389,6 +392,40 @@ def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, flo
     return {name: float(max(b, a)) for name, b, a in zip(problem.layout.state_names, below, above) if max(b, a) > 0}
 
 
+def contact_walk(model, walk: dict, settings: ChainSettings, *, threads: int,
+                 start: dict | None = None) -> tuple[dict, dict]:
+    """Stage 1b: the walk stage's step on ``model``'s contact points (heel and ball; the walk stage
+    ran on the reflex walk's own 11) at its own speed and step time, restored (Levenberg-Marquardt,
+    ``settings.restoration_iterations``, from ``start`` if given) within bounds widened to hold
+    the walk.  The contact change alone is most of the run continuation's first violation (2.93
+    of 2.96, ``benchmarks/run_start.py``); restored first, the continuation starts from a step that
+    meets the constraints of the model it ends on."""
+    begun = time.perf_counter()
+    guess = solution_guess(walk)
+    n_nodes, tf = len(guess.states), guess.final_time
+    speed = float(guess.states[-1, 0] - guess.states[0, 0]) / tf
+    problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
+                          speed=speed, stride_frequency=0.5 / tf)
+    shooting = MultipleShooting(problem, threads=threads)
+    first = guess if start is None else solution_guess(start)
+    bounds = relaxed_bounds(problem, guess.states, 1.0)
+    initial = restore_within(shooting, first, bounds, max_iterations=0, verbose=False)
+    end = restore_within(shooting, first, bounds, max_iterations=settings.restoration_iterations)
+    reached = Guess(*shooting.unpack(shooting.unscale(end.w)))
+    info = {"speed": speed, "step_time": tf, "start_max_violation": max(initial.max_defect, initial.max_violation),
+            "max_violation": max(end.max_defect, end.max_violation), "max_defect": end.max_defect,
+            "feasible": bool(end.converged), "iterations": end.iterations, **step_record(shooting, reached),
+            "periodicity_violation": periodicity_violation(problem, reached.states),
+            "bound_excess": _bound_excess(problem, reached.states), "model": "heel and ball (the sprint's)",
+            "wall_time": time.perf_counter() - begun}
+    print(f"contact stage: the walk on heel and ball {'meets' if end.converged else 'does not meet'} the constraints "
+          f"(max violation {info['start_max_violation']:.1e} -> {info['max_violation']:.1e} in {end.iterations} "
+          f"iterations)", flush=True)
+    sol = solution_arrays(shooting, end.w)
+    shooting.close()
+    return sol, info
+
+
 def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, folder: Path, resume: bool = False,
                  resume_from: dict | None = None, speed: float = RUN_SPEED,
                  stride_frequency: float = RUN_STRIDE_FREQUENCY, build=run_problem,
@@ -397,30 +434,37 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     and bounds evenly between the walk's (bounds widened to hold it) and the run's (Appendix B's),
     each guess the previous step stretched (``run_guess``); then IPOPT minimising the squared
     activations at the run's speed and stride frequency, from the last restoration (or from
-    ``resume_from``, the end of an infeasible run stage being continued).  ``build(model, n_nodes=,
-    substeps=, speed=, stride_frequency=)`` declares each step's problem (``run_problem``; the
-    walking study passes its own, at its speed and the experiment's stride frequency)."""
+    ``resume_from``, the end of an infeasible run stage being continued).  Each step's end and the
+    log are written to ``folder`` (continuation.npz, continuation.json); with ``resume`` the
+    continuation goes on after the last one written.  ``build(model, n_nodes=, substeps=, speed=,
+    stride_frequency=)`` declares each step's problem (``run_problem``; the walking study passes
+    its own, at its speed and the experiment's stride frequency)."""
     walk_guess = solution_guess(walk)
     start, log = time.perf_counter(), []
     previous = walk_guess
     n_nodes, steps = settings.nodes, settings.continuation_steps
-    cache = folder / "continuation.npz"
+    # the first step's guess: the bounds of step k are widened by 1 - k / steps of what it leaves them by
+    stretched = continuation_guess(walk_guess, walk_guess, 1.0 / steps, n_nodes=n_nodes, nq=model.nq, speed=speed,
+                                   stride_frequency=stride_frequency)[0].states
+    cache, first = folder / "continuation.npz", 1
     if resume and cache.is_file():  # the restorations of an interrupted run
-        log = read_json(folder / "continuation.json")["continuation"]
-        print(f"{label} continuation read from {cache}", flush=True)
-        previous, steps = solution_guess(read_solution(cache)), 0
+        saved = read_json(folder / "continuation.json")
+        log = saved["continuation"]
+        if saved.get("steps", len(log)) != steps:
+            raise ValueError(f"{cache} is a continuation of {saved.get('steps', len(log))} steps, this chain asks for "
+                             f"continuation_steps={steps}: use the same --continuation-steps, or another --out")
+        previous, first = solution_guess(read_solution(cache)), len(log) + 1
+        print(f"{label} continuation: {len(log)} of {steps} steps read from {cache}", flush=True)
     if resume_from is not None:
         print(f"{label}: continuing the infeasible stage from its end", flush=True)
-        previous, steps = solution_guess(resume_from), 0
-    for k in range(1, steps + 1):
+        previous, first = solution_guess(resume_from), steps + 1
+    for k in range(first, steps + 1):
         share = k / steps
         guess, v, tf = continuation_guess(walk_guess, previous, share, n_nodes=n_nodes, nq=model.nq, speed=speed,
                                           stride_frequency=stride_frequency)
         problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
                         speed=v, stride_frequency=0.5 / tf)
         shooting = MultipleShooting(problem, threads=threads)
-        if k == 1:
-            stretched = guess.states
         end = restore_within(shooting, guess, relaxed_bounds(problem, stretched, 1.0 - share),
                              max_iterations=settings.restoration_iterations)
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
@@ -430,9 +474,8 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
               f"x{1 - share:.2f}: {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
         previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
-        if k == steps:
-            write_solution(cache, model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
-            write_json(folder / "continuation.json", {"continuation": log})
+        write_solution(cache, model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
+        write_json(folder / "continuation.json", {"continuation": log, "steps": steps})
         shooting.close()
     problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
                     speed=speed, stride_frequency=stride_frequency)
@@ -793,13 +836,21 @@ def run(args: argparse.Namespace) -> dict:
         return walk_nodes(walk_model, walk_step(walk_model), n_nodes=n_nodes, timestep=settings.timestep)
 
     walk_sol, walk_info = stage("walk", out, args.resume, walk_stage)
+    stages = {"walk": walk_info}
+
+    def contact_stage(folder, start):
+        return contact_walk(model, walk_sol, settings, threads=threads, start=start)
 
     def run_stage(folder, start):
-        return periodic_run(model, walk_sol, settings, threads=threads, folder=folder, resume=args.resume,
+        begin = walk_sol
+        if start is None:  # the run continuation starts from the walk on the sprint's contact
+            begin, stages["contact"] = stage("contact", out, args.resume, contact_stage)
+        return periodic_run(model, begin, settings, threads=threads, folder=folder, resume=args.resume,
                             resume_from=start)
 
-    run_sol, run_info = stage("run", out, args.resume, run_stage)
-    stages = {"walk": walk_info, "run": run_info}
+    run_sol, stages["run"] = stage("run", out, args.resume, run_stage)
+    if "contact" not in stages and (out / "contact" / "stage.json").is_file():  # the run was read back
+        stages = {"walk": walk_info, "contact": read_json(out / "contact" / "stage.json"), "run": stages["run"]}
     source, flight_sol = "run", None
     if settings.flight_liftoffs:
         def flight_stage(folder, start):
@@ -933,7 +984,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "timestep_max": float(np.max(sol["timestep"])),
         "iterations": iterations,
         "wall_time": wall_time,
-        "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("run", "flight", "sprint") if k in stages)),
+        "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("contact", "run", "flight", "sprint") if k in stages)),
         "stages": stages,
         "run": None if run_sol is None else run_readout(model, run_sol),
         "flight": flight_readout(model, flight_sol, stages),
