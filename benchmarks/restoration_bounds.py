@@ -1,0 +1,106 @@
+"""Whether bounds hold a stalled run-continuation step: its Gauss-Newton step with and without them.
+
+A Levenberg-Marquardt restoration (``optimizers.feasibility.restore``) that creeps can be stuck
+in two ways: the linearisation fails (its damping rises), or the variables it may move cannot
+close the residual within their bounds.  For the last step written in ``RUN_FOLDER``'s
+continuation (``continuation.npz``, ``continuation.json``; the walk it started from, e.g. the
+contact stage's solution, is ``WALK``) this rebuilds that step's problem (its speed and step time
+from the log, its RK4 steps from the end itself, its bounds widened as ``max_speed.periodic_run``
+widens them) and prints, at the end:
+
+- the residual (continuity defects, node and periodicity constraints): max and 2-norm;
+- the 2-norm that the restoration's own bounded step predicts (``_bounded_step``, then clipped to
+  the bounds), at several dampings;
+- the 2-norm that the minimum-norm step over every movable variable predicts, bounds ignored, and
+  the variables that this step would carry past their bounds (counted by kind, the largest listed).
+
+If the step with every variable free closes the residual and the bounded one does not, the
+bounds hold the restoration.
+
+    python benchmarks/restoration_bounds.py results/max-speed-contact/contact/solution.npz \
+        results/max-speed-contact/run [--threads 2]
+"""
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from gait_envs.io import read_json, read_solution
+from gait_envs.optimizers import MultipleShooting, solution_guess, solution_substeps
+from gait_envs.optimizers import feasibility
+from gait_envs.studies import max_speed
+
+DAMPINGS = (1e-6, 1e-4, 1e-2)  # scaled units, the range the stalled restorations' damping spans
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("walk", type=Path, help="solution.npz the continuation started from (the contact stage)")
+    parser.add_argument("run_folder", type=Path, help="a run stage folder with continuation.npz and continuation.json")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--show", type=int, default=12, help="variables past their bounds to list")
+    args = parser.parse_args()
+
+    walk = solution_guess(read_solution(args.walk))
+    saved = read_json(args.run_folder / "continuation.json")
+    log, steps = saved["continuation"], int(saved.get("steps", len(saved["continuation"])))
+    end_sol = read_solution(args.run_folder / "continuation.npz")
+    end, k, entry = solution_guess(end_sol), len(log), log[-1]
+    model = max_speed.sprint_model()
+    n = len(end.states)
+    stretched = max_speed.continuation_guess(walk, walk, 1.0 / steps, n_nodes=n, nq=model.nq)[0].states
+    problem = max_speed.run_problem(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
+                                    stride_frequency=0.5 / entry["step_time"])
+    shooting = MultipleShooting(problem, threads=args.threads)
+    lo_s, hi_s = max_speed.relaxed_bounds(problem, stretched, 1.0 - k / steps)
+    _, _, u_lo = shooting.unpack(shooting.lower)
+    _, _, u_hi = shooting.unpack(shooting.upper)
+    bounds = (shooting.scale(shooting.pack(shooting.lower[0], lo_s, u_lo)),
+              shooting.scale(shooting.pack(shooting.upper[0], hi_s, u_hi)))
+    w = shooting.scale(shooting.pack(end.final_time, end.states, end.controls))
+    node_fun, lower, upper, lo, hi, movable, w = feasibility._setup(shooting, w, 1e-7, bounds)
+    e = np.asarray(node_fun(w)[0]).ravel()
+    r = np.concatenate([shooting.defects(w), e - np.clip(e, lower, upper)])
+    binding = (lower == upper) | (r[shooting.n_defect:] != 0)
+    jac = sp.vstack([shooting.jacobian_matrix(w),
+                     sp.diags(binding.astype(float)) @ sp.csr_matrix(node_fun(w)[1].sparse())]).tocsc()
+    print(f"step {k} of {steps}: {entry['speed']:.3f} m/s, step {entry['step_time']:.4f} s, bounds widened "
+          f"x{1 - k / steps:.2f}; residual max {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}")
+    for damping in DAMPINGS:
+        step = feasibility._bounded_step(jac, r, w, lo, hi, movable, damping)
+        trial = np.clip(w + step, lo, hi)
+        print(f"restoration's bounded step, damping {damping:.0e}: predicted 2-norm "
+              f"{np.linalg.norm(r + jac @ (trial - w)):.3e} ({int(np.sum(np.abs(trial - w - step) > 1e-12))} entries "
+              f"clipped), |step| {np.linalg.norm(step):.2e}")
+    a = jac[:, movable]
+    free = np.zeros_like(w)
+    free[movable] = -a.T @ spla.spsolve((a @ a.T + 1e-10 * sp.identity(a.shape[0])).tocsc(), r)
+    past = np.maximum(lo - (w + free), (w + free) - hi)
+    out = np.flatnonzero(past > 0)
+    print(f"minimum-norm step, every movable variable free: predicted 2-norm {np.linalg.norm(r + jac @ free):.3e}, "
+          f"|step| {np.linalg.norm(free):.2e}; it carries {len(out)} variables past their bounds")
+
+    def kind(i: int) -> str:
+        name = shooting.variable_name(i)
+        side = "lower" if w[i] + free[i] < lo[i] else "upper"
+        return f"{name.split(' at node')[0].split(' in interval')[0]} ({side})"
+
+    floors = [i for i in out if w[i] + free[i] < lo[i] and (shooting.variable_name(i).startswith("control ")
+                                                          or "[1] at node" in shooting.variable_name(i))]
+    print(f"  {len(floors)} of them excitations or activations carried below their lower bound")
+    for label, count in Counter(kind(i) for i in out).most_common(args.show):
+        print(f"  {count:3d} x {label}")
+    print("largest excursions (scaled units of each variable's range):")
+    for i in out[np.argsort(-past[out])][:args.show]:
+        physical = shooting.unscale(w + free)[i]
+        print(f"  {shooting.variable_name(i):>40s}: {past[i]:.4f} past, to {physical: .4f}")
+    shooting.close()
+
+
+if __name__ == "__main__":
+    main()
