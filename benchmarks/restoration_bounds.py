@@ -12,10 +12,13 @@ widens them) and prints, at the end:
 - the 2-norm that the restoration's own bounded step predicts (``_bounded_step``, then clipped to
   the bounds), at several dampings;
 - the 2-norm that the minimum-norm step over every movable variable predicts, bounds ignored, and
-  the variables that this step would carry past their bounds (counted by kind, the largest listed).
+  the variables that this step would carry past their bounds (counted by kind, the largest listed);
+- a step within the bounds (each variable that crosses one set on it and held, the others
+  recomputed, until none crosses), at two dampings: its predicted 2-norm, and the residual when
+  it is taken.
 
-If the step with every variable free closes the residual and the bounded one does not, the
-bounds hold the restoration.
+If the step with every variable free closes the residual and the steps within the bounds do not,
+the bounds hold the restoration.
 
     python benchmarks/restoration_bounds.py results/max-speed-contact/contact/solution.npz \
         results/max-speed-contact/run [--threads 2]
@@ -36,6 +39,7 @@ from gait_envs.optimizers import feasibility
 from gait_envs.studies import max_speed
 
 DAMPINGS = (1e-6, 1e-4, 1e-2)  # scaled units, the range the stalled restorations' damping spans
+HELD_DAMPINGS = (1e-6, 1e-4)  # the step within the bounds (undamped, it runs away: |step| ~ 6, 2-norm 0.5)
 
 
 def main() -> None:
@@ -99,6 +103,30 @@ def main() -> None:
     for i in out[np.argsort(-past[out])][:args.show]:
         physical = shooting.unscale(w + free)[i]
         print(f"  {shooting.variable_name(i):>40s}: {past[i]:.4f} past, to {physical: .4f}")
+    # A step within the bounds: each variable that the damped minimum-norm step carries past a bound is
+    # set on it and held, and the step recomputed for the others with that share of the residual, until
+    # none crosses (an active set).  What it leaves is what the bounds hold at that damping.
+    for damping in HELD_DAMPINGS:
+        free_now, fixed, delta = movable.copy(), np.zeros_like(movable), np.zeros_like(w)
+        for passes in range(1, 31):
+            a = jac[:, free_now]
+            step = np.zeros_like(w)
+            step[free_now] = -a.T @ spla.spsolve((a @ a.T + damping * sp.identity(a.shape[0])).tocsc(),
+                                                 r + jac[:, fixed] @ delta[fixed])
+            crossing = free_now & ((w + step < lo) | (w + step > hi))
+            if not crossing.any():
+                break
+            delta[crossing] = np.where(w[crossing] + step[crossing] < lo[crossing], lo[crossing],
+                                       hi[crossing]) - w[crossing]
+            fixed |= crossing
+            free_now &= ~crossing
+        step[fixed] = delta[fixed]
+        trial = np.clip(w + step, lo, hi)
+        e_t = np.asarray(node_fun(trial)[0]).ravel()
+        r_t = np.concatenate([shooting.defects(trial), e_t - np.clip(e_t, lower, upper)])
+        print(f"step within the bounds, damping {damping:.0e} ({int(fixed.sum())} variables set on a bound, {passes} "
+              f"passes): predicted 2-norm {np.linalg.norm(r + jac @ (trial - w)):.3e}, |step| {np.linalg.norm(step):.2e}; "
+              f"taken: max {np.max(np.abs(r_t)):.3e}, 2-norm {np.linalg.norm(r_t):.3e}")
     shooting.close()
 
 

@@ -234,7 +234,7 @@ def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     printed = capsys.readouterr().out
     assert "walking: walk stage read from" in printed
     # the quick start ends infeasible, so it is continued from its end (its restorations read back)
-    assert "start continuation read from" in printed
+    assert "start continuation: 1 of 1 steps read from" in printed
     summary = json.loads((out / "summary.json").read_text())
     (row,) = summary["runs"]
     assert row["name"] == "activation_101" and row["status"] == "ok", row
