@@ -68,8 +68,12 @@ def main() -> None:
               shooting.scale(shooting.pack(shooting.upper[0], hi_s, u_hi)))
     w = shooting.scale(shooting.pack(end.final_time, end.states, end.controls))
     node_fun, lower, upper, lo, hi, movable, w = feasibility._setup(shooting, w, 1e-7, bounds)
-    e = np.asarray(node_fun(w)[0]).ravel()
-    r = np.concatenate([shooting.defects(w), e - np.clip(e, lower, upper)])
+
+    def residual(v: np.ndarray) -> np.ndarray:  # restore's: defects, then each constraint's violation
+        e = np.asarray(node_fun(v)[0]).ravel()
+        return np.concatenate([shooting.defects(v), e - np.clip(e, lower, upper)])
+
+    r = residual(w)
     binding = (lower == upper) | (r[shooting.n_defect:] != 0)
     jac = sp.vstack([shooting.jacobian_matrix(w),
                      sp.diags(binding.astype(float)) @ sp.csr_matrix(node_fun(w)[1].sparse())]).tocsc()
@@ -122,8 +126,7 @@ def main() -> None:
             free_now &= ~crossing
         step[fixed] = delta[fixed]
         trial = np.clip(w + step, lo, hi)
-        e_t = np.asarray(node_fun(trial)[0]).ravel()
-        r_t = np.concatenate([shooting.defects(trial), e_t - np.clip(e_t, lower, upper)])
+        r_t = residual(trial)
         print(f"step within the bounds, damping {damping:.0e} ({int(fixed.sum())} variables set on a bound, {passes} "
               f"passes): predicted 2-norm {np.linalg.norm(r + jac @ (trial - w)):.3e}, |step| {np.linalg.norm(step):.2e}; "
               f"taken: max {np.max(np.abs(r_t)):.3e}, 2-norm {np.linalg.norm(r_t):.3e}")
