@@ -62,10 +62,7 @@ def main() -> None:
                                     stride_frequency=0.5 / entry["step_time"])
     shooting = MultipleShooting(problem, threads=args.threads)
     lo_s, hi_s = max_speed.relaxed_bounds(problem, stretched, 1.0 - k / steps)
-    _, _, u_lo = shooting.unpack(shooting.lower)
-    _, _, u_hi = shooting.unpack(shooting.upper)
-    bounds = (shooting.scale(shooting.pack(shooting.lower[0], lo_s, u_lo)),
-              shooting.scale(shooting.pack(shooting.upper[0], hi_s, u_hi)))
+    bounds = max_speed.scaled_bounds(shooting, (lo_s, hi_s))
     w = shooting.scale(shooting.pack(end.final_time, end.states, end.controls))
     node_fun, lower, upper, lo, hi, movable, w = feasibility._setup(shooting, w, 1e-7, bounds)
 

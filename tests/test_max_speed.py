@@ -379,8 +379,6 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
     audit = summary["audit"]
     assert audit["min_vertical_grf_n"] > -1.0  # the floor pulls only through eq. 5.8's 1 N/m term
     assert set(audit["max_joint_stop_moment_nm"]) == {f"{j}_{s}" for s in "RL" for j in ("hip", "knee", "ankle")}
-    # the run's read-out lists its problem's active bounds: the excitations at Appendix B's 0.01 are
-    # the run's interval controls within 1e-4 of the 0.01-1 range from it
     # the contact stage: the walk stage's step (defect-free on the reflex walk's 11 contact points) on
     # the sprint's heel and ball at its own speed and step time, where it is not continuous
     walk, contact = summary["stages"]["walk"], summary["stages"]["contact"]
@@ -389,6 +387,8 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
     assert contact["start_max_violation"] > 1e-3 and contact["iterations"] == 0 and not contact["feasible"]
     contact_sol = read_solution(out / "contact" / "solution.npz")
     assert contact_sol["t"][-1] == pytest.approx(walk["step_time"], rel=1e-12)
+    # the run's read-out lists its problem's active bounds: the excitations at Appendix B's 0.01 are
+    # the run's interval controls within 1e-4 of the 0.01-1 range from it
     run_ctrl = read_solution(out / "run" / "solution.npz")["ctrl"]
     floor = [v for k, v in summary["run"]["active_bounds"].items() if k.startswith("control ") and k.endswith(" lower")]
     assert sum(floor) == int(np.sum(run_ctrl <= 0.01 + 1e-4 * 0.99))

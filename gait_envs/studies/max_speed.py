@@ -369,6 +369,16 @@ def relaxed_bounds(problem: ShootingProblem, states: np.ndarray, fraction: float
             upper + fraction * np.where(above > 0, above + margin, 0.0))
 
 
+def scaled_bounds(shooting: MultipleShooting, bounds: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The scaled variable bounds of ``shooting`` with the state bounds ``bounds`` (lower, upper; (n, nx)
+    each) in place of the transcription's, t_f's and the controls' kept."""
+    lo, hi = bounds
+    _, _, u_lo = shooting.unpack(shooting.lower)
+    _, _, u_hi = shooting.unpack(shooting.upper)
+    return (shooting.scale(shooting.pack(shooting.lower[0], lo, u_lo)),
+            shooting.scale(shooting.pack(shooting.upper[0], hi, u_hi)))
+
+
 def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.ndarray, np.ndarray], *,
                    max_iterations: int = RESTORATION_ITERATIONS, verbose: bool = True):
     """``restore`` of ``guess`` (clipped inside ``bounds``) under the state bounds ``bounds``
@@ -377,8 +387,7 @@ def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.nd
     margin = GUESS_MARGIN * (hi - lo)
     _, _, u_lo = shooting.unpack(shooting.lower)
     _, _, u_hi = shooting.unpack(shooting.upper)
-    scaled = (shooting.scale(shooting.pack(shooting.lower[0], lo, u_lo)),
-              shooting.scale(shooting.pack(shooting.upper[0], hi, u_hi)))
+    scaled = scaled_bounds(shooting, bounds)
     w = shooting.scale(shooting.pack(guess.final_time, np.clip(guess.states, lo + margin, hi - margin),
                                      np.clip(guess.controls, u_lo, u_hi)))
     return restore(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=max_iterations, verbose=verbose,
@@ -450,8 +459,9 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     if resume and cache.is_file():  # the restorations of an interrupted run
         saved = read_json(folder / "continuation.json")
         log = saved["continuation"]
-        if saved.get("steps", len(log)) != steps:
-            raise ValueError(f"{cache} is a continuation of {saved.get('steps', len(log))} steps, this chain asks for "
+        saved_steps = saved.get("steps", len(log))  # a log written before per-step checkpoints: all its steps
+        if saved_steps != steps:
+            raise ValueError(f"{cache} is a continuation of {saved_steps} steps, this chain asks for "
                              f"continuation_steps={steps}: use the same --continuation-steps, or another --out")
         previous, first = solution_guess(read_solution(cache)), len(log) + 1
         print(f"{label} continuation: {len(log)} of {steps} steps read from {cache}", flush=True)
