@@ -34,7 +34,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from gait_envs.io import read_json, read_solution
-from gait_envs.optimizers import MultipleShooting, solution_guess, solution_substeps
 from gait_envs.optimizers import feasibility
 from gait_envs.studies import max_speed
 
@@ -50,18 +49,9 @@ def main() -> None:
     parser.add_argument("--show", type=int, default=12, help="variables past their bounds to list")
     args = parser.parse_args()
 
-    walk = solution_guess(read_solution(args.walk))
-    saved = read_json(args.run_folder / "continuation.json")
-    log, steps = saved["continuation"], int(saved.get("steps", len(saved["continuation"])))
-    end_sol = read_solution(args.run_folder / "continuation.npz")
-    end, k, entry = solution_guess(end_sol), len(log), log[-1]
-    model = max_speed.sprint_model()
-    n = len(end.states)
-    stretched = max_speed.continuation_guess(walk, walk, 1.0 / steps, n_nodes=n, nq=model.nq)[0].states
-    problem = max_speed.run_problem(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
-                                    stride_frequency=0.5 / entry["step_time"])
-    shooting = MultipleShooting(problem, threads=args.threads)
-    lo_s, hi_s = max_speed.relaxed_bounds(problem, stretched, 1.0 - k / steps)
+    shooting, (lo_s, hi_s), end, k, steps = max_speed.written_step(read_solution(args.walk), args.run_folder,
+                                                                   threads=args.threads)
+    entry = read_json(args.run_folder / "continuation.json")["continuation"][-1]
     bounds = max_speed.scaled_bounds(shooting, (lo_s, hi_s))
     w = shooting.scale(shooting.pack(end.final_time, end.states, end.controls))
     node_fun, lower, upper, lo, hi, movable, w = feasibility._setup(shooting, w, 1e-7, bounds)

@@ -40,8 +40,9 @@ def defects(model, guess: Guess, threads: int) -> tuple[np.ndarray, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("solution", help="the max-speed walk stage's solution.npz")
-    parser.add_argument("--steps", type=int, default=max_speed.ChainSettings().continuation_steps,
-                        help="continuation steps from the walk to the run (the first one is taken)")
+    parser.add_argument("--steps", type=int, default=3,
+                        help="continuation steps from the walk to the run (the first one is taken; default 3, the "
+                             "chain's until session 17, whose first step the README's numbers are)")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     if args.steps < 1:

@@ -37,10 +37,11 @@ class Projection:
 
 
 def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 30,
-            verbose: bool = True) -> Projection:
+            verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> Projection:
     """Newton iterations on the defects and node constraints with t_f fixed, until the
-    largest violation is below ``tolerance`` (physical units) or ``max_iterations``."""
-    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance)
+    largest violation is below ``tolerance`` (physical units) or ``max_iterations``; ``bounds``
+    (scaled lower, upper) as ``restore``'s."""
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance, bounds)
 
     def violations(v):
         d = shooting.defects(v)
@@ -162,6 +163,30 @@ def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance
         return restored
     projected = project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
     return replace(projected, iterations=restored.iterations + projected.iterations)
+
+
+def reseat(shooting: MultipleShooting, w: np.ndarray, columns, *, sweeps: int = 2) -> np.ndarray:
+    """``w`` (scaled) with the states ``columns`` (indices into a node's state) re-made at every node
+    but the first by integrating each interval from the node before, the other states and the
+    controls kept; between sweeps the first node's ``columns`` are taken from the last one's
+    mirror image (the problem's periodicity, if it has one).  For fast, contractive states (a muscle's
+    fibre length and activation) this closes their defects outright: Gauss-Newton steps on them
+    creep, since the minimum-norm step moves the joints they load (docs/model-notes.md)."""
+    columns = np.asarray(columns, dtype=int)
+    if sweeps < 1 or columns.ndim != 1 or np.any((columns < 0) | (columns >= shooting.problem.layout.nx)):
+        raise ValueError(f"reseat needs sweeps >= 1 and state columns in [0, {shooting.problem.layout.nx}), got "
+                         f"sweeps={sweeps!r}, columns={columns.tolist()!r}")
+    tf, states, controls = shooting.unpack(shooting.unscale(np.asarray(w, dtype=float)))
+    states = states.copy()
+    for sweep in range(sweeps):
+        if sweep:
+            for per in shooting.problem.periodicity:  # s_last = mirror(s_first), solved for s_first
+                first = np.empty_like(states[-1])
+                first[per.mapping.source] = states[-1] / per.mapping.sign
+                states[0, columns] = first[columns]
+        for j in range(len(states) - 1):
+            states[j + 1, columns] = shooting.integrate(tf, states[j:j + 1], controls[j:j + 1], intervals=[j])[0, columns]
+    return shooting.scale(shooting.pack(tf, states, controls))
 
 
 def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,

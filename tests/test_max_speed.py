@@ -527,6 +527,73 @@ def test_simulated_nodes_have_no_defects_and_relaxed_bounds_hold_them(model):
     assert max_speed.relaxed_bounds(p, hyper, 0.5)[1][0, knee] == pytest.approx(0.5 * hi[0, knee])
 
 
+def test_reseat_closes_the_muscle_state_defects_and_keeps_the_rest(model):
+    """Fibre lengths and activations moved off a simulated trajectory (+0.3 mm, +0.02) are re-made
+    by integration: their defects vanish, the joint states and the controls stay as they were,
+    node 0 is kept by one sweep and, by the next, is the periodicity's mirror image of the last
+    node of the sweep before (s_last = mirror(s_first), solved for s_first)."""
+    from gait_envs.optimizers.feasibility import reseat
+
+    sol = simulated(model, n_nodes=4, interval=0.005)
+    p = max_speed.sprint_problem(model, n_nodes=4, substeps=int(round(0.005 / model.opt.timestep)), step_length=1.0,
+                                 final_time_bounds=(0.015, 0.015))
+    shooting = MultipleShooting(p)
+    muscles = max_speed.muscle_state_columns(p)
+    assert len(muscles) == 2 * model.nu and all(p.layout.state_names[i].startswith("act.") for i in muscles)
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    moved = states.copy()
+    moved[:, muscles] += np.tile([3e-4, 0.02], model.nu)
+    w = shooting.scale(shooting.pack(0.015, moved, sol["ctrl"]))
+    assert np.max(np.abs(shooting.defects(w).reshape(3, -1)[:, muscles])) > 1e-4
+    once = reseat(shooting, w, muscles, sweeps=1)
+    d = shooting.defects(once).reshape(3, -1)
+    assert np.max(np.abs(d[:, muscles])) <= 1e-12
+    tf, seated, controls = shooting.unpack(shooting.unscale(once))
+    joints = [i for i in range(p.layout.nx) if i not in muscles]
+    np.testing.assert_allclose(seated[:, joints], moved[:, joints], rtol=0, atol=1e-12)  # scaling's round-off
+    np.testing.assert_allclose(seated[0], moved[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(controls, sol["ctrl"], rtol=0, atol=1e-12)
+    twice = shooting.unpack(shooting.unscale(reseat(shooting, w, muscles, sweeps=2)))[1]
+    mirror = p.periodicity[0].mapping
+    np.testing.assert_allclose(mirror(twice[0])[muscles], seated[-1, muscles], rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="sweeps=0"):
+        reseat(shooting, w, muscles, sweeps=0)
+    with pytest.raises(ValueError, match=str(p.layout.nx)):
+        reseat(shooting, w, [p.layout.nx])
+
+
+def test_finish_step_reseats_then_takes_newton_steps(model):
+    """A restoration's end that stops short of the tolerance (fibre lengths 3 um and the right knee
+    1e-5 rad off a simulated trajectory) is finished to 1e-7 by the re-seat, which closes the
+    muscle-state defects, and Newton's steps on the knee's; an end above ``NEWTON_START`` or one
+    that converged is returned as it is."""
+    from gait_envs.optimizers import ShootingProblem
+    from gait_envs.optimizers.feasibility import Projection
+    from gait_envs.studies.musculo_step import state_bounds
+
+    sol = simulated(model, n_nodes=4, interval=0.005)
+    p = ShootingProblem(model, n_nodes=4, substeps=int(round(0.005 / model.opt.timestep)),
+                        final_time_bounds=(0.015, 0.015))
+    state_bounds(p, 1.0)  # Appendix B's; no periodicity: only the defects to meet
+    shooting = MultipleShooting(p)
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    bounds = max_speed.relaxed_bounds(p, states, 1.0)  # they hold the standing start
+    muscles = max_speed.muscle_state_columns(p)
+    states[1:, muscles[::2]] += 3e-6  # fibre lengths (alone: joint-velocity defects of 2.9e-3 rad/s)
+    states[1:, p.layout.state("qpos.knee_R")] += 1e-5
+    w = shooting.scale(shooting.pack(0.015, states, sol["ctrl"]))
+    defect = float(np.max(np.abs(shooting.defects(w))))
+    assert max_speed.PROJECTION_TOLERANCE < defect < max_speed.NEWTON_START
+    end = Projection(w, defect, 0.0, 7, False)
+    finished, reseated = max_speed.finish_step(shooting, end, bounds, verbose=False)
+    assert reseated and finished.converged and finished.iterations > 7
+    assert max(finished.max_defect, finished.max_violation) <= max_speed.PROJECTION_TOLERANCE
+    assert np.max(np.abs(shooting.defects(finished.w))) <= max_speed.PROJECTION_TOLERANCE
+    for kept in (Projection(w, 2 * max_speed.NEWTON_START, 0.0, 7, False), finished):
+        returned, reseated = max_speed.finish_step(shooting, kept, bounds, verbose=False)
+        assert returned is kept and not reseated
+
+
 def test_resume_continues_an_infeasible_stage_from_its_end(model, tmp_path):
     """--resume reads a feasible stage back; one that ended infeasible is computed again, from its end."""
     sol = simulated(model, n_nodes=3)

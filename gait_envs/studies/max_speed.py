@@ -48,7 +48,7 @@ from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleSho
                                   SolverOptions, SquaredStateIntegral, StageDriver, project_result, resample,
                                   solution_arrays, solution_guess, solution_substeps, solve, substeps_for)
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
-from gait_envs.optimizers.feasibility import project, restore, restore_then_project
+from gait_envs.optimizers.feasibility import Projection, project, reseat, restore, restore_then_project
 from gait_envs.optimizers.ipopt import default_threads
 from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies.musculo_step import (ContactPointHeights, EccentricLimit, FlightClearance, loophole_audit,
@@ -73,6 +73,8 @@ SPEED_INCREMENT = 0.3  # m/s, first step of the sprint's speed continuation
 SPEED_INCREMENT_MIN = 0.02  # m/s: the continuation stops when its step falls below this
 CONTINUATION_ITERATIONS = 8  # Levenberg-Marquardt iterations per speed step before the step is halved
 NEWTON_START = 1e-2  # a continuation step's restoration ending below this max violation is finished by Newton steps
+FINISH_ROUNDS = 3  # re-seats of the muscle states in a run-continuation step's finish (``finish_step``)
+FINISH_NEWTON = 2  # Newton steps after each re-seat
 # IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
 # monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
 # adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
@@ -86,7 +88,9 @@ class ChainSettings:
     """How far each stage of the chain runs."""
 
     nodes: int = N_NODES
-    continuation_steps: int = 3  # restorations from the walk's (speed, step time, bounds) to the run's
+    # restorations from the walk's (speed, step time, bounds) to the run's: a twelfth of the way each, the
+    # first three are feasible after finish_step (a third: the first ends at 9.5e-4; docs/model-notes.md)
+    continuation_steps: int = 12
     restoration_iterations: int = RESTORATION_ITERATIONS  # per continuation step
     run_iterations: int = 300  # IPOPT, the 3.15 m/s run
     sprint_iterations: int = 300  # IPOPT, the sprint
@@ -394,6 +398,42 @@ def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.nd
                    bounds=scaled)
 
 
+def muscle_state_columns(problem: ShootingProblem) -> list[int]:
+    """A node's muscle states (each muscle's fibre length and activation, MuJoCo's ``act``)."""
+    return [i for i, name in enumerate(problem.layout.state_names) if name.startswith("act.")]
+
+
+def finish_step(shooting: MultipleShooting, end: Projection, bounds: tuple[np.ndarray, np.ndarray], *,
+                verbose: bool = True) -> tuple[Projection, bool]:
+    """(end, whether it was re-made) of a continuation step whose restoration ``end`` stopped short
+    of the tolerance but below ``NEWTON_START``: up to ``FINISH_ROUNDS`` rounds of its muscle states
+    re-seated by integration (``reseat``) and ``FINISH_NEWTON`` Newton steps within the state bounds
+    ``bounds``, until one meets the tolerance; the round's end that violates least if it violates
+    less than ``end``, else ``end``.  Where Levenberg-Marquardt creeps on the fibre-length defects
+    of a soleus near isometric in late stance, the re-seat moves them onto the joints and Newton's
+    steps converge there; a round's Newton steps bring some of the drift back, the next re-seat
+    removes it (docs/model-notes.md, "Session 17")."""
+    if end.converged or max(end.max_defect, end.max_violation) > NEWTON_START:
+        return end, False
+    scaled = scaled_bounds(shooting, bounds)
+    columns = muscle_state_columns(shooting.problem)
+    best, w, iterations = end, end.w, end.iterations
+    for round_ in range(1, FINISH_ROUNDS + 1):
+        w = np.clip(reseat(shooting, w, columns), *scaled)
+        if verbose:
+            print(f"finish {round_}/{FINISH_ROUNDS}: muscle states re-seated, max defect "
+                  f"{np.max(np.abs(shooting.defects(w))):.3e}; Newton:", flush=True)
+        newton = project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=FINISH_NEWTON, verbose=verbose,
+                         bounds=scaled)
+        iterations += newton.iterations
+        if max(newton.max_defect, newton.max_violation) < max(best.max_defect, best.max_violation):
+            best = replace(newton, iterations=iterations)
+        if newton.converged:
+            break
+        w = newton.w
+    return best, best is not end
+
+
 def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, float]:
     """How far each state of ``states`` lies outside the problem's bounds (only those that do)."""
     below = (problem.state_lower - states).max(axis=0)
@@ -441,8 +481,9 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
                  label: str = "run") -> tuple[dict, dict]:
     """Stage 2: from the walking step, restorations at ``settings.continuation_steps`` speeds, step times
     and bounds evenly between the walk's (bounds widened to hold it) and the run's (Appendix B's),
-    each guess the previous step stretched (``run_guess``); then IPOPT minimising the squared
-    activations at the run's speed and stride frequency, from the last restoration (or from
+    each guess the previous step stretched (``run_guess``) and each restoration that stops just short
+    finished by ``finish_step``; then IPOPT minimising the squared activations at the run's speed
+    and stride frequency, from the last restoration (or from
     ``resume_from``, the end of an infeasible run stage being continued).  Each step's end and the
     log are written to ``folder`` (continuation.npz, continuation.json); with ``resume`` the
     continuation goes on after the last one written.  ``build(model, n_nodes=, substeps=, speed=,
@@ -475,11 +516,12 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
                         speed=v, stride_frequency=0.5 / tf)
         shooting = MultipleShooting(problem, threads=threads)
-        end = restore_within(shooting, guess, relaxed_bounds(problem, stretched, 1.0 - share),
-                             max_iterations=settings.restoration_iterations)
+        bounds = relaxed_bounds(problem, stretched, 1.0 - share)
+        end, reseated = finish_step(shooting, restore_within(shooting, guess, bounds,
+                                                             max_iterations=settings.restoration_iterations), bounds)
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
                     "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
-                    "timestep": shooting.timestep(tf)})
+                    "reseated": reseated, "timestep": shooting.timestep(tf)})
         print(f"{label} continuation {k}/{steps}: {v:.3f} m/s, step {tf:.4f} s, bounds widened "
               f"x{1 - share:.2f}: {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
@@ -496,6 +538,25 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     shooting.close()
     info.update(continuation=log, wall_time=time.perf_counter() - start)
     return sol, info
+
+
+def written_step(walk: dict, folder: Path, *, threads: int = 1):
+    """(shooting, state bounds, end, k, steps) of the last run-continuation step written in ``folder``
+    (continuation.npz, continuation.json) from ``walk`` (the solution it started from): its problem
+    rebuilt at the logged speed and step time, at the RK4 steps of the end itself, with its bounds
+    widened as ``periodic_run`` widened them.  For studies of a step's end (``benchmarks/``)."""
+    start = solution_guess(walk)
+    saved = read_json(folder / "continuation.json")
+    log = saved["continuation"]
+    steps, k, entry = int(saved.get("steps", len(log))), len(log), log[-1]
+    end_sol = read_solution(folder / "continuation.npz")
+    model = sprint_model()
+    n = len(end_sol["t"])
+    stretched = continuation_guess(start, start, 1.0 / steps, n_nodes=n, nq=model.nq)[0].states
+    problem = run_problem(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
+                          stride_frequency=0.5 / entry["step_time"])
+    return (MultipleShooting(problem, threads=threads), relaxed_bounds(problem, stretched, 1.0 - k / steps),
+            solution_guess(end_sol), k, steps)
 
 
 FLIGHT_LIFT = 2e-3  # m: a foot point the flight clearance holds off the floor is lifted this high in the guess
