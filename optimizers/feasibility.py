@@ -169,9 +169,10 @@ def reseat(shooting: MultipleShooting, w: np.ndarray, columns, *, sweeps: int = 
     """``w`` (scaled) with the states ``columns`` (indices into a node's state) re-made at every node
     but the first by integrating each interval from the node before, the other states and the
     controls kept; between sweeps the first node's ``columns`` are taken from the last one's
-    mirror image (the problem's periodicity, if it has one).  For fast, contractive states (a muscle's
-    fibre length and activation) this closes their defects outright: Gauss-Newton steps on them
-    creep, since the minimum-norm step moves the joints they load (docs/model-notes.md)."""
+    mirror image (the problem's periodicity, if it has one, for the columns it does not exclude).
+    Their defects vanish without a derivative: where Gauss-Newton steps creep on them (the fibre of a
+    near-isometric soleus in late stance, docs/model-notes.md "Session 17"), the drift moves onto
+    the other states, where Newton's steps converge."""
     columns = np.asarray(columns, dtype=int)
     if sweeps < 1 or columns.ndim != 1 or np.any((columns < 0) | (columns >= shooting.problem.layout.nx)):
         raise ValueError(f"reseat needs sweeps >= 1 and state columns in [0, {shooting.problem.layout.nx}), got "
@@ -183,7 +184,8 @@ def reseat(shooting: MultipleShooting, w: np.ndarray, columns, *, sweeps: int = 
             for per in shooting.problem.periodicity:  # s_last = mirror(s_first), solved for s_first
                 first = np.empty_like(states[-1])
                 first[per.mapping.source] = states[-1] / per.mapping.sign
-                states[0, columns] = first[columns]
+                wrapped = [c for c in columns if c not in per.exclude]
+                states[0, wrapped] = first[wrapped]
         for j in range(len(states) - 1):
             states[j + 1, columns] = shooting.integrate(tf, states[j:j + 1], controls[j:j + 1], intervals=[j])[0, columns]
     return shooting.scale(shooting.pack(tf, states, controls))
