@@ -89,7 +89,7 @@ class ChainSettings:
 
     nodes: int = N_NODES
     # restorations from the walk's (speed, step time, bounds) to the run's: a twelfth of the way each, the
-    # first three are feasible after finish_step (a third: the first ends at 9.5e-4; docs/model-notes.md)
+    # count that was run (its first three feasible after finish_step; docs/model-notes.md, "Session 17")
     continuation_steps: int = 12
     restoration_iterations: int = RESTORATION_ITERATIONS  # per continuation step
     run_iterations: int = 300  # IPOPT, the 3.15 m/s run
