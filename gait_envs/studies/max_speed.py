@@ -420,9 +420,8 @@ def finish_step(shooting: MultipleShooting, end: Projection, bounds: tuple[np.nd
     best, w, iterations = end, end.w, end.iterations
     for round_ in range(1, FINISH_ROUNDS + 1):
         w = np.clip(reseat(shooting, w, columns), *scaled)
-        if verbose:
-            print(f"finish {round_}/{FINISH_ROUNDS}: muscle states re-seated, max defect "
-                  f"{np.max(np.abs(shooting.defects(w))):.3e}; Newton:", flush=True)
+        if verbose:  # Newton's first line gives the defects the re-seat leaves
+            print(f"finish {round_}/{FINISH_ROUNDS}: muscle states re-seated; Newton:", flush=True)
         newton = project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=FINISH_NEWTON, verbose=verbose,
                          bounds=scaled)
         iterations += newton.iterations
