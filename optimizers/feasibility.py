@@ -37,10 +37,15 @@ class Projection:
 
 
 def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 30,
-            verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> Projection:
+            verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
+            contraction: float | None = None, min_iterations: int = 0) -> Projection:
     """Newton iterations on the defects and node constraints with t_f fixed, until the
     largest violation is below ``tolerance`` (physical units) or ``max_iterations``; ``bounds``
-    (scaled lower, upper) as ``restore``'s."""
+    (scaled lower, upper) as ``restore``'s.  With ``contraction``, also once an iteration past
+    ``min_iterations`` cut the largest violation by less than that factor: Newton has left its
+    quadratic convergence, and more steps of it are spent in vain."""
+    if contraction is not None and not 0.0 < contraction < 1.0:
+        raise ValueError(f"contraction={contraction!r} must lie in (0, 1)")
     node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance, bounds)
 
     def violations(v):
@@ -51,7 +56,7 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         worst = max(float(np.max(np.abs(d))), float(np.max(np.abs(r), initial=0.0)))
         return d, r, je, (worst if np.isfinite(worst) else np.inf)
 
-    best = None
+    best, before = None, np.inf
     d, r_node, je, worst = violations(w)
     for iteration in range(max_iterations + 1):
         defect, node_violation = float(np.max(np.abs(d))), float(np.max(np.abs(r_node), initial=0.0))
@@ -67,7 +72,8 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         if max(defect, node_violation) <= tolerance:
             best.converged = True
             break
-        if iteration == max_iterations:
+        if iteration == max_iterations or (contraction is not None and iteration >= max(min_iterations, 1)
+                                           and worst > contraction * before):
             break
         rows = np.flatnonzero((lower == upper) | (r_node != 0))
         jac = sp.vstack([shooting.jacobian_matrix(w), sp.csc_matrix(je.sparse())[rows]]).tocsc()
@@ -87,13 +93,13 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
             step *= 0.5
         else:
             break
-        w, d, r_node, je, worst = trial, d_t, r_t, je_t, worst_t
+        before, (w, d, r_node, je, worst) = worst, (trial, d_t, r_t, je_t, worst_t)
     return best
 
 
 def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-7, max_iterations: int = 60,
             verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-            hold_final_time: bool = True) -> Projection:
+            hold_final_time: bool = True, stall: tuple[int, float] | None = None) -> Projection:
     """Levenberg-Marquardt on the sum of squared violations (defects, node, trajectory and
     periodicity constraints) with t_f fixed, for a guess far from feasible (e.g. a resampled
     reflex walk clipped to the bounds), where ``project``'s max-norm step halving stalls:
@@ -105,22 +111,15 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     recomputed without it (an active set); one moved inwards leaves the bound.
     ``bounds`` (scaled lower, upper) replace the transcription's variable bounds, e.g. wider ones
     that hold a guess outside them.  ``hold_final_time=False`` lets t_f move within its bounds too
-    (a continuation whose constraints fix no step time)."""
-    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance, bounds, hold_final_time)
+    (a continuation whose constraints fix no step time).  ``stall`` = (k, fall) also stops once the
+    residual's 2-norm fell by less than the fraction ``fall`` over the last k iterations: the
+    iterations creep there, and a finish that does not take Gauss-Newton steps is cheaper."""
+    if stall is not None and not (int(stall[0]) >= 1 and 0.0 < stall[1] < 1.0):
+        raise ValueError(f"stall={stall!r} must be (iterations >= 1, a fall in (0, 1))")
+    _check_tolerance(tolerance)
+    residual, jacobian, lo, hi, movable, w = restoration_residual(shooting, w, bounds=bounds,
+                                                                  hold_final_time=hold_final_time)
     n_defect = shooting.n_defect
-
-    def residual(v):
-        e = np.asarray(node_fun(v)[0]).ravel()
-        return np.concatenate([shooting.defects(v), e - np.clip(e, lower, upper)])
-
-    def jacobian(v, r):
-        # The residual's own Jacobian: a row of e - clip(e, lower, upper) is e's row where the
-        # constraint is an equality or violated, and zero where an inequality holds (taking e's row
-        # there would freeze that constraint's value, e.g. every foot height of a flight clearance).
-        e_jac = sp.csr_matrix(node_fun(v)[1].sparse())
-        binding = (lower == upper) | (r[n_defect:] != 0)
-        e_jac = sp.diags(binding.astype(float)) @ e_jac
-        return sp.vstack([shooting.jacobian_matrix(v), e_jac]).tocsc()
 
     def result(v, r, iteration, converged):
         return Projection(v, float(np.max(np.abs(r[:n_defect]))), float(np.max(np.abs(r[n_defect:]), initial=0.0)),
@@ -129,11 +128,18 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     damping, r = LM_DAMPING, residual(w)
     if not np.all(np.isfinite(r)):
         return result(w, np.full_like(r, np.inf), 0, False)
+    norms = []
     for iteration in range(max_iterations + 1):
+        norms.append(float(np.linalg.norm(r)))
         if verbose:
-            print(f"restoration {iteration:2d}: max violation {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}, "
+            print(f"restoration {iteration:2d}: max violation {np.max(np.abs(r)):.3e}, 2-norm {norms[-1]:.3e}, "
                   f"damping {damping:.1e}", flush=True)
         if np.max(np.abs(r)) <= tolerance or iteration == max_iterations:
+            break
+        if stall is not None and iteration >= stall[0] and norms[-1] > (1.0 - stall[1]) * norms[-1 - int(stall[0])]:
+            if verbose:
+                print(f"restoration: the 2-norm fell by less than {stall[1]:.0%} in {int(stall[0])} iterations; "
+                      f"stopped", flush=True)
             break
         jac = jacobian(w, r)
         growth = 2.0
@@ -152,6 +158,31 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         else:
             break
     return result(w, r, iteration, bool(np.max(np.abs(r)) <= tolerance))
+
+
+def restoration_residual(shooting: MultipleShooting, w: np.ndarray, *,
+                         bounds: tuple[np.ndarray, np.ndarray] | None = None, hold_final_time: bool = True):
+    """(residual, jacobian, lo, hi, movable, w clipped) of ``restore``: residual(v) is the
+    continuity defects, then each constraint's violation e - clip(e, lower, upper) [physical
+    units]; jacobian(v, r) its own Jacobian at v (r = residual(v)); lo, hi the scaled variable
+    bounds (``bounds``, else the transcription's); movable the variables that may move."""
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, 1.0, bounds, hold_final_time)
+    n_defect = shooting.n_defect
+
+    def residual(v):
+        e = np.asarray(node_fun(v)[0]).ravel()
+        return np.concatenate([shooting.defects(v), e - np.clip(e, lower, upper)])
+
+    def jacobian(v, r):
+        # A row of e - clip(e, lower, upper) is e's row where the constraint is an equality or
+        # violated, and zero where an inequality holds (taking e's row there would freeze that
+        # constraint's value, e.g. every foot height of a flight clearance).
+        e_jac = sp.csr_matrix(node_fun(v)[1].sparse())
+        binding = (lower == upper) | (r[n_defect:] != 0)
+        e_jac = sp.diags(binding.astype(float)) @ e_jac
+        return sp.vstack([shooting.jacobian_matrix(v), e_jac]).tocsc()
+
+    return residual, jacobian, lo, hi, movable, w
 
 
 def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float, iterations: int,
@@ -191,13 +222,17 @@ def reseat(shooting: MultipleShooting, w: np.ndarray, columns, *, sweeps: int = 
     return shooting.scale(shooting.pack(tf, states, controls))
 
 
+def _check_tolerance(tolerance: float) -> None:
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
+
+
 def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,
            bounds: tuple[np.ndarray, np.ndarray] | None = None, hold_final_time: bool = True):
     """What both Newton schemes need: the constraints' function and Jacobian with their bounds,
     the scaled variable bounds (``bounds``, else the transcription's), the movable variables (t_f
     held unless ``hold_final_time`` is false) and ``w`` clipped to the bounds."""
-    if not (np.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
+    _check_tolerance(tolerance)
     sym = ca.MX.sym("w", shooting.n_var)
     expr, lower, upper, _ = shooting.constraints(sym)
     node_fun = ca.Function("constraints", [sym], [expr, ca.jacobian(expr, sym)])

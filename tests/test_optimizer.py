@@ -409,6 +409,28 @@ def test_projection_restores_continuity_quadratically(slip_model):
     assert result.w[0] == w[0]  # t_f held
 
 
+def test_projection_stops_where_newton_stops_contracting(slip_model):
+    """With ``contraction``, Newton goes on past ``min_iterations`` only while each step cuts the
+    largest violation by that factor: quadratic convergence passes a factor of 0.5 to the
+    tolerance; a factor no step can reach stops it at ``min_iterations``; a factor outside (0, 1)
+    is refused by name."""
+    from gait_envs.optimizers.feasibility import project
+
+    p, guess = slip_stance_problem(slip_model, n_nodes=6)
+    shooting = MultipleShooting(p)
+    w = shooting.check_guess(guess)
+    rng = np.random.default_rng(1)
+    noisy = np.clip(w + 1e-3 * rng.uniform(-1, 1, w.shape), shooting.scaled_lower, shooting.scaled_upper)
+    noisy[0] = w[0]
+    plain = project(shooting, noisy, tolerance=1e-9, verbose=False)
+    halving = project(shooting, noisy, tolerance=1e-9, verbose=False, contraction=0.5, min_iterations=1)
+    assert halving.converged and halving.iterations == plain.iterations
+    stopped = project(shooting, noisy, tolerance=1e-9, verbose=False, contraction=1e-30, min_iterations=2)
+    assert not stopped.converged and stopped.iterations == 2 < plain.iterations
+    with pytest.raises(ValueError, match="contraction=1.5"):
+        project(shooting, noisy, verbose=False, contraction=1.5)
+
+
 def test_solve_keeps_near_feasible_candidates():
     """Every ``candidate_violations`` level keeps its lowest-objective iterate within that
     violation; the candidates come sorted by objective."""
