@@ -72,19 +72,29 @@ def non_negative_int(text: str) -> int:
     return _number(int, text, lambda v: v >= 0, "an integer >= 0")
 
 
-def json_object(text: str) -> dict:
-    """A JSON object given inline (``'{"name": 1.0}'``) or as the path of a file holding one."""
+def _json(text: str, kind: type, opening: str, what: str):
     source = text
-    if not text.lstrip().startswith("{") and Path(text).is_file():
+    if not text.lstrip().startswith(opening) and Path(text).is_file():
         source = Path(text).read_text()
     try:
         value = json.loads(source)
     except json.JSONDecodeError as err:
         where = "" if source is not text else " (and no such file)"
-        raise argparse.ArgumentTypeError(f"must be a JSON object or a JSON file{where}: {err}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"must be a JSON object {{name: value}}, got {type(value).__name__}")
+        raise argparse.ArgumentTypeError(f"must be a JSON {kind.__name__ if kind is list else 'object'} or a "
+                                         f"JSON file{where}: {err}") from None
+    if not isinstance(value, kind):
+        raise argparse.ArgumentTypeError(f"must be a JSON {what}, got {type(value).__name__}")
     return value
+
+
+def json_object(text: str) -> dict:
+    """A JSON object given inline (``'{"name": 1.0}'``) or as the path of a file holding one."""
+    return _json(text, dict, "{", "object {name: value}")
+
+
+def json_list(text: str) -> list:
+    """A JSON list given inline (``'[{"name": "SOL_R"}]'``) or as the path of a file holding one."""
+    return _json(text, list, "[", "list [...]")
 
 
 # --- output paths ----------------------------------------------------------------------

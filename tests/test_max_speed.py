@@ -2,6 +2,7 @@
 the problems' declarations, the restoration, and the read-outs and loophole checks of a step."""
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import casadi as ca
@@ -200,6 +201,61 @@ def test_restoration_moves_the_final_time_when_free():
     assert not held.converged and shooting.unscale(held.w)[0] == 3.0
     assert free.converged and free.max_defect <= 1e-9
     assert 2.0 - 1e-6 <= shooting.unscale(free.w)[0] <= 1.0 / 0.45 + 1e-9
+
+
+def test_model_edits_make_the_chains_model_and_a_resume_keeps_them(tmp_path):
+    """--model-edits: apply_edits entries (a JSON list) applied to the sprint model and written to
+    OUT/model_edits.json (no edits, no file); a resume whose stages were made with other edits is
+    refused naming both; a bad entry is named before anything is written; a JSON object is not a list."""
+    import argparse
+
+    sole = [{"element": "actuator", "name": "SOL_R", "field": "gainprm", "index": 0, "scale": 1.2}]
+    parser = argparse.ArgumentParser()
+    max_speed.add_arguments(parser)
+    assert parser.parse_args(["--model-edits", json.dumps(sole)]).model_edits == sole
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--model-edits", '{"scale": 1.2}'])
+    nominal = max_speed.sprint_model()
+    model = max_speed.chain_model(tmp_path, sole, resume=False)
+    i = model.actuator("SOL_R").id
+    assert model.actuator_gainprm[i, 0] == pytest.approx(1.2 * nominal.actuator_gainprm[i, 0])
+    np.testing.assert_array_equal(np.delete(model.actuator_gainprm, i, axis=0),
+                                  np.delete(nominal.actuator_gainprm, i, axis=0))
+    assert json.loads((tmp_path / "model_edits.json").read_text()) == sole
+    (tmp_path / "run").mkdir()
+    with pytest.raises(ValueError, match=r'made with --model-edits \[\{"element".*asks for \[\]'):
+        max_speed.chain_model(tmp_path, None, resume=True)
+    max_speed.chain_model(tmp_path, sole, resume=True)  # the same edits resume
+    max_speed.chain_model(tmp_path, [], resume=False)  # a new chain without edits: no record
+    assert not (tmp_path / "model_edits.json").exists()
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    with pytest.raises(ValueError, match="no actuator named 'SOL_X'"):
+        max_speed.chain_model(fresh, [dict(sole[0], name="SOL_X")], resume=False)
+    assert not (fresh / "model_edits.json").exists()
+
+
+def test_restoration_stops_where_it_creeps(monkeypatch):
+    """``stall`` = (3, 0.1) stops Levenberg-Marquardt at the first iteration whose 2-norm is within
+    10 % of its value 3 iterations before.  From a damping of 1e4 the shifted point mass' steps are
+    short at first (the 2-norm 0.829 -> 0.786 in 3 iterations): stopped there, at the end 3
+    iterations reach, where unstopped it converges in 17; from the default damping it converges
+    unstopped.  A stall of no iterations or of a fall outside (0, 1) is refused by name."""
+    from gait_envs.optimizers import feasibility
+
+    problem = point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), 1.0, 11)
+    shooting = MultipleShooting(problem)
+    w = shooting.check_guess(shifted_point_mass_guess(problem))
+    assert restore(shooting, w, tolerance=1e-9, verbose=False, stall=(3, 0.1)).converged
+    monkeypatch.setattr(feasibility, "LM_DAMPING", 1e4)
+    unstopped = restore(shooting, w, tolerance=1e-9, max_iterations=40, verbose=False)
+    assert unstopped.converged and unstopped.iterations > 10
+    stopped = restore(shooting, w, tolerance=1e-9, max_iterations=40, verbose=False, stall=(3, 0.1))
+    assert stopped.iterations == 3 and not stopped.converged
+    np.testing.assert_array_equal(stopped.w, restore(shooting, w, tolerance=1e-9, max_iterations=3, verbose=False).w)
+    for bad in ((0, 0.1), (3, 1.5)):
+        with pytest.raises(ValueError, match="stall="):
+            restore(shooting, w, verbose=False, stall=bad)
 
 
 def test_stable_substeps_follow_each_intervals_stiffness(model):
@@ -424,9 +480,12 @@ def test_quick_variant_resumes_from_its_stages(quick_run, capsys):
 def test_run_continuation_resumes_after_its_last_written_step(quick_run, tmp_path, monkeypatch, capsys):
     """Each continuation step's end is written as it is reached: a run interrupted in its second
     step goes on from the first one's end on --resume and logs what an uninterrupted run logs; a
-    resume that asks for another number of steps is refused.  No iterations: the bookkeeping is
+    resume that asks for another number of steps is refused; a last step written just short of the
+    tolerance is finished again first.  No iterations: the bookkeeping is
     tested, not the restorations."""
-    from gait_envs.io import read_json, read_solution
+    import shutil
+
+    from gait_envs.io import read_json, read_solution, write_json
 
     out, _ = quick_run
     start = read_solution(out / "contact" / "solution.npz")
@@ -448,6 +507,7 @@ def test_run_continuation_resumes_after_its_last_written_step(quick_run, tmp_pat
         max_speed.periodic_run(max_speed.sprint_model(), start, settings, threads=2, folder=interrupted)
     assert len(read_json(interrupted / "continuation.json")["continuation"]) == 1
     monkeypatch.setattr(max_speed, "restore_within", restore_within)
+    shutil.copytree(interrupted, tmp_path / "short")
     capsys.readouterr()
     _, resumed = max_speed.periodic_run(max_speed.sprint_model(), start, settings, threads=2, folder=interrupted,
                                         resume=True)
@@ -457,6 +517,27 @@ def test_run_continuation_resumes_after_its_last_written_step(quick_run, tmp_pat
     with pytest.raises(ValueError, match="continuation_steps=3"):
         max_speed.periodic_run(max_speed.sprint_model(), start, replace(settings, continuation_steps=3), threads=2,
                                folder=interrupted, resume=True)
+    # A last step written short of the tolerance but below NEWTON_START is finished again on --resume,
+    # on its problem rebuilt: the finish sees the violation the step was logged with.
+    short = tmp_path / "short"
+    saved = read_json(short / "continuation.json")
+    logged = saved["continuation"][0]["max_violation"]
+    assert logged > max_speed.NEWTON_START  # no restoration iterations: the quick step is far off
+    saved["continuation"][0]["max_violation"] = max_speed.NEWTON_START
+    write_json(short / "continuation.json", saved)
+    seen = []
+
+    def finish(shooting, end, bounds, **kwargs):
+        seen.append(max(end.max_defect, end.max_violation))
+        return replace(end, converged=True, iterations=end.iterations + 3), True
+
+    monkeypatch.setattr(max_speed, "finish_step", finish)
+    _, finished = max_speed.periodic_run(max_speed.sprint_model(), start, settings, threads=2, folder=short,
+                                         resume=True)
+    assert "run continuation 1/2 finished again: feasible" in capsys.readouterr().out
+    assert seen[0] == pytest.approx(logged, rel=1e-9) and len(seen) == 2  # then step 2's own finish
+    first = finished["continuation"][0]
+    assert first["feasible"] and first["reseated"] and first["iterations"] == info["continuation"][0]["iterations"] + 3
 
 
 def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):

@@ -30,6 +30,7 @@ its end), summary.json, solution.npz (the sprint step) and figures.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from dataclasses import dataclass, replace
 from functools import partial
@@ -39,10 +40,10 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from gait_envs.commandline import positive_float
+from gait_envs.commandline import json_list, positive_float
 from gait_envs.controllers.reflex import walk
 from gait_envs.io import read_json, read_solution, write_json, write_solution
-from gait_envs.models import SIDES, body_weight, load_model
+from gait_envs.models import SIDES, apply_edits, body_weight, load_model
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED, set_contact_points
 from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleShooting, ShootingProblem,
                                   SolverOptions, SquaredStateIntegral, StageDriver, project_result, resample,
@@ -73,8 +74,11 @@ SPEED_INCREMENT = 0.3  # m/s, first step of the sprint's speed continuation
 SPEED_INCREMENT_MIN = 0.02  # m/s: the continuation stops when its step falls below this
 CONTINUATION_ITERATIONS = 8  # Levenberg-Marquardt iterations per speed step before the step is halved
 NEWTON_START = 1e-2  # a continuation step's restoration ending below this max violation is finished by Newton steps
+RESTORATION_STALL = (3, 0.1)  # a run-continuation step's restoration stops where 3 iterations cut its 2-norm < 10 %
 FINISH_ROUNDS = 3  # re-seats of the muscle states in a run-continuation step's finish (``finish_step``)
-FINISH_NEWTON = 2  # Newton steps after each re-seat
+FINISH_NEWTON = 2  # Newton steps after each re-seat, at least ...
+FINISH_NEWTON_MAX = 6  # ... and at most, going on while each step cuts the max violation by FINISH_CONTRACTION
+FINISH_CONTRACTION = 0.1  # a fall slower than this: Newton has stopped converging quadratically, re-seat instead
 # IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
 # monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
 # adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
@@ -384,9 +388,10 @@ def scaled_bounds(shooting: MultipleShooting, bounds: tuple[np.ndarray, np.ndarr
 
 
 def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.ndarray, np.ndarray], *,
-                   max_iterations: int = RESTORATION_ITERATIONS, verbose: bool = True):
+                   max_iterations: int = RESTORATION_ITERATIONS, verbose: bool = True,
+                   stall: tuple[int, float] | None = None):
     """``restore`` of ``guess`` (clipped inside ``bounds``) under the state bounds ``bounds``
-    instead of the transcription's; the ``Projection``."""
+    instead of the transcription's (and its ``stall``); the ``Projection``."""
     lo, hi = bounds
     margin = GUESS_MARGIN * (hi - lo)
     _, _, u_lo = shooting.unpack(shooting.lower)
@@ -395,7 +400,7 @@ def restore_within(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.nd
     w = shooting.scale(shooting.pack(guess.final_time, np.clip(guess.states, lo + margin, hi - margin),
                                      np.clip(guess.controls, u_lo, u_hi)))
     return restore(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=max_iterations, verbose=verbose,
-                   bounds=scaled)
+                   bounds=scaled, stall=stall)
 
 
 def muscle_state_columns(problem: ShootingProblem) -> list[int]:
@@ -408,7 +413,8 @@ def finish_step(shooting: MultipleShooting, end: Projection, bounds: tuple[np.nd
     """(end, whether it was re-made) of a continuation step whose restoration ``end`` stopped short
     of the tolerance but below ``NEWTON_START``: up to ``FINISH_ROUNDS`` rounds of its muscle states
     re-seated by integration (``reseat``) and ``FINISH_NEWTON`` Newton steps within the state bounds
-    ``bounds``, until one meets the tolerance; the round's end that violates least if it violates
+    ``bounds``, more (to ``FINISH_NEWTON_MAX``) while each cuts the violation by ``FINISH_CONTRACTION``,
+    until one meets the tolerance; the round's end that violates least if it violates
     less than ``end``, else ``end``.  Where Levenberg-Marquardt creeps on the fibre-length defects
     of a soleus near isometric in late stance, the re-seat moves them onto the joints and Newton's
     steps converge there; a round's Newton steps bring some of the drift back, the next re-seat
@@ -422,8 +428,8 @@ def finish_step(shooting: MultipleShooting, end: Projection, bounds: tuple[np.nd
         w = np.clip(reseat(shooting, w, columns), *scaled)
         if verbose:  # Newton's first line gives the defects the re-seat leaves
             print(f"finish {round_}/{FINISH_ROUNDS}: muscle states re-seated; Newton:", flush=True)
-        newton = project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=FINISH_NEWTON, verbose=verbose,
-                         bounds=scaled)
+        newton = project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=FINISH_NEWTON_MAX,
+                         verbose=verbose, bounds=scaled, contraction=FINISH_CONTRACTION, min_iterations=FINISH_NEWTON)
         iterations += newton.iterations
         if max(newton.max_defect, newton.max_violation) < max(best.max_defect, best.max_violation):
             best = replace(newton, iterations=iterations)
@@ -474,19 +480,26 @@ def contact_walk(model, walk: dict, settings: ChainSettings, *, threads: int,
     return sol, info
 
 
+def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: list[dict], steps: int) -> Guess:
+    """The continuation step ``end`` and the ``log`` so far written to ``folder``; ``end`` as a guess."""
+    write_solution(folder / "continuation.npz", model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
+    write_json(folder / "continuation.json", {"continuation": log, "steps": steps})
+    return Guess(*shooting.unpack(shooting.unscale(end.w)))
+
+
 def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, folder: Path, resume: bool = False,
                  resume_from: dict | None = None, speed: float = RUN_SPEED,
                  stride_frequency: float = RUN_STRIDE_FREQUENCY, build=run_problem,
                  label: str = "run") -> tuple[dict, dict]:
     """Stage 2: from the walking step, restorations at ``settings.continuation_steps`` speeds, step times
     and bounds evenly between the walk's (bounds widened to hold it) and the run's (Appendix B's),
-    each guess the previous step stretched (``run_guess``) and each restoration that stops just short
-    finished by ``finish_step``; then IPOPT minimising the squared activations at the run's speed
-    and stride frequency, from the last restoration (or from
-    ``resume_from``, the end of an infeasible run stage being continued).  Each step's end and the
-    log are written to ``folder`` (continuation.npz, continuation.json); with ``resume`` the
-    continuation goes on after the last one written.  ``build(model, n_nodes=, substeps=, speed=,
-    stride_frequency=)`` declares each step's problem (``run_problem``; the walking study passes
+    each guess the previous step stretched (``run_guess``), each restoration stopped where it creeps
+    (``RESTORATION_STALL``) and, if it stops just short, finished by ``finish_step``; then IPOPT
+    minimising the squared activations at the run's speed and stride frequency, from the last
+    restoration (or from ``resume_from``, the end of an infeasible run stage being continued).
+    Each step's end and the log are written to ``folder`` (continuation.npz, continuation.json);
+    with ``resume`` the continuation goes on after the last one written (finished again first if
+    it stopped short).  ``build(model, n_nodes=, substeps=, speed=, stride_frequency=)`` declares each step's problem (``run_problem``; the walking study passes
     its own, at its speed and the experiment's stride frequency)."""
     walk_guess = solution_guess(walk)
     start, log = time.perf_counter(), []
@@ -505,6 +518,22 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
                              f"continuation_steps={steps}: use the same --continuation-steps, or another --out")
         previous, first = solution_guess(read_solution(cache)), len(log) + 1
         print(f"{label} continuation: {len(log)} of {steps} steps read from {cache}", flush=True)
+        if not log[-1]["feasible"] and log[-1]["max_violation"] <= NEWTON_START:
+            # a step whose finish ran out (or was written before it): finished again, from its end
+            shooting, bounds, previous, k, _ = written_step(walk, folder, threads=threads, model=model, build=build,
+                                                            speed=speed, stride_frequency=stride_frequency)
+            w = shooting.scale(shooting.pack(previous.final_time, previous.states, previous.controls))
+            end, reseated = finish_step(shooting, project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=0,
+                                                          verbose=False, bounds=scaled_bounds(shooting, bounds)),
+                                          bounds)
+            if reseated:
+                log[-1].update(feasible=bool(end.converged), max_violation=max(end.max_defect, end.max_violation),
+                               iterations=log[-1]["iterations"] + end.iterations, reseated=True)
+                previous = _write_step(shooting, end, folder, log, steps)
+            print(f"{label} continuation {k}/{steps} finished again: "
+                  f"{'feasible' if end.converged else 'not feasible'} (max violation {log[-1]['max_violation']:.1e})",
+                  flush=True)
+            shooting.close()
     if resume_from is not None:
         print(f"{label}: continuing the infeasible stage from its end", flush=True)
         previous, first = solution_guess(resume_from), steps + 1
@@ -516,7 +545,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
                         speed=v, stride_frequency=0.5 / tf)
         shooting = MultipleShooting(problem, threads=threads)
         bounds = relaxed_bounds(problem, stretched, 1.0 - share)
-        end, reseated = finish_step(shooting, restore_within(shooting, guess, bounds,
+        end, reseated = finish_step(shooting, restore_within(shooting, guess, bounds, stall=RESTORATION_STALL,
                                                              max_iterations=settings.restoration_iterations), bounds)
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
                     "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
@@ -524,9 +553,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         print(f"{label} continuation {k}/{steps}: {v:.3f} m/s, step {tf:.4f} s, bounds widened "
               f"x{1 - share:.2f}: {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
-        previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
-        write_solution(cache, model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
-        write_json(folder / "continuation.json", {"continuation": log, "steps": steps})
+        previous = _write_step(shooting, end, folder, log, steps)
         shooting.close()
     problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
                     speed=speed, stride_frequency=stride_frequency)
@@ -539,21 +566,25 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     return sol, info
 
 
-def written_step(walk: dict, folder: Path, *, threads: int = 1):
+def written_step(walk: dict, folder: Path, *, threads: int = 1, model=None, build=run_problem,
+                 speed: float = RUN_SPEED, stride_frequency: float = RUN_STRIDE_FREQUENCY):
     """(shooting, state bounds, end, k, steps) of the last run-continuation step written in ``folder``
-    (continuation.npz, continuation.json) from ``walk`` (the solution it started from): its problem
-    rebuilt at the logged speed and step time, at the RK4 steps of the end itself, with its bounds
-    widened as ``periodic_run`` widened them.  For studies of a step's end (``benchmarks/``)."""
+    (continuation.npz, continuation.json) from ``walk`` (the solution it started from) towards
+    ``speed`` and ``stride_frequency``: its problem (``build``, as ``periodic_run``'s, on ``model``,
+    the sprint's by default) rebuilt at the logged speed and step time, at the RK4 steps of the end
+    itself, with its bounds widened as ``periodic_run`` widened them.  For a resumed continuation
+    and for studies of a step's end (``benchmarks/``)."""
+    model = sprint_model() if model is None else model
     start = solution_guess(walk)
     saved = read_json(folder / "continuation.json")
     log = saved["continuation"]
     steps, k, entry = int(saved.get("steps", len(log))), len(log), log[-1]
     end_sol = read_solution(folder / "continuation.npz")
-    model = sprint_model()
     n = len(end_sol["t"])
-    stretched = continuation_guess(start, start, 1.0 / steps, n_nodes=n, nq=model.nq)[0].states
-    problem = run_problem(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
-                          stride_frequency=0.5 / entry["step_time"])
+    stretched = continuation_guess(start, start, 1.0 / steps, n_nodes=n, nq=model.nq, speed=speed,
+                                   stride_frequency=stride_frequency)[0].states
+    problem = build(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
+                    stride_frequency=0.5 / entry["step_time"])
     return (MultipleShooting(problem, threads=threads), relaxed_bounds(problem, stretched, 1.0 - k / steps),
             solution_guess(end_sol), k, steps)
 
@@ -697,8 +728,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "step, e.g. 1,0.9,0.8 (default: none, the sprint starts from the run)")
     parser.add_argument("--stop-after", choices=("run", "flight"), default=None,
                         help="end the chain after this stage; summary.json then holds the stages and their read-outs")
+    parser.add_argument("--model-edits", type=json_list, default=None,
+                        help="edits of the sprint model, from the contact stage on (a JSON list, or a file holding one, "
+                             "of gait_envs.models.apply_edits entries, e.g. '[{\"element\": \"actuator\", \"name\": "
+                             "\"SOL_R\", \"field\": \"gainprm\", \"index\": 0, \"scale\": 1.2}]' for a stronger right "
+                             "soleus); kept in OUT/model_edits.json, and --resume refuses other ones")
     parser.add_argument("--threads", type=int, default=default_threads(), help="rollout threads")
     parser.add_argument("--resume", action="store_true", help="reuse OUT's finished stages (walk, run, flight, sprint)")
+
+
+def chain_model(out: Path, edits: list | None, resume: bool):
+    """The sprint model with ``edits`` (``apply_edits`` entries) applied, which are written to
+    OUT/model_edits.json (none: no file); with ``resume`` a folder whose stages were made with
+    other edits is refused, naming both, so that no chain mixes two models."""
+    edits = list(edits or [])
+    model = apply_edits(sprint_model(), edits)  # ValueError names a bad entry before anything is written
+    record = out / "model_edits.json"
+    if resume and any((out / name).is_dir() for name in ("contact", "run", "flight", "sprint")):
+        saved = read_json(record) if record.is_file() else []
+        if saved != edits:
+            raise ValueError(f"{out}'s stages were made with --model-edits {json.dumps(saved)}, this chain asks for "
+                             f"{json.dumps(edits)}: use the same edits, or another --out")
+    if edits:
+        write_json(record, edits)
+    elif record.is_file():
+        record.unlink()
+    return model
 
 
 def settings_from(args: argparse.Namespace) -> ChainSettings:
@@ -895,7 +950,7 @@ def run(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     clock = time.perf_counter()
-    model = sprint_model()
+    model = chain_model(out, args.model_edits, args.resume)
     threads = int(args.threads)
     if args.stop_after == "flight" and not settings.flight_liftoffs:
         raise ValueError("--stop-after flight needs --flight-liftoffs (there is no flight stage without them)")
@@ -930,6 +985,7 @@ def run(args: argparse.Namespace) -> dict:
         source = "flight"
     if args.stop_after is not None:
         summary = {"study": "max-speed", "quick": bool(args.quick), "stopped_after": args.stop_after,
+                   "model_edits": list(args.model_edits or []),
                    "stages": stages, "run": run_readout(model, run_sol),
                    "flight": flight_readout(model, flight_sol, stages),
                    "wall_time": time.perf_counter() - clock, "units": UNITS}
@@ -965,7 +1021,7 @@ def run(args: argparse.Namespace) -> dict:
         verification = driver.verify(sol, **verify_steps(sol, settings.verify_timestep))
     summary = report(model, sol, build=build, threads=threads, out=out, quick=bool(args.quick),
                      stages=stages, verification=verification, wall_time=time.perf_counter() - clock, video=args.video,
-                     run_sol=run_sol, flight_sol=flight_sol)
+                     run_sol=run_sol, flight_sol=flight_sol) | {"model_edits": list(args.model_edits or [])}
     write_json(out / "summary.json", summary)
     return summary
 
