@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from gait_envs.io import read_solution
-from gait_envs.optimizers.feasibility import Projection, _setup, project
+from gait_envs.optimizers.feasibility import Projection, project, restoration_residual
 from gait_envs.studies import max_speed
 
 
@@ -43,7 +43,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("walk", type=Path, help="solution.npz the continuation started from (the contact stage)")
     parser.add_argument("run_folder", type=Path, help="a run stage folder with continuation.npz and continuation.json")
-    parser.add_argument("--newton-iterations", type=int, default=max_speed.FINISH_ROUNDS * max_speed.FINISH_NEWTON,
+    parser.add_argument("--newton-iterations", type=int, default=max_speed.FINISH_ROUNDS * max_speed.FINISH_NEWTON_MAX,
                         help="Newton steps from the end as it is (default: as many as finish_step may take)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--show", type=int, default=8, help="defects and constraint rows to list")
@@ -60,10 +60,8 @@ def main() -> None:
     for o in np.argsort(-np.abs(d).ravel())[:args.show]:
         j, s = divmod(int(o), d.shape[1])
         print(f"  defect in interval {j:2d} of {names[s]:>16s}: {d[j, s]: .3e}")
-    node_fun, lower, upper = _setup(shooting, w, 1e-7, scaled)[:3]
     rows = shooting.constraints(ca.MX.sym("w", shooting.n_var))[3]
-    e = np.asarray(node_fun(w)[0]).ravel()
-    r = e - np.clip(e, lower, upper)
+    r = restoration_residual(shooting, w, bounds=scaled)[0](w)[shooting.n_defect:]
     for o in np.argsort(-np.abs(r))[:args.show]:
         if r[o] != 0:
             print(f"  constraint {rows[o]}: violated by {r[o]: .3e}")

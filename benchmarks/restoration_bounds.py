@@ -54,16 +54,9 @@ def main() -> None:
     entry = read_json(args.run_folder / "continuation.json")["continuation"][-1]
     bounds = max_speed.scaled_bounds(shooting, (lo_s, hi_s))
     w = shooting.scale(shooting.pack(end.final_time, end.states, end.controls))
-    node_fun, lower, upper, lo, hi, movable, w = feasibility._setup(shooting, w, 1e-7, bounds)
-
-    def residual(v: np.ndarray) -> np.ndarray:  # restore's: defects, then each constraint's violation
-        e = np.asarray(node_fun(v)[0]).ravel()
-        return np.concatenate([shooting.defects(v), e - np.clip(e, lower, upper)])
-
+    residual, jacobian, lo, hi, movable, w = feasibility.restoration_residual(shooting, w, bounds=bounds)
     r = residual(w)
-    binding = (lower == upper) | (r[shooting.n_defect:] != 0)
-    jac = sp.vstack([shooting.jacobian_matrix(w),
-                     sp.diags(binding.astype(float)) @ sp.csr_matrix(node_fun(w)[1].sparse())]).tocsc()
+    jac = jacobian(w, r)
     print(f"step {k} of {steps}: {entry['speed']:.3f} m/s, step {entry['step_time']:.4f} s, bounds widened "
           f"x{1 - k / steps:.2f}; residual max {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}")
     for damping in DAMPINGS:
