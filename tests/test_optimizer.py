@@ -391,17 +391,24 @@ def test_block_bfgs_satisfies_the_secant_equation(slip_model):
     assert np.all(zero.blocks == 0.0)
 
 
-def test_projection_restores_continuity_quadratically(slip_model):
-    """A perturbed forward simulation projects back onto the defects (t_f held) to 1e-9
-    within a few Newton steps."""
-    from gait_envs.optimizers.feasibility import project
-
+def perturbed_stance(slip_model):
+    """(shooting, w, noisy): the SLIP stance simulation's transcription, its guess, and the guess
+    with every variable but t_f perturbed by up to 1e-3 (scaled)."""
     p, guess = slip_stance_problem(slip_model, n_nodes=6)
     shooting = MultipleShooting(p)
     w = shooting.check_guess(guess)
     rng = np.random.default_rng(1)
     noisy = np.clip(w + 1e-3 * rng.uniform(-1, 1, w.shape), shooting.scaled_lower, shooting.scaled_upper)
     noisy[0] = w[0]
+    return shooting, w, noisy
+
+
+def test_projection_restores_continuity_quadratically(slip_model):
+    """A perturbed forward simulation projects back onto the defects (t_f held) to 1e-9
+    within a few Newton steps."""
+    from gait_envs.optimizers.feasibility import project
+
+    shooting, w, noisy = perturbed_stance(slip_model)
     assert np.max(np.abs(shooting.defects(noisy))) > 1e-3
     result = project(shooting, noisy, tolerance=1e-9, verbose=False)
     assert result.converged and result.iterations <= 5
@@ -416,12 +423,7 @@ def test_projection_stops_where_newton_stops_contracting(slip_model):
     is refused by name."""
     from gait_envs.optimizers.feasibility import project
 
-    p, guess = slip_stance_problem(slip_model, n_nodes=6)
-    shooting = MultipleShooting(p)
-    w = shooting.check_guess(guess)
-    rng = np.random.default_rng(1)
-    noisy = np.clip(w + 1e-3 * rng.uniform(-1, 1, w.shape), shooting.scaled_lower, shooting.scaled_upper)
-    noisy[0] = w[0]
+    shooting, _, noisy = perturbed_stance(slip_model)
     plain = project(shooting, noisy, tolerance=1e-9, verbose=False)
     halving = project(shooting, noisy, tolerance=1e-9, verbose=False, contraction=0.5, min_iterations=1)
     assert halving.converged and halving.iterations == plain.iterations
