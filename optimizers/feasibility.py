@@ -112,8 +112,8 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     ``bounds`` (scaled lower, upper) replace the transcription's variable bounds, e.g. wider ones
     that hold a guess outside them.  ``hold_final_time=False`` lets t_f move within its bounds too
     (a continuation whose constraints fix no step time).  ``stall`` = (k, fall) also stops once the
-    residual's 2-norm fell by less than the fraction ``fall`` over the last k iterations: the
-    iterations creep there, and a finish that does not take Gauss-Newton steps is cheaper."""
+    residual's 2-norm fell by less than the fraction ``fall`` over the last k iterations: they
+    creep there, and a finish from that end (``max_speed.finish_step``) gains more per Jacobian."""
     if stall is not None and not (int(stall[0]) >= 1 and 0.0 < stall[1] < 1.0):
         raise ValueError(f"stall={stall!r} must be (iterations >= 1, a fall in (0, 1))")
     _check_tolerance(tolerance)
