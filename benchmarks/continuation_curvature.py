@@ -46,7 +46,7 @@ def main() -> None:
     problem.add_constraint("average speed [m/s]", MeanVelocity(), lower=speed + args.increment)
     shooting = MultipleShooting(problem, threads=args.threads)
     w = shooting.check_guess(max_speed.interior(problem, guess))
-    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, 1e-7, None, False)
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, None, False)
 
     def residual(v):
         e = np.asarray(node_fun(v)[0]).ravel()

@@ -72,7 +72,9 @@ def non_negative_int(text: str) -> int:
     return _number(int, text, lambda v: v >= 0, "an integer >= 0")
 
 
-def _json(text: str, kind: type, opening: str, what: str):
+def _json(text: str, kind: type, opening: str, name: str, shape: str):
+    """``text`` parsed as JSON of type ``kind`` (``name`` in messages, e.g. "object"; ``shape`` its
+    form), inline when it starts with ``opening``, else from the file it names if there is one."""
     source = text
     if not text.lstrip().startswith(opening) and Path(text).is_file():
         source = Path(text).read_text()
@@ -80,21 +82,20 @@ def _json(text: str, kind: type, opening: str, what: str):
         value = json.loads(source)
     except json.JSONDecodeError as err:
         where = "" if source is not text else " (and no such file)"
-        raise argparse.ArgumentTypeError(f"must be a JSON {kind.__name__ if kind is list else 'object'} or a "
-                                         f"JSON file{where}: {err}") from None
+        raise argparse.ArgumentTypeError(f"must be a JSON {name} or a JSON file{where}: {err}") from None
     if not isinstance(value, kind):
-        raise argparse.ArgumentTypeError(f"must be a JSON {what}, got {type(value).__name__}")
+        raise argparse.ArgumentTypeError(f"must be a JSON {name} {shape}, got {type(value).__name__}")
     return value
 
 
 def json_object(text: str) -> dict:
     """A JSON object given inline (``'{"name": 1.0}'``) or as the path of a file holding one."""
-    return _json(text, dict, "{", "object {name: value}")
+    return _json(text, dict, "{", "object", "{name: value}")
 
 
 def json_list(text: str) -> list:
     """A JSON list given inline (``'[{"name": "SOL_R"}]'``) or as the path of a file holding one."""
-    return _json(text, list, "[", "list [...]")
+    return _json(text, list, "[", "list", "[...]")
 
 
 # --- output paths ----------------------------------------------------------------------

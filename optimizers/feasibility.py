@@ -46,7 +46,8 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     quadratic convergence, and more steps of it are spent in vain."""
     if contraction is not None and not 0.0 < contraction < 1.0:
         raise ValueError(f"contraction={contraction!r} must lie in (0, 1)")
-    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, tolerance, bounds)
+    _check_tolerance(tolerance)
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, bounds)
 
     def violations(v):
         d = shooting.defects(v)
@@ -166,7 +167,7 @@ def restoration_residual(shooting: MultipleShooting, w: np.ndarray, *,
     continuity defects, then each constraint's violation e - clip(e, lower, upper) [physical
     units]; jacobian(v, r) its own Jacobian at v (r = residual(v)); lo, hi the scaled variable
     bounds (``bounds``, else the transcription's); movable the variables that may move."""
-    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, 1.0, bounds, hold_final_time)
+    node_fun, lower, upper, lo, hi, movable, w = _setup(shooting, w, bounds, hold_final_time)
     n_defect = shooting.n_defect
 
     def residual(v):
@@ -227,12 +228,11 @@ def _check_tolerance(tolerance: float) -> None:
         raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
 
 
-def _setup(shooting: MultipleShooting, w: np.ndarray, tolerance: float,
+def _setup(shooting: MultipleShooting, w: np.ndarray,
            bounds: tuple[np.ndarray, np.ndarray] | None = None, hold_final_time: bool = True):
     """What both Newton schemes need: the constraints' function and Jacobian with their bounds,
     the scaled variable bounds (``bounds``, else the transcription's), the movable variables (t_f
     held unless ``hold_final_time`` is false) and ``w`` clipped to the bounds."""
-    _check_tolerance(tolerance)
     sym = ca.MX.sym("w", shooting.n_var)
     expr, lower, upper, _ = shooting.constraints(sym)
     node_fun = ca.Function("constraints", [sym], [expr, ca.jacobian(expr, sym)])
