@@ -10,9 +10,10 @@ then gives the activation that carries that force at that velocity:
 interval means no longer estimate the integral, so those intervals are skipped.  Where a_needed is above the bound of 1, no excitation meets
 the interval's fibre-length defect with the node forces the joints need: a restoration has to move
 the kinematics.  Where it is far above the interval's own activation, the defect is large and one-signed.
-For each solution this prints the step's speed and, for the muscles whose a_needed peaks highest, that
-peak with its interval, the activation there, and the fibre velocity the nodes ask against the one
-the dynamics give at the interval's start.
+For each solution this prints the step's speed, its gait (contact fraction, landings per stride and
+peak vertical GRF of the fine replay, ``musculo_step.step_measures``: is it still a walk?) and, for the
+muscles whose a_needed peaks highest, that peak with its interval, the activation there, and the
+fibre velocity the nodes ask against the one the dynamics give at the interval's start.
 
     python benchmarks/muscle_capacity.py results/max-speed-contact/contact/solution.npz \\
         results/max-speed-finish12/run/continuation.npz [--show 4]
@@ -28,6 +29,7 @@ import numpy as np
 from gait_envs import muscle
 from gait_envs.io import read_solution
 from gait_envs.studies import max_speed
+from gait_envs.studies.musculo_step import replay, step_measures
 
 FAST = -0.9  # vbar: shortening faster than this is skipped (f_v -> 0 at -1; the estimate is ill-conditioned)
 
@@ -73,6 +75,9 @@ def main() -> None:
         needed, vbar = needed_activation(model, sol, states)
         speed = (sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / (sol["t"][-1] - sol["t"][0])
         print(f"{path}: {speed:.3f} m/s, step {sol['t'][-1] - sol['t'][0]:.4f} s")
+        gait = step_measures(model, sol, replay(model, sol, max_speed.REPLAY_SUBSTEPS))
+        print(f"  contact fraction {100 * gait['contact_fraction']:.1f} %, landings per stride "
+              f"{gait['touchdowns_per_stride']}, peak vertical GRF {gait['peak_grf_bw']:.2f} BW")
         activation = sol["act"][:, model.actuator_actadr + 1]
         print(f"  (intervals shortening faster than vbar {FAST}, skipped: {int(np.sum(np.isnan(needed)))})")
         peak = np.nanmax(needed, axis=0)

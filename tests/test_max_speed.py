@@ -95,10 +95,48 @@ def test_flight_clearance_holds_the_feet_off_the_floor_where_a_run_flies(model):
 
     expected = [h for k in right for h in heights(k, "R")] + [h for k in left for h in heights(k, "L")]
     np.testing.assert_allclose(rows(0.0), expected, atol=1e-12)
+    np.testing.assert_allclose(clearance.term.values(model, sol["qpos"]), expected, atol=1e-12)  # numpy twin
     assert np.all(np.abs(rows(0.0)) < 0.02) and np.any(rows(0.0) < 0.0)
     np.testing.assert_allclose(rows(0.1), rows(0.0) + 0.1, atol=1e-9)  # the root's height moves them all
     with pytest.raises(ValueError, match="liftoff"):
         max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.0)
+
+
+def test_clearance_schedule_lets_the_walks_depths_in_less_each_step(model):
+    """The run continuation's clearance bounds: the depths a guess holds its feet in the floor (a
+    standing body: every row loaded a little, 0 where a point is lifted off), shrunk so that eq.
+    5.8's cubic load at the bound falls linearly with the share of the way, to none at the run;
+    ``run_problem`` takes them as the rows' lower bounds and names a bad one."""
+    sol = simulated(model, n_nodes=6)
+    states = np.hstack([sol["qpos"], sol["qvel"], sol["act"]])
+    states[2, 1] += 0.05  # node 2 lifted 5 cm: its rows are off the floor
+    depths = max_speed.walk_depths(model, states, 0.6)
+    p = max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.6)
+    clearance = p.trajectory_constraints[-1]
+    heights = clearance.term.values(model, states[:, :model.nq])
+    np.testing.assert_array_equal(depths, np.minimum(heights, 0.0))
+    assert np.sum(depths == 0.0) == 2 and np.all(depths[heights < 0] < 0)  # node 2's left heel and ball
+    np.testing.assert_array_equal(max_speed.clearance_schedule(depths, 0.0), depths)
+    assert np.all(max_speed.clearance_schedule(depths, 1.0) == 0.0)
+    for share in (0.25, 0.5, 0.9):  # the load at the bound, ~ depth^3, is (1 - share) of the walk's
+        lower = max_speed.clearance_schedule(depths, share)
+        loaded = depths < 0
+        np.testing.assert_allclose((lower[loaded] / depths[loaded]) ** 3, 1.0 - share, rtol=1e-12)
+    half = max_speed.clearance_schedule(depths, 0.5)
+    relaxed = max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.6, clearance_lower=half)
+    np.testing.assert_array_equal(relaxed.trajectory_constraints[-1].lower, half)
+    np.testing.assert_array_equal(clearance.lower, np.zeros_like(half))
+    with pytest.raises(ValueError, match="share"):
+        max_speed.clearance_schedule(depths, 1.5)
+    bad = half.copy()
+    bad[3] = 0.01
+    with pytest.raises(ValueError, match=r"0\.01 in row 3"):
+        max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.6, clearance_lower=bad)
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="nan in row 3"):
+        max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.6, clearance_lower=bad)
+    with pytest.raises(ValueError, match=f"{half.size} depths"):
+        max_speed.run_problem(model, n_nodes=6, substeps=1, liftoff=0.6, clearance_lower=half[:-1])
 
 
 def test_lifted_feet_meet_the_clearance_and_the_periodicity(model):
@@ -576,6 +614,54 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
         max_speed.run(args)
     with pytest.raises(ValueError, match="flight_liftoffs"):
         max_speed.ChainSettings(flight_liftoffs=(0.0,))
+
+
+def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_path, capsys):
+    """``run_liftoff``: each continuation step's problem holds the feet off the floor to the
+    walk's depths by ``clearance_schedule`` of its share, the run's to the floor itself; the
+    liftoff is logged and written, ``written_step`` rebuilds a step's bounds, and a resume or a
+    read-back with another liftoff is refused.  No iterations: the declarations are tested."""
+    import argparse
+
+    from gait_envs.io import read_json, read_solution, write_json
+
+    out, _ = quick_run
+    start = read_solution(out / "contact" / "solution.npz")
+    model = max_speed.sprint_model()
+    settings = max_speed.ChainSettings(nodes=max_speed.QUICK.nodes, continuation_steps=2, restoration_iterations=0,
+                                       run_iterations=0, timestep=max_speed.MAX_TIMESTEP, verify_timestep=0.0,
+                                       run_liftoff=0.8)
+    _, info = max_speed.periodic_run(model, start, settings, threads=2, folder=tmp_path)
+    assert "clearance x0.79" in capsys.readouterr().out
+    assert [c["clearance_widened"] for c in info["continuation"]] == pytest.approx([0.5 ** (1 / 3), 0.0])
+    assert info["run_liftoff"] == 0.8 and read_json(tmp_path / "continuation.json")["run_liftoff"] == 0.8
+    guess = solution_guess(start)
+    stretched = max_speed.continuation_guess(guess, guess, 0.5, n_nodes=len(guess.states), nq=model.nq)[0].states
+    depths = max_speed.walk_depths(model, stretched, 0.8)
+    assert depths.min() < -0.005  # the walk on heel and ball stands its push-off foot in the floor
+    saved = read_json(tmp_path / "continuation.json")
+    for k in (2, 1):
+        write_json(tmp_path / "continuation.json", saved | {"continuation": saved["continuation"][:k]})
+        shooting, *_ = max_speed.written_step(start, tmp_path, model=model)
+        clearance = shooting.problem.trajectory_constraints[-1]
+        assert clearance.name == "flight clearance [m]" and clearance.term.liftoff == 0.8
+        np.testing.assert_allclose(clearance.lower, max_speed.clearance_schedule(depths, k / 2), rtol=1e-12)
+        shooting.close()
+    with pytest.raises(ValueError, match="run_liftoff=0.8, this chain asks for run_liftoff=0.7"):
+        max_speed.periodic_run(model, start, replace(settings, run_liftoff=0.7), threads=2, folder=tmp_path,
+                               resume=True)
+    write_json(tmp_path / "stage.json", {"feasible": True, "run_liftoff": 0.8})
+    with pytest.raises(ValueError, match="solved with run_liftoff=0.8, this chain asks for run_liftoff=None"):
+        max_speed._check_run_liftoff(tmp_path, None, True)
+    max_speed._check_run_liftoff(tmp_path, None, False)  # a fresh chain overwrites
+    parser = argparse.ArgumentParser()
+    max_speed.add_arguments(parser)
+    assert parser.parse_args(["--run-liftoff", "0.75"]).run_liftoff == 0.75
+    for bad in ("0", "1,0.8", "x"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--run-liftoff", bad])
+    with pytest.raises(ValueError, match="run_liftoff"):
+        max_speed.ChainSettings(run_liftoff=1.5)
 
 
 def test_chain_settings_name_the_bad_value():

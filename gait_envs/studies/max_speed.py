@@ -105,6 +105,7 @@ class ChainSettings:
     timestep: float | None = None  # s: each stage's RK4 step (None: from its guess' stiffest mode, stable_substeps)
     verify_timestep: float | None = None  # s (None: the sprint's step / VERIFY_REFINEMENT; 0: no verification)
     flight_liftoffs: tuple[float, ...] = ()  # the flight stage's liftoffs (shares of the step; (): no flight stage)
+    run_liftoff: float | None = None  # the run continuation's FlightClearance liftoff (share of the step; None: none)
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
@@ -120,6 +121,9 @@ class ChainSettings:
         if not all(np.isfinite(x) and 0 < x <= 1 for x in self.flight_liftoffs):
             raise ValueError(f"ChainSettings.flight_liftoffs must be shares of the step in (0, 1], "
                              f"got {self.flight_liftoffs!r}")
+        if self.run_liftoff is not None and not (np.isfinite(self.run_liftoff) and 0 < self.run_liftoff <= 1):
+            raise ValueError(f"ChainSettings.run_liftoff must be a share of the step in (0, 1] or None, "
+                             f"got {self.run_liftoff!r}")
 
 
 # From an infeasible start (a restoration that did not converge): IPOPT's own barrier start and bound push,
@@ -208,10 +212,13 @@ def continuation_guess(walk: Guess, previous: Guess, share: float, *, n_nodes: i
 
 
 def run_problem(model, *, n_nodes: int, substeps: int, speed: float = RUN_SPEED,
-                stride_frequency: float = RUN_STRIDE_FREQUENCY, liftoff: float | None = None) -> ShootingProblem:
+                stride_frequency: float = RUN_STRIDE_FREQUENCY, liftoff: float | None = None,
+                clearance_lower: np.ndarray | None = None) -> ShootingProblem:
     """Stage 2: the periodic step at a prescribed speed and stride frequency (t_f = 1/(2 SF))
     minimising the integral of the summed squared activations; with ``liftoff`` (a share of the
-    step), the feet held off the floor as in a run (``FlightClearance``)."""
+    step), the feet held off the floor as in a run (``FlightClearance``), each row at or above 0
+    or, where given, its ``clearance_lower`` [m] (<= 0: a depth in the floor it may still reach,
+    ``clearance_schedule``)."""
     step_time = 0.5 / stride_frequency
     p = step_problem(model, n_nodes=n_nodes, substeps=substeps, step_length=speed * step_time,
                      final_time_bounds=(step_time, step_time))
@@ -219,9 +226,40 @@ def run_problem(model, *, n_nodes: int, substeps: int, speed: float = RUN_SPEED,
     if liftoff is not None:
         clearance = FlightClearance(p, liftoff)
         rows = clearance.size(n_nodes)
-        p.add_constraint("flight clearance [m]", clearance, lower=np.zeros(rows), upper=np.full(rows, np.inf))
+        lower = np.zeros(rows) if clearance_lower is None else np.asarray(clearance_lower, dtype=float)
+        if lower.shape != (rows,):
+            raise ValueError(f"clearance_lower must hold {rows} depths [m], one per flight clearance row, "
+                             f"got shape {lower.shape}")
+        bad = np.flatnonzero(~(np.isfinite(lower) & (lower <= 0.0)))
+        if bad.size:
+            raise ValueError(f"clearance_lower must be finite depths <= 0 [m], "
+                             f"got {float(lower[bad[0]])!r} in row {bad[0]}")
+        p.add_constraint("flight clearance [m]", clearance, lower=lower, upper=np.full(rows, np.inf))
     p.add_objective(SquaredStateIntegral(activation_states()))
     return p
+
+
+CLEARANCE_EXPONENT = 1.0 / 3.0  # depth bound ~ (1 - share)^this: eq. 5.8's load ~ depth^3 falls linearly
+
+
+def walk_depths(model, states: np.ndarray, liftoff: float) -> np.ndarray:
+    """How deep [m] (<= 0) the nodes ``states`` hold each row of the ``FlightClearance`` of
+    ``liftoff`` in the floor: 0 where the point is above it."""
+    probe = run_problem(model, n_nodes=len(states), substeps=1, liftoff=liftoff)
+    (clearance,) = [c.term for c in probe.trajectory_constraints if isinstance(c.term, FlightClearance)]
+    return np.minimum(clearance.values(model, states[:, :model.nq]), 0.0)
+
+
+def clearance_schedule(depths: np.ndarray, share: float) -> np.ndarray:
+    """The flight clearance's lower bounds of the run continuation's step ``share`` of the way from
+    the walk (whose ``depths`` they hold at 0) to the run (0: every row off the floor): the depths
+    times (1 - share)^``CLEARANCE_EXPONENT``, so that the load a held point may still carry,
+    about k2 depth^3 under eq. 5.8, falls linearly along the continuation.  The walk's trailing
+    push-off and late single support are brought off the floor while the speed rises, instead of
+    in one step at the run (docs/model-notes.md, "Session 19")."""
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"share must lie in [0, 1], got {share!r}")
+    return depths * (1.0 - share) ** CLEARANCE_EXPONENT
 
 
 def sprint_problem(model, *, n_nodes: int, substeps: int, step_length: float,
@@ -480,10 +518,11 @@ def contact_walk(model, walk: dict, settings: ChainSettings, *, threads: int,
     return sol, info
 
 
-def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: list[dict], steps: int) -> Guess:
+def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: list[dict], steps: int,
+                liftoff: float | None) -> Guess:
     """The continuation step ``end`` and the ``log`` so far written to ``folder``; ``end`` as a guess."""
     write_solution(folder / "continuation.npz", model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
-    write_json(folder / "continuation.json", {"continuation": log, "steps": steps})
+    write_json(folder / "continuation.json", {"continuation": log, "steps": steps, "run_liftoff": liftoff})
     return Guess(*shooting.unpack(shooting.unscale(end.w)))
 
 
@@ -499,15 +538,19 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     restoration (or from ``resume_from``, the end of an infeasible run stage being continued).
     Each step's end and the log are written to ``folder`` (continuation.npz, continuation.json);
     with ``resume`` the continuation goes on after the last one written (finished again first if
-    it stopped short).  ``build(model, n_nodes=, substeps=, speed=, stride_frequency=)`` declares each step's problem (``run_problem``; the walking study passes
-    its own, at its speed and the experiment's stride frequency)."""
+    it stopped short).  ``build(model, n_nodes=, substeps=, speed=, stride_frequency=)`` declares each
+    step's problem (``run_problem``; the walking study passes its own, at its speed and the
+    experiment's stride frequency).  With ``settings.run_liftoff`` each step's problem (and the
+    run's) also holds the feet off the floor as a run does (``build``'s ``liftoff=``), by
+    ``clearance_schedule`` less far as the continuation goes on (``clearance_lower=``)."""
     walk_guess = solution_guess(walk)
     start, log = time.perf_counter(), []
     previous = walk_guess
-    n_nodes, steps = settings.nodes, settings.continuation_steps
+    n_nodes, steps, liftoff = settings.nodes, settings.continuation_steps, settings.run_liftoff
     # the first step's guess: the bounds of step k are widened by 1 - k / steps of what it leaves them by
     stretched = continuation_guess(walk_guess, walk_guess, 1.0 / steps, n_nodes=n_nodes, nq=model.nq, speed=speed,
                                    stride_frequency=stride_frequency)[0].states
+    depths = None if liftoff is None else walk_depths(model, stretched, liftoff)
     cache, first = folder / "continuation.npz", 1
     if resume and cache.is_file():  # the restorations of an interrupted run
         saved = read_json(folder / "continuation.json")
@@ -516,6 +559,9 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         if saved_steps != steps:
             raise ValueError(f"{cache} is a continuation of {saved_steps} steps, this chain asks for "
                              f"continuation_steps={steps}: use the same --continuation-steps, or another --out")
+        if saved.get("run_liftoff") != liftoff:
+            raise ValueError(f"{cache} is a continuation with run_liftoff={saved.get('run_liftoff')!r}, this chain "
+                             f"asks for run_liftoff={liftoff!r}: use the same --run-liftoff, or another --out")
         previous, first = solution_guess(read_solution(cache)), len(log) + 1
         print(f"{label} continuation: {len(log)} of {steps} steps read from {cache}", flush=True)
         if not log[-1]["feasible"] and log[-1]["max_violation"] <= NEWTON_START:
@@ -529,7 +575,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
             if reseated:
                 log[-1].update(feasible=bool(end.converged), max_violation=max(end.max_defect, end.max_violation),
                                iterations=log[-1]["iterations"] + end.iterations, reseated=True)
-                previous = _write_step(shooting, end, folder, log, steps)
+                previous = _write_step(shooting, end, folder, log, steps, liftoff)
             print(f"{label} continuation {k}/{steps} finished again: "
                   f"{'feasible' if end.converged else 'not feasible'} (max violation {log[-1]['max_violation']:.1e})",
                   flush=True)
@@ -541,8 +587,10 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         share = k / steps
         guess, v, tf = continuation_guess(walk_guess, previous, share, n_nodes=n_nodes, nq=model.nq, speed=speed,
                                           stride_frequency=stride_frequency)
+        clearance = {} if liftoff is None else {"liftoff": liftoff,
+                                                "clearance_lower": clearance_schedule(depths, share)}
         problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
-                        speed=v, stride_frequency=0.5 / tf)
+                        speed=v, stride_frequency=0.5 / tf, **clearance)
         shooting = MultipleShooting(problem, threads=threads)
         bounds = relaxed_bounds(problem, stretched, 1.0 - share)
         end, reseated = finish_step(shooting, restore_within(shooting, guess, bounds, stall=RESTORATION_STALL,
@@ -550,19 +598,22 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
                     "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
                     "reseated": reseated, "timestep": shooting.timestep(tf)})
+        if liftoff is not None:
+            log[-1]["clearance_widened"] = (1.0 - share) ** CLEARANCE_EXPONENT
         print(f"{label} continuation {k}/{steps}: {v:.3f} m/s, step {tf:.4f} s, bounds widened "
-              f"x{1 - share:.2f}: {'feasible' if end.converged else 'not feasible'} "
+              f"x{1 - share:.2f}" + ("" if liftoff is None else f", clearance x{log[-1]['clearance_widened']:.2f}")
+              + f": {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
-        previous = _write_step(shooting, end, folder, log, steps)
+        previous = _write_step(shooting, end, folder, log, steps, liftoff)
         shooting.close()
     problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
-                    speed=speed, stride_frequency=stride_frequency)
+                    speed=speed, stride_frequency=stride_frequency, **({} if liftoff is None else {"liftoff": liftoff}))
     shooting = MultipleShooting(problem, threads=threads)
     previous = interior(problem, previous)
     sol, info = optimise_stage(shooting, previous, settings=settings, iterations=settings.run_iterations,
                                folder=folder, label=label)
     shooting.close()
-    info.update(continuation=log, wall_time=time.perf_counter() - start)
+    info.update(continuation=log, wall_time=time.perf_counter() - start, run_liftoff=liftoff)
     return sol, info
 
 
@@ -571,20 +622,23 @@ def written_step(walk: dict, folder: Path, *, threads: int = 1, model=None, buil
     """(shooting, state bounds, end, k, steps) of the last run-continuation step written in ``folder``
     (continuation.npz, continuation.json) from ``walk`` (the solution it started from) towards
     ``speed`` and ``stride_frequency``: its problem (``build``, as ``periodic_run``'s, on ``model``,
-    the sprint's by default) rebuilt at the logged speed and step time, at the RK4 steps of the end
-    itself, with its bounds widened as ``periodic_run`` widened them.  For a resumed continuation
-    and for studies of a step's end (``benchmarks/``)."""
+    the sprint's by default; with the flight clearance of its ``run_liftoff`` as the step had it) rebuilt
+    at the logged speed and step time, at the RK4 steps of the end itself, with its bounds widened
+    as ``periodic_run`` widened them.  For a resumed continuation and for studies of a step's end
+    (``benchmarks/``)."""
     model = sprint_model() if model is None else model
     start = solution_guess(walk)
     saved = read_json(folder / "continuation.json")
     log = saved["continuation"]
-    steps, k, entry = int(saved.get("steps", len(log))), len(log), log[-1]
+    steps, k, entry, liftoff = int(saved.get("steps", len(log))), len(log), log[-1], saved.get("run_liftoff")
     end_sol = read_solution(folder / "continuation.npz")
     n = len(end_sol["t"])
     stretched = continuation_guess(start, start, 1.0 / steps, n_nodes=n, nq=model.nq, speed=speed,
                                    stride_frequency=stride_frequency)[0].states
+    clearance = {} if liftoff is None else {
+        "liftoff": liftoff, "clearance_lower": clearance_schedule(walk_depths(model, stretched, liftoff), k / steps)}
     problem = build(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
-                    stride_frequency=0.5 / entry["step_time"])
+                    stride_frequency=0.5 / entry["step_time"], **clearance)
     return (MultipleShooting(problem, threads=threads), relaxed_bounds(problem, stretched, 1.0 - k / steps),
             solution_guess(end_sol), k, steps)
 
@@ -686,6 +740,14 @@ def flight_readout(model, flight_sol, stages: dict) -> dict | None:
     return run_readout(model, flight_sol, liftoff=stages["flight"]["liftoffs"][-1])
 
 
+def share_of_step(text: str) -> float:
+    """``--run-liftoff``: a share of the step in (0, 1]."""
+    if "," in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: one share of the step in (0, 1], not a list")
+    (value,) = liftoff_list(text)
+    return value
+
+
 def liftoff_list(text: str) -> tuple[float, ...]:
     """``--flight-liftoffs``: comma-separated shares of the step in (0, 1]."""
     try:
@@ -726,6 +788,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flight-liftoffs", type=liftoff_list, default=None,
                         help="a flight stage between the run and the sprint: its stance-foot liftoffs as shares of the "
                              "step, e.g. 1,0.9,0.8 (default: none, the sprint starts from the run)")
+    parser.add_argument("--run-liftoff", type=share_of_step, default=None,
+                        help="hold the feet off the floor as a run does in the run continuation and the run, the "
+                             "stance foot from this share of the step on: the walk's depths in the floor allowed less "
+                             "at each continuation step, none at the run (default: no clearance)")
     parser.add_argument("--stop-after", choices=("run", "flight"), default=None,
                         help="end the chain after this stage; summary.json then holds the stages and their read-outs")
     parser.add_argument("--model-edits", type=json_list, default=None,
@@ -762,7 +828,7 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
     given = {name: getattr(args, name) for name in ("nodes", "continuation_steps", "restoration_iterations",
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
-                                                    "flight_liftoffs")
+                                                    "flight_liftoffs", "run_liftoff")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
@@ -955,6 +1021,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.stop_after == "flight" and not settings.flight_liftoffs:
         raise ValueError("--stop-after flight needs --flight-liftoffs (there is no flight stage without them)")
     _check_sprint_source(out / "sprint", "flight" if settings.flight_liftoffs else "run", args.resume)
+    _check_run_liftoff(out / "run", settings.run_liftoff, args.resume)
 
     def walk_stage(folder, start):
         walk_model = load_model(MUSCULO_BIPED)
@@ -986,7 +1053,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.stop_after is not None:
         summary = {"study": "max-speed", "quick": bool(args.quick), "stopped_after": args.stop_after,
                    "model_edits": list(args.model_edits or []),
-                   "stages": stages, "run": run_readout(model, run_sol),
+                   "stages": stages, "run": run_readout(model, run_sol, liftoff=settings.run_liftoff),
                    "flight": flight_readout(model, flight_sol, stages),
                    "wall_time": time.perf_counter() - clock, "units": UNITS}
         write_json(out / "summary.json", summary)
@@ -1034,6 +1101,16 @@ def verify_steps(sol: dict, verify_timestep: float | None) -> dict:
     return {"max_timestep": verify_timestep}
 
 
+def _check_run_liftoff(folder: Path, liftoff: float | None, resume: bool) -> None:
+    """With ``resume``, a run stage in ``folder`` solved with another flight clearance (``run_liftoff``)
+    than this chain's is an error, not a read-back (its continuation checks its own steps)."""
+    if resume and (folder / "stage.json").is_file():
+        solved_with = read_json(folder / "stage.json").get("run_liftoff")
+        if solved_with != liftoff:
+            raise ValueError(f"{folder} was solved with run_liftoff={solved_with!r}, this chain asks for "
+                             f"run_liftoff={liftoff!r}: use another --out, or the same --run-liftoff")
+
+
 def _check_sprint_source(folder: Path, source: str, resume: bool) -> None:
     """With ``resume``, a sprint stage in ``folder`` solved from another stage (run or flight) than
     this chain's is an error, not a read-back."""
@@ -1057,7 +1134,7 @@ MEASURES = ("speed", "mean_node_hip_speed", "stride_length", "step_length", "str
 def run_readout(model, run_sol: dict, *, liftoff: float | None = None) -> dict:
     """The 3.15 m/s run's measures, its objective (the trapezoid integral of the summed squared
     activations), loophole audit, and the bounds and trajectory constraints active on its problem
-    (``run_problem``, with the flight stage's last ``liftoff``)."""
+    (``run_problem``, with the run's ``run_liftoff`` or the flight stage's last ``liftoff``)."""
     fine = replay(model, run_sol, REPLAY_SUBSTEPS)
     measures = step_measures(model, run_sol, fine)
     act = run_sol["act"][:, model.actuator_actadr[np.arange(model.nu)] + 1]
@@ -1112,7 +1189,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
         "wall_time": wall_time,
         "stages_wall_time": float(sum(stages[k].get("wall_time", 0.0) for k in ("contact", "run", "flight", "sprint") if k in stages)),
         "stages": stages,
-        "run": None if run_sol is None else run_readout(model, run_sol),
+        "run": None if run_sol is None else run_readout(model, run_sol, liftoff=stages["run"].get("run_liftoff")),
         "flight": flight_readout(model, flight_sol, stages),
         "audit": audit,
         "active_bounds": active_bounds(shooting, w),

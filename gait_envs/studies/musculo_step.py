@@ -103,7 +103,7 @@ class FlightClearance:
             raise ValueError(f"liftoff must be a share of the step in (0, 1], got {liftoff!r}")
         heights = ContactPointHeights(problem.model)
         self.n_right, self.n_left = len(heights.sites[0]), len(heights.sites[1])
-        self.liftoff = liftoff
+        self.liftoff, self.heights = liftoff, heights
         self.readout = NodeReadout(problem.model, heights, size=len(heights.order), steps=input_scales(problem),
                                    depends=("qpos",), name="contact_point_heights")
 
@@ -120,6 +120,18 @@ class FlightClearance:
         right, left = self.nodes(v.problem.n_nodes)
         parts = [h[k, :self.n_right].T for k in right] + [h[k, self.n_right:].T for k in left]
         return ca.vertcat(*parts)
+
+    def values(self, model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+        """The rows [m] at the nodes' positions ``qpos`` (n, nq), in ``expression``'s order
+        (``mj_kinematics``): where a guess' feet stand in the floor, e.g. for relaxed bounds."""
+        data = mujoco.MjData(model)
+        h = np.empty((len(qpos), len(self.heights.order)))
+        for k, q in enumerate(qpos):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            h[k] = self.heights(model, data)
+        right, left = self.nodes(len(qpos))
+        return np.concatenate([h[k, :self.n_right] for k in right] + [h[k, self.n_right:] for k in left])
 
 
 class EccentricLimit:
