@@ -664,6 +664,41 @@ def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_pa
         max_speed.ChainSettings(run_liftoff=1.5)
 
 
+def test_flight_clearance_steps_meet_the_liftoff_from_the_runs_own_depths(quick_run, tmp_path, monkeypatch):
+    """``flight_clearance_steps`` K: the flight stage's last liftoff is met in K steps from the run
+    itself, step k's problem bounded by ``clearance_schedule`` (k / K) of the run's depths in the
+    floor, and its feet not lifted (the guesses are the steps' ends).  No iterations."""
+    from gait_envs.io import read_solution
+
+    out, _ = quick_run
+    run = read_solution(out / "run" / "solution.npz")
+    model = max_speed.sprint_model()
+    lowers = []
+    run_problem = max_speed.run_problem
+
+    def recorded(*args, **kwargs):
+        lowers.append(kwargs.get("clearance_lower"))
+        return run_problem(*args, **kwargs)
+
+    def no_lift(problem, guess, **kwargs):
+        raise AssertionError("the clearance steps start from the run's own feet")
+
+    depths = max_speed.walk_depths(model, solution_guess(run).states, 0.8)
+    monkeypatch.setattr(max_speed, "run_problem", recorded)
+    monkeypatch.setattr(max_speed, "lifted_feet", no_lift)
+    settings = replace(max_speed.QUICK, flight_liftoffs=(1.0, 0.8), flight_clearance_steps=3, run_iterations=0)
+    _, info = max_speed.flight_run(model, run, settings, threads=2, folder=tmp_path)
+    assert len(lowers) == 3 + 1  # the depths' probe, steps 1 and 2, then the stage's own problem
+    for k, lower in ((1, lowers[1]), (2, lowers[2])):
+        np.testing.assert_allclose(lower, max_speed.clearance_schedule(depths, k / 3), rtol=1e-12)
+    assert lowers[3] is None and info["clearance_steps"] == 3
+    assert [c["liftoff"] for c in info["continuation"]] == [0.8, 0.8]
+    assert [c["clearance_widened"] for c in info["continuation"]] == pytest.approx([(2 / 3) ** (1 / 3),
+                                                                                   (1 / 3) ** (1 / 3)])
+    with pytest.raises(ValueError, match="iteration counts"):
+        max_speed.ChainSettings(flight_clearance_steps=-1)
+
+
 def test_chain_settings_name_the_bad_value():
     with pytest.raises(ValueError, match="continuation_steps"):
         max_speed.ChainSettings(continuation_steps=0)

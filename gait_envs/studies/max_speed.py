@@ -106,10 +106,11 @@ class ChainSettings:
     verify_timestep: float | None = None  # s (None: the sprint's step / VERIFY_REFINEMENT; 0: no verification)
     flight_liftoffs: tuple[float, ...] = ()  # the flight stage's liftoffs (shares of the step; (): no flight stage)
     run_liftoff: float | None = None  # the run continuation's FlightClearance liftoff (share of the step; None: none)
+    flight_clearance_steps: int = 0  # > 0: the flight stage's last liftoff met in this many steps of clearance_schedule
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
-                  self.sprint_iterations, self.burst - 1, self.speed_steps)
+                  self.sprint_iterations, self.burst - 1, self.speed_steps, self.flight_clearance_steps)
         if min(counts) < 0 or not all(float(c).is_integer() for c in counts):
             raise ValueError(f"ChainSettings needs nodes >= 2, continuation_steps >= 1 and iteration counts >= 0, "
                              f"got {self!r}")
@@ -701,6 +702,10 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
     (``lifted_feet``), by Levenberg-Marquardt (``settings.restoration_iterations``); then
     ``optimise_stage`` (a restoration, IPOPT minimising the squared activations) on the last.
     ``resume_from``, the end of an infeasible flight stage, goes straight to that last problem.
+    With ``settings.flight_clearance_steps`` K the last liftoff alone is met, in K steps from the
+    run itself: step k's rows may reach ``clearance_schedule`` (k / K) of the run's own depths in
+    the floor (no lift; each step restored within Appendix B's bounds and, if it stops short,
+    finished by ``finish_step``), and the K-th is the stage's own problem.
     Every problem integrates at the run's RK4 step (or ``settings.timestep``): ``stable_substeps``
     of the lifted, infeasible guesses asked for 0.0026 ms, 7 x finer than of the feasible run
     (0.018 ms), as their interval samples start from nodes off the trajectory."""
@@ -710,7 +715,27 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
     liftoffs = settings.flight_liftoffs
     substeps = (solution_substeps(run) if settings.timestep is None
                 else substeps_for(previous.final_time, n_nodes, settings.timestep))
-    for liftoff in (liftoffs[:-1] if resume_from is None else ()):
+    steps = settings.flight_clearance_steps
+    if steps and resume_from is None:
+        depths = walk_depths(model, previous.states, liftoffs[-1])
+        for k in range(1, steps):
+            problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoffs[-1],
+                                  clearance_lower=clearance_schedule(depths, k / steps))
+            shooting = MultipleShooting(problem, threads=threads)
+            bounds = (problem.state_lower, problem.state_upper)
+            end, reseated = finish_step(shooting, restore_within(shooting, previous, bounds, stall=RESTORATION_STALL,
+                                                                 max_iterations=settings.restoration_iterations),
+                                        bounds)
+            log.append({"liftoff": liftoffs[-1], "clearance_widened": (1.0 - k / steps) ** CLEARANCE_EXPONENT,
+                        "feasible": bool(end.converged), "iterations": end.iterations, "reseated": reseated,
+                        "max_violation": max(end.max_defect, end.max_violation),
+                        "timestep": shooting.timestep(previous.final_time)})
+            print(f"flight continuation {k}/{steps}, liftoff {liftoffs[-1]:g}, clearance "
+                  f"x{log[-1]['clearance_widened']:.2f}: {'feasible' if end.converged else 'not feasible'} "
+                  f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
+            previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
+            shooting.close()
+    for liftoff in (liftoffs[:-1] if resume_from is None and not steps else ()):
         problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoff)
         shooting = MultipleShooting(problem, threads=threads)
         end = restore(shooting, shooting.check_guess(interior(problem, lifted_feet(problem, previous))),
@@ -723,11 +748,12 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
         shooting.close()
     problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoffs[-1])
     shooting = MultipleShooting(problem, threads=threads)
-    guess = interior(problem, previous if resume_from is not None else lifted_feet(problem, previous))
+    guess = interior(problem, previous if resume_from is not None or steps else lifted_feet(problem, previous))
     sol, info = optimise_stage(shooting, guess, settings=settings, iterations=settings.run_iterations, folder=folder,
                                label="flight")
     shooting.close()
-    info.update(liftoffs=list(liftoffs), continuation=log, wall_time=time.perf_counter() - start)
+    info.update(liftoffs=list(liftoffs), continuation=log, wall_time=time.perf_counter() - start,
+                clearance_steps=steps)
     return sol, info
 
 
@@ -788,6 +814,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flight-liftoffs", type=liftoff_list, default=None,
                         help="a flight stage between the run and the sprint: its stance-foot liftoffs as shares of the "
                              "step, e.g. 1,0.9,0.8 (default: none, the sprint starts from the run)")
+    parser.add_argument("--flight-clearance-steps", type=int, default=None,
+                        help="meet the last --flight-liftoffs from the run in this many steps, the run's own depths "
+                             "in the floor allowed less at each (default 0: each liftoff in turn, the feet lifted)")
     parser.add_argument("--run-liftoff", type=share_of_step, default=None,
                         help="hold the feet off the floor as a run does in the run continuation and the run, the "
                              "stance foot from this share of the step on: the walk's depths in the floor allowed less "
@@ -828,7 +857,7 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
     given = {name: getattr(args, name) for name in ("nodes", "continuation_steps", "restoration_iterations",
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
-                                                    "flight_liftoffs", "run_liftoff")
+                                                    "flight_liftoffs", "run_liftoff", "flight_clearance_steps")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
