@@ -176,6 +176,33 @@ def test_run_guess_meets_the_prescribed_speed_and_time():
     np.testing.assert_allclose(g.states[:, 3], np.sin(np.linspace(0, 0.7, 11)))  # positions kept
 
 
+def test_continuation_moves_the_step_time_or_the_step_length_evenly():
+    """A 1.1 m/s walk of 0.7 s steps (0.77 m) towards the 3.15 m/s run (0.362 s, 1.141 m): a third of
+    the way the speed is 1.783 m/s, and the step is 0.7 - 0.338 / 3 s long ("time") or 0.894 m long
+    ("length": 0.501 s, shorter than the 0.587 s of the even step time)."""
+    t = np.linspace(0.0, 0.7, 11)
+    nq = 9
+    states = np.zeros((11, 2 * nq + 32))
+    states[:, 0], states[:, nq] = 1.1 * t, 1.1
+    walk = Guess(0.7, states, np.zeros((10, 16)))
+    run_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
+    v = 1.1 + (max_speed.RUN_SPEED - 1.1) / 3
+    g, speed, tf = max_speed.continuation_guess(walk, walk, 1 / 3, n_nodes=11, nq=nq)
+    assert speed == pytest.approx(v) and tf == pytest.approx(0.7 + (run_time - 0.7) / 3) and g.final_time == tf
+    g, speed, tf = max_speed.continuation_guess(walk, walk, 1 / 3, n_nodes=11, nq=nq, schedule="length")
+    length = 0.77 + (max_speed.RUN_SPEED * run_time - 0.77) / 3
+    assert speed == pytest.approx(v) and tf == pytest.approx(length / v)
+    assert g.states[-1, 0] - g.states[0, 0] == pytest.approx(length)
+    for share in (0.0, 1.0):  # both schedules start at the walk and end at the run
+        ends = [max_speed.continuation_guess(walk, walk, share, n_nodes=11, nq=nq, schedule=s)[2]
+                for s in max_speed.STEP_SCHEDULES]
+        assert ends == pytest.approx([0.7 if share == 0 else run_time] * 2)
+    with pytest.raises(ValueError, match="schedule"):
+        max_speed.continuation_guess(walk, walk, 0.5, n_nodes=11, nq=nq, schedule="frequency")
+    with pytest.raises(ValueError, match="step_schedule"):
+        max_speed.ChainSettings(step_schedule="frequency")
+
+
 def shifted_point_mass_guess(problem) -> Guess:
     """The point mass' straight-line guess (1 m in 3 s, 11 nodes) with its inner nodes shifted by
     0.3 sin(k) m: position defects of about 0.3 m to restore."""
@@ -647,6 +674,10 @@ def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_pa
         assert clearance.name == "flight clearance [m]" and clearance.term.liftoff == 0.8
         np.testing.assert_allclose(clearance.lower, max_speed.clearance_schedule(depths, k / 2), rtol=1e-12)
         shooting.close()
+    assert read_json(tmp_path / "continuation.json")["step_schedule"] == "time"
+    with pytest.raises(ValueError, match="step_schedule='time', this chain asks for step_schedule='length'"):
+        max_speed.periodic_run(model, start, replace(settings, step_schedule="length"), threads=2, folder=tmp_path,
+                               resume=True)
     with pytest.raises(ValueError, match="run_liftoff=0.8, this chain asks for run_liftoff=0.7"):
         max_speed.periodic_run(model, start, replace(settings, run_liftoff=0.7), threads=2, folder=tmp_path,
                                resume=True)

@@ -79,6 +79,7 @@ FINISH_ROUNDS = 3  # re-seats of the muscle states in a run-continuation step's 
 FINISH_NEWTON = 2  # Newton steps after each re-seat, at least ...
 FINISH_NEWTON_MAX = 6  # ... and at most, going on while each step cuts the max violation by FINISH_CONTRACTION
 FINISH_CONTRACTION = 0.1  # a fall slower than this: Newton has stopped converging quadratically, re-seat instead
+STEP_SCHEDULES = ("time", "length")  # what the run continuation moves evenly from the walk's to the run's
 # IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
 # monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
 # adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
@@ -107,6 +108,7 @@ class ChainSettings:
     flight_liftoffs: tuple[float, ...] = ()  # the flight stage's liftoffs (shares of the step; (): no flight stage)
     run_liftoff: float | None = None  # the run continuation's FlightClearance liftoff (share of the step; None: none)
     flight_clearance_steps: int = 0  # > 0: the flight stage's last liftoff met in this many steps of clearance_schedule
+    step_schedule: str = "time"  # the run continuation moves the step time ("time") or length ("length") evenly
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
@@ -122,6 +124,8 @@ class ChainSettings:
         if not all(np.isfinite(x) and 0 < x <= 1 for x in self.flight_liftoffs):
             raise ValueError(f"ChainSettings.flight_liftoffs must be shares of the step in (0, 1], "
                              f"got {self.flight_liftoffs!r}")
+        if self.step_schedule not in STEP_SCHEDULES:
+            raise ValueError(f"ChainSettings.step_schedule must be one of {STEP_SCHEDULES}, got {self.step_schedule!r}")
         if self.run_liftoff is not None and not (np.isfinite(self.run_liftoff) and 0 < self.run_liftoff <= 1):
             raise ValueError(f"ChainSettings.run_liftoff must be a share of the step in (0, 1] or None, "
                              f"got {self.run_liftoff!r}")
@@ -202,12 +206,21 @@ def run_guess(step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_nodes: int, 
 
 
 def continuation_guess(walk: Guess, previous: Guess, share: float, *, n_nodes: int, nq: int, speed: float = RUN_SPEED,
-                       stride_frequency: float = RUN_STRIDE_FREQUENCY) -> tuple[Guess, float, float]:
+                       stride_frequency: float = RUN_STRIDE_FREQUENCY,
+                       schedule: str = "time") -> tuple[Guess, float, float]:
     """(guess, speed, step time) of the run continuation's step ``share`` of the way from the walk's
-    speed and step time to the run's: ``previous`` (the last step's end, or the walk) stretched there."""
+    speed and step time (``schedule`` "time") or step length ("length": the step time is that
+    length over the speed) to the run's: ``previous`` (the last step's end, or the walk) stretched there."""
+    if schedule not in STEP_SCHEDULES:
+        raise ValueError(f"schedule must be one of {STEP_SCHEDULES}, got {schedule!r}")
     walk_speed = float((walk.states[-1, 0] - walk.states[0, 0]) / walk.final_time)
     v = walk_speed + (speed - walk_speed) * share
-    tf = walk.final_time + (0.5 / stride_frequency - walk.final_time) * share
+    run_time = 0.5 / stride_frequency
+    if schedule == "time":
+        tf = walk.final_time + (run_time - walk.final_time) * share
+    else:
+        walk_length = walk_speed * walk.final_time
+        tf = (walk_length + (speed * run_time - walk_length) * share) / v
     nodes = np.linspace(0.0, previous.final_time, n_nodes)
     return run_guess((nodes, previous.states, previous.controls), n_nodes=n_nodes, nq=nq, speed=v, step_time=tf), v, tf
 
@@ -519,11 +532,13 @@ def contact_walk(model, walk: dict, settings: ChainSettings, *, threads: int,
     return sol, info
 
 
-def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: list[dict], steps: int,
-                liftoff: float | None) -> Guess:
+def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: list[dict],
+                settings: ChainSettings) -> Guess:
     """The continuation step ``end`` and the ``log`` so far written to ``folder``; ``end`` as a guess."""
     write_solution(folder / "continuation.npz", model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
-    write_json(folder / "continuation.json", {"continuation": log, "steps": steps, "run_liftoff": liftoff})
+    write_json(folder / "continuation.json", {"continuation": log, "steps": settings.continuation_steps,
+                                              "run_liftoff": settings.run_liftoff,
+                                              "step_schedule": settings.step_schedule})
     return Guess(*shooting.unpack(shooting.unscale(end.w)))
 
 
@@ -548,9 +563,10 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     start, log = time.perf_counter(), []
     previous = walk_guess
     n_nodes, steps, liftoff = settings.nodes, settings.continuation_steps, settings.run_liftoff
+    schedule = settings.step_schedule
     # the first step's guess: the bounds of step k are widened by 1 - k / steps of what it leaves them by
     stretched = continuation_guess(walk_guess, walk_guess, 1.0 / steps, n_nodes=n_nodes, nq=model.nq, speed=speed,
-                                   stride_frequency=stride_frequency)[0].states
+                                   stride_frequency=stride_frequency, schedule=schedule)[0].states
     depths = None if liftoff is None else walk_depths(model, stretched, liftoff)
     cache, first = folder / "continuation.npz", 1
     if resume and cache.is_file():  # the restorations of an interrupted run
@@ -560,6 +576,10 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         if saved_steps != steps:
             raise ValueError(f"{cache} is a continuation of {saved_steps} steps, this chain asks for "
                              f"continuation_steps={steps}: use the same --continuation-steps, or another --out")
+        if saved.get("step_schedule", "time") != schedule:
+            raise ValueError(f"{cache} is a continuation with step_schedule={saved.get('step_schedule', 'time')!r}, "
+                             f"this chain asks for step_schedule={schedule!r}: use the same --step-schedule, or "
+                             f"another --out")
         if saved.get("run_liftoff") != liftoff:
             raise ValueError(f"{cache} is a continuation with run_liftoff={saved.get('run_liftoff')!r}, this chain "
                              f"asks for run_liftoff={liftoff!r}: use the same --run-liftoff, or another --out")
@@ -576,7 +596,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
             if reseated:
                 log[-1].update(feasible=bool(end.converged), max_violation=max(end.max_defect, end.max_violation),
                                iterations=log[-1]["iterations"] + end.iterations, reseated=True)
-                previous = _write_step(shooting, end, folder, log, steps, liftoff)
+                previous = _write_step(shooting, end, folder, log, settings)
             print(f"{label} continuation {k}/{steps} finished again: "
                   f"{'feasible' if end.converged else 'not feasible'} (max violation {log[-1]['max_violation']:.1e})",
                   flush=True)
@@ -587,7 +607,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     for k in range(first, steps + 1):
         share = k / steps
         guess, v, tf = continuation_guess(walk_guess, previous, share, n_nodes=n_nodes, nq=model.nq, speed=speed,
-                                          stride_frequency=stride_frequency)
+                                          stride_frequency=stride_frequency, schedule=schedule)
         clearance = {} if liftoff is None else {"liftoff": liftoff,
                                                 "clearance_lower": clearance_schedule(depths, share)}
         problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
@@ -605,7 +625,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
               f"x{1 - share:.2f}" + ("" if liftoff is None else f", clearance x{log[-1]['clearance_widened']:.2f}")
               + f": {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
-        previous = _write_step(shooting, end, folder, log, steps, liftoff)
+        previous = _write_step(shooting, end, folder, log, settings)
         shooting.close()
     problem = build(model, n_nodes=n_nodes, substeps=stable_substeps(model, previous, n_nodes, settings.timestep),
                     speed=speed, stride_frequency=stride_frequency, **({} if liftoff is None else {"liftoff": liftoff}))
@@ -614,7 +634,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     sol, info = optimise_stage(shooting, previous, settings=settings, iterations=settings.run_iterations,
                                folder=folder, label=label)
     shooting.close()
-    info.update(continuation=log, wall_time=time.perf_counter() - start, run_liftoff=liftoff)
+    info.update(continuation=log, wall_time=time.perf_counter() - start, run_liftoff=liftoff, step_schedule=schedule)
     return sol, info
 
 
@@ -635,7 +655,8 @@ def written_step(walk: dict, folder: Path, *, threads: int = 1, model=None, buil
     end_sol = read_solution(folder / "continuation.npz")
     n = len(end_sol["t"])
     stretched = continuation_guess(start, start, 1.0 / steps, n_nodes=n, nq=model.nq, speed=speed,
-                                   stride_frequency=stride_frequency)[0].states
+                                   stride_frequency=stride_frequency,
+                                   schedule=saved.get("step_schedule", "time"))[0].states
     clearance = {} if liftoff is None else {
         "liftoff": liftoff, "clearance_lower": clearance_schedule(walk_depths(model, stretched, liftoff), k / steps)}
     problem = build(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
@@ -817,6 +838,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flight-clearance-steps", type=int, default=None,
                         help="meet the last --flight-liftoffs from the run in this many steps, the run's own depths "
                              "in the floor allowed less at each (default 0: each liftoff in turn, the feet lifted)")
+    parser.add_argument("--step-schedule", choices=STEP_SCHEDULES, default=None,
+                        help="what the run continuation moves evenly from the walk's to the run's with the speed: "
+                             "the step time (time, the default) or the step length (length: shorter steps on the way)")
     parser.add_argument("--run-liftoff", type=share_of_step, default=None,
                         help="hold the feet off the floor as a run does in the run continuation and the run, the "
                              "stance foot from this share of the step on: the walk's depths in the floor allowed less "
@@ -857,7 +881,8 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
     given = {name: getattr(args, name) for name in ("nodes", "continuation_steps", "restoration_iterations",
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
-                                                    "flight_liftoffs", "run_liftoff", "flight_clearance_steps")
+                                                    "flight_liftoffs", "run_liftoff", "flight_clearance_steps",
+                                                    "step_schedule")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
