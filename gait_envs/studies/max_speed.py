@@ -271,9 +271,14 @@ def clearance_schedule(depths: np.ndarray, share: float) -> np.ndarray:
     about k2 depth^3 under eq. 5.8, falls linearly along the continuation.  The walk's trailing
     push-off and late single support are brought off the floor while the speed rises, instead of
     in one step at the run (docs/model-notes.md, "Session 19")."""
+    return depths * clearance_factor(share)
+
+
+def clearance_factor(share: float) -> float:
+    """The share of the walk's depths that ``clearance_schedule`` allows ``share`` of the way."""
     if not 0.0 <= share <= 1.0:
         raise ValueError(f"share must lie in [0, 1], got {share!r}")
-    return depths * (1.0 - share) ** CLEARANCE_EXPONENT
+    return (1.0 - share) ** CLEARANCE_EXPONENT
 
 
 def sprint_problem(model, *, n_nodes: int, substeps: int, step_length: float,
@@ -491,6 +496,14 @@ def finish_step(shooting: MultipleShooting, end: Projection, bounds: tuple[np.nd
     return best, best is not end
 
 
+def restored_step(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.ndarray, np.ndarray],
+                  settings: ChainSettings) -> tuple[Projection, bool]:
+    """A continuation step: ``guess`` restored within ``bounds`` (``settings.restoration_iterations``,
+    stopped where it creeps, ``RESTORATION_STALL``), then ``finish_step``; (end, whether re-seated)."""
+    return finish_step(shooting, restore_within(shooting, guess, bounds, stall=RESTORATION_STALL,
+                                                max_iterations=settings.restoration_iterations), bounds)
+
+
 def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, float]:
     """How far each state of ``states`` lies outside the problem's bounds (only those that do)."""
     below = (problem.state_lower - states).max(axis=0)
@@ -614,13 +627,12 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
                         speed=v, stride_frequency=0.5 / tf, **clearance)
         shooting = MultipleShooting(problem, threads=threads)
         bounds = relaxed_bounds(problem, stretched, 1.0 - share)
-        end, reseated = finish_step(shooting, restore_within(shooting, guess, bounds, stall=RESTORATION_STALL,
-                                                             max_iterations=settings.restoration_iterations), bounds)
+        end, reseated = restored_step(shooting, guess, bounds, settings)
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
                     "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
                     "reseated": reseated, "timestep": shooting.timestep(tf)})
         if liftoff is not None:
-            log[-1]["clearance_widened"] = (1.0 - share) ** CLEARANCE_EXPONENT
+            log[-1]["clearance_widened"] = clearance_factor(share)
         print(f"{label} continuation {k}/{steps}: {v:.3f} m/s, step {tf:.4f} s, bounds widened "
               f"x{1 - share:.2f}" + ("" if liftoff is None else f", clearance x{log[-1]['clearance_widened']:.2f}")
               + f": {'feasible' if end.converged else 'not feasible'} "
@@ -744,10 +756,8 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
                                   clearance_lower=clearance_schedule(depths, k / steps))
             shooting = MultipleShooting(problem, threads=threads)
             bounds = (problem.state_lower, problem.state_upper)
-            end, reseated = finish_step(shooting, restore_within(shooting, previous, bounds, stall=RESTORATION_STALL,
-                                                                 max_iterations=settings.restoration_iterations),
-                                        bounds)
-            log.append({"liftoff": liftoffs[-1], "clearance_widened": (1.0 - k / steps) ** CLEARANCE_EXPONENT,
+            end, reseated = restored_step(shooting, previous, bounds, settings)
+            log.append({"liftoff": liftoffs[-1], "clearance_widened": clearance_factor(k / steps),
                         "feasible": bool(end.converged), "iterations": end.iterations, "reseated": reseated,
                         "max_violation": max(end.max_defect, end.max_violation),
                         "timestep": shooting.timestep(previous.final_time)})
