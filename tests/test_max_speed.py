@@ -683,8 +683,11 @@ def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_pa
                                resume=True)
     write_json(tmp_path / "stage.json", {"feasible": True, "run_liftoff": 0.8})
     with pytest.raises(ValueError, match="solved with run_liftoff=0.8, this chain asks for run_liftoff=None"):
-        max_speed._check_run_liftoff(tmp_path, None, True)
-    max_speed._check_run_liftoff(tmp_path, None, False)  # a fresh chain overwrites
+        max_speed._check_run_stage(tmp_path, replace(settings, run_liftoff=None), True)
+    max_speed._check_run_stage(tmp_path, replace(settings, run_liftoff=None), False)  # a fresh chain overwrites
+    max_speed._check_run_stage(tmp_path, settings, True)  # no step_schedule recorded: the default, "time"
+    with pytest.raises(ValueError, match="solved with step_schedule='time', this chain asks for step_schedule='length'"):
+        max_speed._check_run_stage(tmp_path, replace(settings, step_schedule="length"), True)
     parser = argparse.ArgumentParser()
     max_speed.add_arguments(parser)
     assert parser.parse_args(["--run-liftoff", "0.75"]).run_liftoff == 0.75

@@ -1085,7 +1085,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.stop_after == "flight" and not settings.flight_liftoffs:
         raise ValueError("--stop-after flight needs --flight-liftoffs (there is no flight stage without them)")
     _check_sprint_source(out / "sprint", "flight" if settings.flight_liftoffs else "run", args.resume)
-    _check_run_liftoff(out / "run", settings.run_liftoff, args.resume)
+    _check_run_stage(out / "run", settings, args.resume)
 
     def walk_stage(folder, start):
         walk_model = load_model(MUSCULO_BIPED)
@@ -1165,14 +1165,17 @@ def verify_steps(sol: dict, verify_timestep: float | None) -> dict:
     return {"max_timestep": verify_timestep}
 
 
-def _check_run_liftoff(folder: Path, liftoff: float | None, resume: bool) -> None:
+def _check_run_stage(folder: Path, settings: ChainSettings, resume: bool) -> None:
     """With ``resume``, a run stage in ``folder`` solved with another flight clearance (``run_liftoff``)
-    than this chain's is an error, not a read-back (its continuation checks its own steps)."""
+    or step schedule than this chain's is an error, not a read-back (its continuation checks its own
+    steps; a stage written before either option had the defaults)."""
     if resume and (folder / "stage.json").is_file():
-        solved_with = read_json(folder / "stage.json").get("run_liftoff")
-        if solved_with != liftoff:
-            raise ValueError(f"{folder} was solved with run_liftoff={solved_with!r}, this chain asks for "
-                             f"run_liftoff={liftoff!r}: use another --out, or the same --run-liftoff")
+        saved = read_json(folder / "stage.json")
+        for key, option, default in (("run_liftoff", "--run-liftoff", None), ("step_schedule", "--step-schedule", "time")):
+            solved_with, asked = saved.get(key, default), getattr(settings, key)
+            if solved_with != asked:
+                raise ValueError(f"{folder} was solved with {key}={solved_with!r}, this chain asks for "
+                                 f"{key}={asked!r}: use another --out, or the same {option}")
 
 
 def _check_sprint_source(folder: Path, source: str, resume: bool) -> None:
