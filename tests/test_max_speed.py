@@ -662,6 +662,16 @@ def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_pa
     assert "clearance x0.79" in capsys.readouterr().out
     assert [c["clearance_widened"] for c in info["continuation"]] == pytest.approx([0.5 ** (1 / 3), 0.0])
     assert info["run_liftoff"] == 0.8 and read_json(tmp_path / "continuation.json")["run_liftoff"] == 0.8
+    # every step's end is kept beside the last one, from which a resume goes on
+    steps = [read_solution(max_speed.continuation_step(tmp_path, k)) for k in (1, 2)]
+    last = read_solution(tmp_path / "continuation.npz")
+    for key in ("t", "qpos", "act", "ctrl"):
+        np.testing.assert_array_equal(steps[1][key], last[key])
+    for entry, step in zip(info["continuation"], steps):
+        assert step["t"][-1] == pytest.approx(entry["step_time"], rel=1e-12)
+    assert steps[0]["t"][-1] > steps[1]["t"][-1]  # the walk's longer step first
+    with pytest.raises(ValueError, match="k=0"):
+        max_speed.continuation_step(tmp_path, 0)
     guess = solution_guess(start)
     stretched = max_speed.continuation_guess(guess, guess, 0.5, n_nodes=len(guess.states), nq=model.nq)[0].states
     depths = max_speed.walk_depths(model, stretched, 0.8)

@@ -547,12 +547,23 @@ def contact_walk(model, walk: dict, settings: ChainSettings, *, threads: int,
 
 def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: list[dict],
                 settings: ChainSettings) -> Guess:
-    """The continuation step ``end`` and the ``log`` so far written to ``folder``; ``end`` as a guess."""
-    write_solution(folder / "continuation.npz", model=MUSCULO_BIPED, **solution_arrays(shooting, end.w))
+    """The continuation step ``end`` and the ``log`` so far written to ``folder`` (continuation.npz, the
+    last end, from which ``--resume`` goes on; and ``continuation_step``'s file of that step, kept when the
+    next one is written, so that every step's end can be studied); ``end`` as a guess."""
+    arrays = solution_arrays(shooting, end.w)
+    write_solution(continuation_step(folder, len(log)), model=MUSCULO_BIPED, **arrays)
+    write_solution(folder / "continuation.npz", model=MUSCULO_BIPED, **arrays)
     write_json(folder / "continuation.json", {"continuation": log, "steps": settings.continuation_steps,
                                               "run_liftoff": settings.run_liftoff,
                                               "step_schedule": settings.step_schedule})
     return Guess(*shooting.unpack(shooting.unscale(end.w)))
+
+
+def continuation_step(folder: Path, k: int) -> Path:
+    """Where the run continuation in ``folder`` keeps step ``k``'s end (1 is the first step)."""
+    if k < 1:
+        raise ValueError(f"continuation steps count from 1, got k={k!r}")
+    return folder / "continuation_steps" / f"step_{k:02d}.npz"
 
 
 def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, folder: Path, resume: bool = False,
@@ -565,7 +576,8 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     (``RESTORATION_STALL``) and, if it stops just short, finished by ``finish_step``; then IPOPT
     minimising the squared activations at the run's speed and stride frequency, from the last
     restoration (or from ``resume_from``, the end of an infeasible run stage being continued).
-    Each step's end and the log are written to ``folder`` (continuation.npz, continuation.json);
+    Each step's end and the log are written to ``folder`` (continuation.npz, continuation.json; every
+    step's end also to ``continuation_step``'s file);
     with ``resume`` the continuation goes on after the last one written (finished again first if
     it stopped short).  ``build(model, n_nodes=, substeps=, speed=, stride_frequency=)`` declares each
     step's problem (``run_problem``; the walking study passes its own, at its speed and the
