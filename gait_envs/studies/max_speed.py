@@ -663,20 +663,27 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
 
 
 def written_step(walk: dict, folder: Path, *, threads: int = 1, model=None, build=run_problem,
-                 speed: float = RUN_SPEED, stride_frequency: float = RUN_STRIDE_FREQUENCY):
-    """(shooting, state bounds, end, k, steps) of the last run-continuation step written in ``folder``
-    (continuation.npz, continuation.json) from ``walk`` (the solution it started from) towards
-    ``speed`` and ``stride_frequency``: its problem (``build``, as ``periodic_run``'s, on ``model``,
-    the sprint's by default; with the flight clearance of its ``run_liftoff`` as the step had it) rebuilt
-    at the logged speed and step time, at the RK4 steps of the end itself, with its bounds widened
-    as ``periodic_run`` widened them.  For a resumed continuation and for studies of a step's end
-    (``benchmarks/``)."""
+                 speed: float = RUN_SPEED, stride_frequency: float = RUN_STRIDE_FREQUENCY, step: int | None = None):
+    """(shooting, state bounds, end, k, steps) of run-continuation step ``step`` (default: the last)
+    written in ``folder`` (continuation.json, and continuation.npz or ``continuation_step``'s file) from
+    ``walk`` (the solution it started from) towards ``speed`` and ``stride_frequency``: its problem
+    (``build``, as ``periodic_run``'s, on ``model``, the sprint's by default; with the flight clearance
+    of its ``run_liftoff`` as the step had it) rebuilt at the logged speed and step time, at the RK4
+    steps of the end itself, with its bounds widened as ``periodic_run`` widened them.  For a resumed
+    continuation and for studies of a step's end (``benchmarks/``)."""
     model = sprint_model() if model is None else model
     start = solution_guess(walk)
     saved = read_json(folder / "continuation.json")
     log = saved["continuation"]
-    steps, k, entry, liftoff = int(saved.get("steps", len(log))), len(log), log[-1], saved.get("run_liftoff")
-    end_sol = read_solution(folder / "continuation.npz")
+    steps, liftoff = int(saved.get("steps", len(log))), saved.get("run_liftoff")
+    k = len(log) if step is None else step
+    if not (isinstance(k, (int, np.integer)) and 1 <= k <= len(log)):
+        raise ValueError(f"{folder} holds continuation steps 1 to {len(log)}, got step={step!r}")
+    entry = log[k - 1]
+    path = folder / "continuation.npz" if k == len(log) else continuation_step(folder, k)
+    if not path.is_file():
+        raise ValueError(f"step {k}'s end is not in {folder} (no {path.name}: written before every step was kept)")
+    end_sol = read_solution(path)
     n = len(end_sol["t"])
     stretched = continuation_guess(start, start, 1.0 / steps, n_nodes=n, nq=model.nq, speed=speed,
                                    stride_frequency=stride_frequency,
