@@ -80,6 +80,9 @@ FINISH_NEWTON = 2  # Newton steps after each re-seat, at least ...
 FINISH_NEWTON_MAX = 6  # ... and at most, going on while each step cuts the max violation by FINISH_CONTRACTION
 FINISH_CONTRACTION = 0.1  # a fall slower than this: Newton has stopped converging quadratically, re-seat instead
 STEP_SCHEDULES = ("time", "length")  # what the run continuation moves evenly from the walk's to the run's
+# chain options a run continuation and its run stage record, with their CLI flag and the value a file
+# written before the option existed was made with
+RECORDED_OPTIONS = (("run_liftoff", "--run-liftoff", None), ("step_schedule", "--step-schedule", "time"))
 # IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
 # monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
 # adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
@@ -601,13 +604,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         if saved_steps != steps:
             raise ValueError(f"{cache} is a continuation of {saved_steps} steps, this chain asks for "
                              f"continuation_steps={steps}: use the same --continuation-steps, or another --out")
-        if saved.get("step_schedule", "time") != schedule:
-            raise ValueError(f"{cache} is a continuation with step_schedule={saved.get('step_schedule', 'time')!r}, "
-                             f"this chain asks for step_schedule={schedule!r}: use the same --step-schedule, or "
-                             f"another --out")
-        if saved.get("run_liftoff") != liftoff:
-            raise ValueError(f"{cache} is a continuation with run_liftoff={saved.get('run_liftoff')!r}, this chain "
-                             f"asks for run_liftoff={liftoff!r}: use the same --run-liftoff, or another --out")
+        _refuse_other_options(saved, settings, f"{cache} is a continuation with")
         previous, first = solution_guess(read_solution(cache)), len(log) + 1
         print(f"{label} continuation: {len(log)} of {steps} steps read from {cache}", flush=True)
         if not log[-1]["feasible"] and log[-1]["max_violation"] <= NEWTON_START:
@@ -687,7 +684,7 @@ def written_step(walk: dict, folder: Path, *, threads: int = 1, model=None, buil
     n = len(end_sol["t"])
     stretched = continuation_guess(start, start, 1.0 / steps, n_nodes=n, nq=model.nq, speed=speed,
                                    stride_frequency=stride_frequency,
-                                   schedule=saved.get("step_schedule", "time"))[0].states
+                                   schedule=_recorded(saved, "step_schedule"))[0].states
     clearance = {} if liftoff is None else {
         "liftoff": liftoff, "clearance_lower": clearance_schedule(walk_depths(model, stretched, liftoff), k / steps)}
     problem = build(model, n_nodes=n, substeps=solution_substeps(end_sol), speed=entry["speed"],
@@ -1189,12 +1186,22 @@ def _check_run_stage(folder: Path, settings: ChainSettings, resume: bool) -> Non
     or step schedule than this chain's is an error, not a read-back (its continuation checks its own
     steps; a stage written before either option had the defaults)."""
     if resume and (folder / "stage.json").is_file():
-        saved = read_json(folder / "stage.json")
-        for key, option, default in (("run_liftoff", "--run-liftoff", None), ("step_schedule", "--step-schedule", "time")):
-            solved_with, asked = saved.get(key, default), getattr(settings, key)
-            if solved_with != asked:
-                raise ValueError(f"{folder} was solved with {key}={solved_with!r}, this chain asks for "
-                                 f"{key}={asked!r}: use another --out, or the same {option}")
+        _refuse_other_options(read_json(folder / "stage.json"), settings, f"{folder} was solved with")
+
+
+def _recorded(saved: dict, key: str):
+    """The value of the ``RECORDED_OPTIONS`` entry ``key`` that the record ``saved`` was made with."""
+    return saved.get(key, {k: before for k, _, before in RECORDED_OPTIONS}[key])
+
+
+def _refuse_other_options(saved: dict, settings: ChainSettings, what: str) -> None:
+    """A ValueError (``what`` it is, then the option) where the record ``saved`` (a continuation.json or
+    a run stage's stage.json) was made with another ``RECORDED_OPTIONS`` value than ``settings``'."""
+    for key, option, _ in RECORDED_OPTIONS:
+        made_with, asked = _recorded(saved, key), getattr(settings, key)
+        if made_with != asked:
+            raise ValueError(f"{what} {key}={made_with!r}, this chain asks for {key}={asked!r}: use the same "
+                             f"{option}, or another --out")
 
 
 def _check_sprint_source(folder: Path, source: str, resume: bool) -> None:
