@@ -672,17 +672,19 @@ def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_pa
     assert steps[0]["t"][-1] > steps[1]["t"][-1]  # the walk's longer step first
     with pytest.raises(ValueError, match="k=0"):
         max_speed.continuation_step(tmp_path, 0)
+    guess = solution_guess(start)
+    stretched = max_speed.continuation_guess(guess, guess, 0.5, n_nodes=len(guess.states), nq=model.nq)[0].states
+    depths = max_speed.walk_depths(model, stretched, 0.8)
+    assert depths.min() < -0.005  # the walk on heel and ball stands its push-off foot in the floor
     # an earlier step rebuilt from its own file: its speed, step time, bounds and clearance
     shooting, bounds, end, k, _ = max_speed.written_step(start, tmp_path, model=model, step=1)
     entry = info["continuation"][0]
     assert k == 1 and end.final_time == pytest.approx(entry["step_time"], rel=1e-12)
     np.testing.assert_array_equal(end.states[:, :model.nq], steps[0]["qpos"])
     assert shooting.problem.final_time_bounds == pytest.approx((entry["step_time"],) * 2, rel=1e-12)
-    stretched_1 = max_speed.continuation_guess(solution_guess(start), solution_guess(start), 0.5,
-                                               n_nodes=len(end.states), nq=model.nq)[0].states
-    np.testing.assert_allclose(bounds[0], max_speed.relaxed_bounds(shooting.problem, stretched_1, 0.5)[0])
+    np.testing.assert_allclose(bounds[0], max_speed.relaxed_bounds(shooting.problem, stretched, 0.5)[0])
     np.testing.assert_allclose(shooting.problem.trajectory_constraints[-1].lower,
-                               max_speed.clearance_schedule(max_speed.walk_depths(model, stretched_1, 0.8), 0.5))
+                               max_speed.clearance_schedule(depths, 0.5))
     shooting.close()
     for bad in (0, 3):
         with pytest.raises(ValueError, match=f"steps 1 to 2, got step={bad}"):
@@ -690,10 +692,6 @@ def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_pa
     max_speed.continuation_step(tmp_path, 1).unlink()
     with pytest.raises(ValueError, match="step 1's end is not in"):
         max_speed.written_step(start, tmp_path, model=model, step=1)
-    guess = solution_guess(start)
-    stretched = max_speed.continuation_guess(guess, guess, 0.5, n_nodes=len(guess.states), nq=model.nq)[0].states
-    depths = max_speed.walk_depths(model, stretched, 0.8)
-    assert depths.min() < -0.005  # the walk on heel and ball stands its push-off foot in the floor
     saved = read_json(tmp_path / "continuation.json")
     for k in (2, 1):
         write_json(tmp_path / "continuation.json", saved | {"continuation": saved["continuation"][:k]})
