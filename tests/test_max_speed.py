@@ -201,6 +201,8 @@ def test_continuation_moves_the_step_time_or_the_step_length_evenly():
         max_speed.continuation_guess(walk, walk, 0.5, n_nodes=11, nq=nq, schedule="frequency")
     with pytest.raises(ValueError, match="step_schedule"):
         max_speed.ChainSettings(step_schedule="frequency")
+    with pytest.raises(ValueError, match="run_source must be one of"):
+        max_speed.ChainSettings(run_source="reflex")
 
 
 def shifted_point_mass_guess(problem) -> Guess:
@@ -714,6 +716,8 @@ def test_run_continuation_brings_the_clearance_in_step_by_step(quick_run, tmp_pa
     max_speed._check_run_stage(tmp_path, settings, True)  # no step_schedule recorded: the default, "time"
     with pytest.raises(ValueError, match="solved with step_schedule='time', this chain asks for step_schedule='length'"):
         max_speed._check_run_stage(tmp_path, replace(settings, step_schedule="length"), True)
+    with pytest.raises(ValueError, match="solved with run_source='walk', this chain asks for run_source='jog'"):
+        max_speed._check_run_stage(tmp_path, replace(settings, run_source="jog"), True)  # none recorded: the walk
     parser = argparse.ArgumentParser()
     max_speed.add_arguments(parser)
     assert parser.parse_args(["--run-liftoff", "0.75"]).run_liftoff == 0.75

@@ -76,6 +76,32 @@ def load_filtered_model(name: str, stiffness_limit: float) -> mujoco.MjModel:
     return model
 
 
+RESIDUAL_PREFIX = "residual_"  # name of the residual motor of joint j: residual_<j>
+
+
+def load_model_with_residuals(name: str, gears: Mapping[str, float]) -> mujoco.MjModel:
+    """A packaged model with a residual motor on each joint of ``gears`` (joint name -> gear [N or
+    N m per unit control], controls in [-1, 1]), appended after the model's own actuators: a solver's
+    device (OpenSim's "residual actuators"), not physics.  A motion the model's own actuators
+    cannot carry is dynamically consistent with them; shrinking their range to zero recovers the
+    model (``gait_envs.studies.jog_run``)."""
+    _native.install()
+    spec = mujoco.MjSpec.from_string(asset_text(name))
+    joints = {j.name for j in spec.joints}
+    for joint, gear in gears.items():
+        if joint not in joints:
+            raise ValueError(f"{name} has no joint {joint!r} for a residual motor; joints: {sorted(joints)}")
+        if not (np.isfinite(gear) and gear > 0):
+            raise ValueError(f"the residual gear of {joint!r} must be a positive number, got {gear!r}")
+        motor = spec.add_actuator()
+        motor.name, motor.target, motor.trntype = RESIDUAL_PREFIX + joint, joint, mujoco.mjtTrn.mjTRN_JOINT
+        motor.gear[0] = float(gear)
+        motor.ctrlrange, motor.ctrllimited = [-1.0, 1.0], mujoco.mjtLimited.mjLIMITED_TRUE
+    model = spec.compile()
+    check_sites(model)
+    return model
+
+
 EDIT_ELEMENTS = ("actuator", "body", "joint", "site", "tendon", "geom")
 
 

@@ -80,9 +80,11 @@ FINISH_NEWTON = 2  # Newton steps after each re-seat, at least ...
 FINISH_NEWTON_MAX = 6  # ... and at most, going on while each step cuts the max violation by FINISH_CONTRACTION
 FINISH_CONTRACTION = 0.1  # a fall slower than this: Newton has stopped converging quadratically, re-seat instead
 STEP_SCHEDULES = ("time", "length")  # what the run continuation moves evenly from the walk's to the run's
+RUN_SOURCES = ("walk", "jog")  # where the run continuation starts: the reflex walk, or the PD jog (studies.jog_run)
 # chain options a run continuation and its run stage record, with their CLI flag and the value a file
 # written before the option existed was made with
-RECORDED_OPTIONS = (("run_liftoff", "--run-liftoff", None), ("step_schedule", "--step-schedule", "time"))
+RECORDED_OPTIONS = (("run_liftoff", "--run-liftoff", None), ("step_schedule", "--step-schedule", "time"),
+                    ("run_source", "--run-source", "walk"))
 # IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
 # monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
 # adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
@@ -112,6 +114,7 @@ class ChainSettings:
     run_liftoff: float | None = None  # the run continuation's FlightClearance liftoff (share of the step; None: none)
     flight_clearance_steps: int = 0  # > 0: the flight stage's last liftoff met in this many steps of clearance_schedule
     step_schedule: str = "time"  # the run continuation moves the step time ("time") or length ("length") evenly
+    run_source: str = "walk"  # the run continuation starts from the reflex walk ("walk") or the PD jog ("jog")
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
@@ -127,6 +130,8 @@ class ChainSettings:
         if not all(np.isfinite(x) and 0 < x <= 1 for x in self.flight_liftoffs):
             raise ValueError(f"ChainSettings.flight_liftoffs must be shares of the step in (0, 1], "
                              f"got {self.flight_liftoffs!r}")
+        if self.run_source not in RUN_SOURCES:
+            raise ValueError(f"ChainSettings.run_source must be one of {RUN_SOURCES}, got {self.run_source!r}")
         if self.step_schedule not in STEP_SCHEDULES:
             raise ValueError(f"ChainSettings.step_schedule must be one of {STEP_SCHEDULES}, got {self.step_schedule!r}")
         if self.run_liftoff is not None and not (np.isfinite(self.run_liftoff) and 0 < self.run_liftoff <= 1):
@@ -558,7 +563,8 @@ def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: 
     write_solution(folder / "continuation.npz", model=MUSCULO_BIPED, **arrays)
     write_json(folder / "continuation.json", {"continuation": log, "steps": settings.continuation_steps,
                                               "run_liftoff": settings.run_liftoff,
-                                              "step_schedule": settings.step_schedule})
+                                              "step_schedule": settings.step_schedule,
+                                              "run_source": settings.run_source})
     return Guess(*shooting.unpack(shooting.unscale(end.w)))
 
 
@@ -655,7 +661,8 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     sol, info = optimise_stage(shooting, previous, settings=settings, iterations=settings.run_iterations,
                                folder=folder, label=label)
     shooting.close()
-    info.update(continuation=log, wall_time=time.perf_counter() - start, run_liftoff=liftoff, step_schedule=schedule)
+    info.update(continuation=log, wall_time=time.perf_counter() - start, run_liftoff=liftoff, step_schedule=schedule,
+                run_source=settings.run_source)
     return sol, info
 
 
@@ -864,6 +871,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flight-clearance-steps", type=int, default=None,
                         help="meet the last --flight-liftoffs from the run in this many steps, the run's own depths "
                              "in the floor allowed less at each (default 0: each liftoff in turn, the feet lifted)")
+    parser.add_argument("--run-source", choices=RUN_SOURCES, default=None,
+                        help="where the run continuation starts: the reflex walk on the sprint's contact (walk, the "
+                             "default), or a running step made from the Ch. 3 PD jog (jog: the jog stage, "
+                             "studies.jog_run)")
     parser.add_argument("--step-schedule", choices=STEP_SCHEDULES, default=None,
                         help="what the run continuation moves evenly from the walk's to the run's with the speed: "
                              "the step time (time, the default) or the step length (length: shorter steps on the way)")
@@ -908,7 +919,7 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
                                                     "flight_liftoffs", "run_liftoff", "flight_clearance_steps",
-                                                    "step_schedule")
+                                                    "step_schedule", "run_source")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
@@ -1103,25 +1114,35 @@ def run(args: argparse.Namespace) -> dict:
     _check_sprint_source(out / "sprint", "flight" if settings.flight_liftoffs else "run", args.resume)
     _check_run_stage(out / "run", settings, args.resume)
 
-    def walk_stage(folder, start):
-        walk_model = load_model(MUSCULO_BIPED)
-        return walk_nodes(walk_model, walk_step(walk_model), n_nodes=n_nodes, timestep=settings.timestep)
+    if settings.run_source == "jog":
+        from gait_envs.studies.jog_run import HOMOTOPY_ITERATIONS, jog_stage  # jog_run builds on this module
 
-    walk_sol, walk_info = stage("walk", out, args.resume, walk_stage)
-    stages = {"walk": walk_info}
+        def jog(folder, start):
+            return jog_stage(model, n_nodes=n_nodes, threads=threads, folder=folder, edits=args.model_edits or (),
+                             resume=args.resume, iterations=HOMOTOPY_ITERATIONS if settings.restoration_iterations else 0)
+
+        walk_sol, walk_info = stage("jog", out, args.resume, jog)
+        stages = {"jog": walk_info}
+    else:
+        def walk_stage(folder, start):
+            walk_model = load_model(MUSCULO_BIPED)
+            return walk_nodes(walk_model, walk_step(walk_model), n_nodes=n_nodes, timestep=settings.timestep)
+
+        walk_sol, walk_info = stage("walk", out, args.resume, walk_stage)
+        stages = {"walk": walk_info}
 
     def contact_stage(folder, start):
         return contact_walk(model, walk_sol, settings, threads=threads, start=start)
 
     def run_stage(folder, start):
         begin = walk_sol
-        if start is None:  # the run continuation starts from the walk on the sprint's contact
+        if start is None and settings.run_source == "walk":  # from the walk on the sprint's contact
             begin, stages["contact"] = stage("contact", out, args.resume, contact_stage)
         return periodic_run(model, begin, settings, threads=threads, folder=folder, resume=args.resume,
                             resume_from=start)
 
     run_sol, stages["run"] = stage("run", out, args.resume, run_stage)
-    if "contact" not in stages and (out / "contact" / "stage.json").is_file():  # the run was read back
+    if settings.run_source == "walk" and "contact" not in stages and (out / "contact" / "stage.json").is_file():
         stages = {"walk": walk_info, "contact": read_json(out / "contact" / "stage.json"), "run": stages["run"]}
     source, flight_sol = "run", None
     if settings.flight_liftoffs:
