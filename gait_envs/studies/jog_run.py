@@ -250,9 +250,7 @@ def static_optimisation(model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarray) 
         data.qpos[:], data.qvel[:], data.qacc[:] = qpos[i], qvel[i], qacc[i]
         mujoco.mj_inverse(model, data)
         needed = data.qfrc_inverse.copy()
-        arms = moment_arms(model, data, p, qpos[i])
-        data.qpos[:] = qpos[i]
-        mujoco.mj_fwdPosition(model, data)
+        arms = moment_arms(model, data, p, qpos[i])  # leaves data's positions at node i
         l_mt[i] = hill.musculotendon_length(model, data, p)
         system = np.vstack([MOMENT_WEIGHT * arms[:, dofs].T, np.diag(1.0 / p.f_max)])
         target = np.concatenate([MOMENT_WEIGHT * needed[dofs], np.zeros(muscles)])
@@ -363,7 +361,8 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         raise ValueError(f"schedule must be decreasing residual ranges in (0, 1], got {schedule!r}")
     begun = time.perf_counter()
     step = jog_step(distance)
-    guess, gears = mapped_guess(model, step, n_nodes)
+    mapped, gears = mapped_guess(model, step, n_nodes)
+    guess = mapped
     checkpoint, record = folder / "homotopy.npz", folder / "homotopy.json"
     log = []
     if resume and record.is_file() and checkpoint.is_file():
@@ -377,7 +376,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     residual = residual_model(gears, edits)
     probe = ms.run_problem(model, n_nodes=n_nodes, substeps=1, speed=_speed(guess),
                            stride_frequency=0.5 / guess.final_time)
-    bounds = ms.relaxed_bounds(probe, mapped_guess(model, step, n_nodes)[0].states if log else guess.states, 1.0)
+    bounds = ms.relaxed_bounds(probe, mapped.states, 1.0)
     print(f"jog: step of {step.t[-1]:.3f} s at {step.speed:.2f} m/s; residual gears "
           f"{np.round(gears).astype(int).tolist()} [N, N m]", flush=True)
     for k in range(len(log), len(schedule)):

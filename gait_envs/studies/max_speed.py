@@ -562,9 +562,7 @@ def _write_step(shooting: MultipleShooting, end: Projection, folder: Path, log: 
     write_solution(continuation_step(folder, len(log)), model=MUSCULO_BIPED, **arrays)
     write_solution(folder / "continuation.npz", model=MUSCULO_BIPED, **arrays)
     write_json(folder / "continuation.json", {"continuation": log, "steps": settings.continuation_steps,
-                                              "run_liftoff": settings.run_liftoff,
-                                              "step_schedule": settings.step_schedule,
-                                              "run_source": settings.run_source})
+                                              **recorded_options(settings)})
     return Guess(*shooting.unpack(shooting.unscale(end.w)))
 
 
@@ -661,8 +659,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
     sol, info = optimise_stage(shooting, previous, settings=settings, iterations=settings.run_iterations,
                                folder=folder, label=label)
     shooting.close()
-    info.update(continuation=log, wall_time=time.perf_counter() - start, run_liftoff=liftoff, step_schedule=schedule,
-                run_source=settings.run_source)
+    info.update(continuation=log, wall_time=time.perf_counter() - start, **recorded_options(settings))
     return sol, info
 
 
@@ -1208,6 +1205,11 @@ def _check_run_stage(folder: Path, settings: ChainSettings, resume: bool) -> Non
     steps; a stage written before either option had the defaults)."""
     if resume and (folder / "stage.json").is_file():
         _refuse_other_options(read_json(folder / "stage.json"), settings, f"{folder} was solved with")
+
+
+def recorded_options(settings: ChainSettings) -> dict:
+    """The ``RECORDED_OPTIONS`` values of ``settings``, as a continuation.json and a run stage record them."""
+    return {key: getattr(settings, key) for key, _, _ in RECORDED_OPTIONS}
 
 
 def _recorded(saved: dict, key: str):
