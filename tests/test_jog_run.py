@@ -147,23 +147,44 @@ def test_mapped_motion_keeps_loaded_feet_put_in_the_floor_and_swing_feet_clear(m
 
 
 def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
-    sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=(1.0, 0.5))
+    """Two homotopy steps, the second at half the range and at the run's speed and step time: the range
+    bounds the motors, the step is stretched to the run (t_f, x_n / t_f), both ends kept and read back
+    on resume, and another or a malformed schedule refused."""
+    schedule = ((1.0, 0.0), (0.5, 1.0))
+    sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule)
     assert sol["qpos"].shape == (12, model.nq) and sol["ctrl"].shape == (11, model.nu)
-    assert [entry["range"] for entry in info["homotopy"]] == [1.0, 0.5]
-    assert all(p <= 0.5 * g * (1 + 1e-9) for p, g in zip(info["homotopy"][1]["residual_peak"], info["gears"]))
+    first_step, second = info["homotopy"]
+    assert [(e["range"], e["share"]) for e in info["homotopy"]] == list(schedule)
+    assert first_step["speed"] == pytest.approx(info["jog_speed"]) and info["jog_speed"] > 3.5
+    run_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
+    assert second["speed"] == pytest.approx(max_speed.RUN_SPEED) and second["step_time"] == pytest.approx(run_time)
+    assert sol["t"][-1] == pytest.approx(run_time)  # t_f is fixed by the run's stride frequency
+    assert (sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1] == pytest.approx(max_speed.RUN_SPEED, rel=1e-6)
+    assert all(p <= 0.5 * g * (1 + 1e-9) for p, g in zip(second["residual_peak"], info["gears"]))
     assert read_json(tmp_path / "homotopy.json")["homotopy"] == info["homotopy"]
     last, first = np.load(tmp_path / "homotopy.npz"), np.load(jog_run.homotopy_step(tmp_path, 1))
     np.testing.assert_array_equal(np.load(jog_run.homotopy_step(tmp_path, 2))["states"], last["states"])
     assert np.abs(first["controls"][:, 16:]).max() > 0.5 and np.abs(last["controls"][:, 16:]).max() <= 0.5
     again, info2 = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0,
-                                     schedule=(1.0, 0.5), resume=True)
+                                     schedule=schedule, resume=True)
     assert info2["homotopy"] == info["homotopy"]  # both steps read back, none re-made
     np.testing.assert_allclose(again["qpos"], sol["qpos"])
-    with pytest.raises(ValueError, match="ranges \\[1.0, 0.5\\], this stage asks for \\[1.0, 0.4"):
-        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=(1.0, 0.4),
-                          resume=True)
-    with pytest.raises(ValueError, match="decreasing residual ranges"):
-        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, schedule=(0.5, 1.0))
+    with pytest.raises(ValueError, match="this stage asks for \\[\\(1.0, 0.0\\), \\(0.4, 1.0\\)\\]"):
+        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0,
+                          schedule=((1.0, 0.0), (0.4, 1.0)), resume=True)
+
+
+@pytest.mark.parametrize("schedule", [(1.0, 0.5), ((0.5, 0.0), (1.0, 0.0)), ((1.0, 0.5), (0.5, 0.0)),
+                                      ((1.0, 0.0), (1.0, 0.0)), ((0.0, 0.0),), ((1.0, 1.5),), ((float("nan"), 0.0),),
+                                      ()])
+def test_a_malformed_homotopy_schedule_is_named(schedule):
+    with pytest.raises(ValueError, match="schedule must be"):
+        jog_run.checked_schedule(schedule)
+
+
+def test_the_default_homotopy_ends_at_the_run_with_the_smallest_range():
+    steps = jog_run.checked_schedule(jog_run.RESIDUAL_SCHEDULE)
+    assert steps[0] == (1.0, 0.0) and steps[-1][1] == 1.0 and steps[-1][0] <= 0.0015
 
 
 def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
@@ -179,7 +200,8 @@ def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
     assert set(summary["stages"]) == {"jog", "run"}
     assert not (tmp_path / "walk").exists() and not (tmp_path / "contact").exists()
     jog = read_json(tmp_path / "jog" / "stage.json")
-    assert [e["range"] for e in jog["homotopy"]] == list(jog_run.RESIDUAL_SCHEDULE)
+    assert [(e["range"], e["share"]) for e in jog["homotopy"]] == list(jog_run.RESIDUAL_SCHEDULE)
+    assert jog["speed"] == pytest.approx(max_speed.RUN_SPEED)  # the jog stage ends at the run's speed
     assert read_json(tmp_path / "run" / "continuation.json")["run_source"] == "jog"
     assert summary["stages"]["run"]["continuation"][0]["speed"] == pytest.approx(max_speed.RUN_SPEED)  # one step
     args.resume, args.run_source = True, None

@@ -13,13 +13,17 @@ Every continuation from the reflex walk stalls where the walk would have to beco
 4. What the muscles cannot carry, and every other inconsistency of the mapped motion, carried by a
    residual motor at each of the nine joints (``residual_model``); restored at the step's own speed
    and step time.
-5. The residual motors' range shrunk to zero in steps (``RESIDUAL_SCHEDULE``), each a restoration at
-   the RK4 steps the step's stiffness asks for (``max_speed.stable_substeps``), then the motors
-   removed and the step restored on the sprint model itself.
+5. The residual motors' range shrunk in steps (``RESIDUAL_SCHEDULE``), the step moved on the way from
+   the jog's speed and step time (3.91 m/s, 0.423 s) to the 3.15 m/s run's (0.362 s) and from
+   bounds widened to hold the mapped motion to Appendix B's; each step a restoration at the RK4
+   steps the step's stiffness asks for (``max_speed.stable_substeps``).  Then the motors removed
+   and the step restored on the sprint model itself.
 
-The end is a feasible periodic step of the sprint model at the jog's speed and step time, within
-bounds widened to hold the mapped motion; ``max_speed.periodic_run`` takes it on to the 3.15 m/s run
-and Appendix B's bounds as it takes the walk.
+The end is a periodic step of the sprint model at the run's speed and step time within Appendix B's
+bounds, where ``max_speed.periodic_run`` would take the walk; its IPOPT starts there.  At the jog's
+own speed the muscles cannot carry the step: with the motors below 2.5 % of their range the
+restorations creep (docs/model-notes.md, "Session 21"); at the run's they carry it to 0.6 %
+("Session 22").
 """
 from __future__ import annotations
 
@@ -58,8 +62,11 @@ FORCE_FLOOR = 0.01  # share of F_max every muscle carries at least (a slack tend
 FIBRE_MARGIN = 0.01  # x l_opt: the fibre lengths kept this far inside FIBRE_BOUNDS
 RESIDUAL_MARGIN = 1.5  # a residual motor's gear: this x the largest generalised force it carries in the mapped motion
 RESIDUAL_FLOOR = 50.0  # N or N m: the smallest gear
-# the residual controls' range at each homotopy step: a halving from 0.4, the first step at its widest (session 21)
-RESIDUAL_SCHEDULE = (1.0, 0.4, 0.2, 0.1, 0.05, 0.025, 0.0125, 0.006, 0.003, 0.0015)
+# the homotopy's steps (residual range, share): the residual controls' range, halved from 0.4 at the jog's speed
+# and step time (the first step at its widest, session 21), then held at 0.025 while the step moves in two halves
+# to the run's (share 1, "Session 22"), then shrunk again there
+RESIDUAL_SCHEDULE = ((1.0, 0.0), (0.4, 0.0), (0.2, 0.0), (0.1, 0.0), (0.05, 0.0), (0.025, 0.0), (0.025, 0.5),
+                     (0.025, 1.0), (0.0125, 1.0), (0.006, 1.0), (0.003, 1.0), (0.0015, 1.0))
 HOMOTOPY_ITERATIONS = 25  # Levenberg-Marquardt iterations per homotopy step (stopped earlier where it creeps)
 
 
@@ -309,10 +316,10 @@ def _speed(guess: Guess) -> float:
     return float((guess.states[-1, 0] - guess.states[0, 0]) / guess.final_time)
 
 
-def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, n_nodes: int, threads: int, iterations: int,
-              scale: float | None = None, reseat_muscles: bool = False):
-    """(end, shooting, its step record) of ``guess`` restored on ``run_problem`` of ``model`` at its own
-    speed and step time within the state ``bounds``, at the RK4 steps its stiffness asks for; with
+def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, speed: float, n_nodes: int, threads: int,
+              iterations: int, scale: float | None = None, reseat_muscles: bool = False):
+    """(end, shooting, its step record) of ``guess`` restored on ``run_problem`` of ``model`` at ``speed``
+    and its own step time within the state ``bounds``, at the RK4 steps its stiffness asks for; with
     ``scale`` the residual controls limited to [-scale, scale] (and ``guess``' clipped there); with
     ``reseat_muscles`` its muscle states first re-made by integration (``feasibility.reseat``: the static
     optimisation's fibre lengths and activations leave defects that no derivative is needed for)."""
@@ -322,7 +329,7 @@ def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, n_nodes: int, thre
         controls[:, columns] = np.clip(controls[:, columns], -scale, scale)
     guess = Guess(guess.final_time, guess.states, controls)
     problem = ms.run_problem(model, n_nodes=n_nodes, substeps=ms.stable_substeps(model, guess, n_nodes),
-                             speed=_speed(guess), stride_frequency=0.5 / guess.final_time)
+                             speed=speed, stride_frequency=0.5 / guess.final_time)
     for c in columns:
         problem.bound_control(model.actuator(c).name, -scale, scale)
     shooting = MultipleShooting(problem, threads=threads)
@@ -341,6 +348,22 @@ def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, n_nodes: int, thre
         raise
 
 
+def checked_schedule(schedule) -> tuple[tuple[float, float], ...]:
+    """``schedule`` as (residual range, share) pairs, or a ValueError naming what is wrong: ranges in
+    (0, 1] that never rise, shares in [0, 1] that never fall, every step moving one of them."""
+    try:
+        steps = tuple((float(r), float(s)) for r, s in schedule)
+    except (TypeError, ValueError):
+        raise ValueError(f"schedule must be (residual range, share) pairs, got {schedule!r}") from None
+    ranges, shares = np.array([r for r, _ in steps]), np.array([s for _, s in steps])
+    if (not steps or np.any(~(ranges > 0) | (ranges > 1)) or np.any(~(shares >= 0) | (shares > 1))
+            or np.any(np.diff(ranges) > 0) or np.any(np.diff(shares) < 0)
+            or np.any((np.diff(ranges) == 0) & (np.diff(shares) == 0))):
+        raise ValueError(f"schedule must be (residual range in (0, 1], share in [0, 1]) pairs, the ranges never "
+                         f"rising, the shares never falling, each step moving one; got {schedule!r}")
+    return steps
+
+
 def homotopy_step(folder: Path, k: int) -> Path:
     """The file of homotopy step k's end (1-based) in a jog stage's folder: final_time, states, controls
     (on ``residual_model(gears)``) and gears."""
@@ -348,50 +371,62 @@ def homotopy_step(folder: Path, k: int) -> Path:
 
 
 def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path, iterations: int = HOMOTOPY_ITERATIONS,
-              edits=(), resume: bool = False, distance: float = JOG_DISTANCE,
-              schedule: tuple[float, ...] = RESIDUAL_SCHEDULE) -> tuple[dict, dict]:
+              edits=(), resume: bool = False, distance: float = JOG_DISTANCE, schedule=RESIDUAL_SCHEDULE,
+              speed: float = ms.RUN_SPEED, stride_frequency: float = ms.RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
     """The max-speed chain's ``jog`` stage on the sprint model ``model`` (with ``edits``): the jog's step
-    mapped (``mapped_guess``), restored with residual motors at each range of ``schedule``
-    (``iterations`` Levenberg-Marquardt iterations each, stopped where they creep, then
-    ``max_speed.finish_step``), then without them on ``model``; the bounds widened to hold the mapped
-    step throughout.  Each homotopy step's end and the log go to ``folder`` (homotopy.npz, the last, and
-    ``homotopy_step``'s file of each; homotopy.json); with ``resume`` the homotopy goes on after the last
-    written.  (solution, info)."""
-    if not schedule or any(not 0 < r <= 1 for r in schedule) or any(np.diff(schedule) >= 0):
-        raise ValueError(f"schedule must be decreasing residual ranges in (0, 1], got {schedule!r}")
+    mapped (``mapped_guess``), restored with residual motors at each (range, share) of ``schedule``
+    (``checked_schedule``; ``iterations`` Levenberg-Marquardt iterations each, stopped where they creep,
+    then ``max_speed.finish_step``), the step stretched (``max_speed.run_guess``) ``share`` of the way from
+    the jog's speed and step time to ``speed`` and 1 / (2 ``stride_frequency``), its bounds from those
+    widened to hold the mapped step to Appendix B's; then without the motors on ``model``.  Each homotopy
+    step's end and the log go to ``folder`` (homotopy.npz, the last, and ``homotopy_step``'s file of each;
+    homotopy.json); with ``resume`` the homotopy goes on after the last written.  (solution, info)."""
+    schedule = checked_schedule(schedule)
     begun = time.perf_counter()
     step = jog_step(distance)
     mapped, gears = mapped_guess(model, step, n_nodes)
-    guess = mapped
+    jog_speed, jog_time, run_time = _speed(mapped), mapped.final_time, 0.5 / stride_frequency
+
+    def target(share: float) -> tuple[float, float, tuple[np.ndarray, np.ndarray]]:
+        """(speed, step time, state bounds) ``share`` of the way from the jog to the run."""
+        v, tf = jog_speed + (speed - jog_speed) * share, jog_time + (run_time - jog_time) * share
+        probe = ms.run_problem(model, n_nodes=n_nodes, substeps=1, speed=v, stride_frequency=0.5 / tf)
+        return v, tf, ms.relaxed_bounds(probe, mapped.states, 1.0 - share)
+
+    guess, share = mapped, 0.0
     checkpoint, record = folder / "homotopy.npz", folder / "homotopy.json"
     log = []
     if resume and record.is_file() and checkpoint.is_file():
         log = read_json(record)["homotopy"]
         saved = np.load(checkpoint)
         guess, gears = Guess(float(saved["final_time"]), saved["states"], saved["controls"]), saved["gears"]
-        if [entry["range"] for entry in log] != list(schedule[:len(log)]):
-            raise ValueError(f"{record} holds a homotopy over the ranges {[e['range'] for e in log]}, this stage "
-                             f"asks for {list(schedule)}: use another folder")
+        done = [(entry["range"], entry.get("share", 0.0)) for entry in log]  # session 21's logs: all at the jog's
+        if done != list(schedule[:len(log)]):
+            raise ValueError(f"{record} holds a homotopy over the (range, share) steps {done}, this stage asks for "
+                             f"{list(schedule)}: use another folder")
+        share = done[-1][1]
         print(f"jog: {len(log)} of {len(schedule)} homotopy steps read from {checkpoint}", flush=True)
     residual = residual_model(gears, edits)
-    probe = ms.run_problem(model, n_nodes=n_nodes, substeps=1, speed=_speed(guess),
-                           stride_frequency=0.5 / guess.final_time)
-    bounds = ms.relaxed_bounds(probe, mapped.states, 1.0)
     print(f"jog: step of {step.t[-1]:.3f} s at {step.speed:.2f} m/s; residual gears "
           f"{np.round(gears).astype(int).tolist()} [N, N m]", flush=True)
     for k in range(len(log), len(schedule)):
-        scale = schedule[k]
+        scale, next_share = schedule[k]
+        v, tf, bounds = target(next_share)
+        if next_share != share:
+            guess = ms.run_guess((np.linspace(0.0, guess.final_time, n_nodes), guess.states, guess.controls),
+                                 n_nodes=n_nodes, nq=model.nq, speed=v, step_time=tf)
+        share = next_share
         started = time.perf_counter()
-        end, shooting, record_k = _restored(residual, guess, bounds, n_nodes=n_nodes, threads=threads,
+        end, shooting, record_k = _restored(residual, guess, bounds, speed=v, n_nodes=n_nodes, threads=threads,
                                             iterations=iterations, scale=scale, reseat_muscles=k == 0)
         final_time, states, controls = shooting.unpack(shooting.unscale(end.w))
         shooting.close()
         guess = Guess(final_time, states, controls)
         peak = np.abs(controls[:, residual_columns(residual)]).max(axis=0) * gears
-        log.append({"range": scale, "feasible": bool(end.converged), "max_violation": max(end.max_defect, end.max_violation),
-                    "iterations": end.iterations, "residual_peak": peak.tolist(), "wall_time": time.perf_counter() - started,
-                    **record_k})
-        print(f"jog homotopy {k + 1}/{len(schedule)}: residual range x{scale:g}: "
+        log.append({"range": scale, "share": share, "speed": v, "step_time": tf, "feasible": bool(end.converged),
+                    "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
+                    "residual_peak": peak.tolist(), "wall_time": time.perf_counter() - started, **record_k})
+        print(f"jog homotopy {k + 1}/{len(schedule)}: residual range x{scale:g} at {v:.3f} m/s, step {tf:.4f} s: "
               f"{'feasible' if end.converged else 'not feasible'} (max violation {log[-1]['max_violation']:.1e}), "
               f"largest residual {peak.max():.0f}", flush=True)
         for path in (homotopy_step(folder, k + 1), checkpoint):  # every step's end kept; the last read on resume
@@ -399,13 +434,15 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
             np.savez(path.with_suffix(".tmp.npz"), final_time=final_time, states=states, controls=controls, gears=gears)
             path.with_suffix(".tmp.npz").replace(path)
         write_json(record, {"homotopy": log, "gears": gears.tolist()})
+    v, tf, bounds = target(share)
     muscles = np.setdiff1d(np.arange(residual.nu), residual_columns(residual))
     end, shooting, record_end = _restored(model, Guess(guess.final_time, guess.states, guess.controls[:, muscles]),
-                                          bounds, n_nodes=n_nodes, threads=threads, iterations=iterations)
+                                          bounds, speed=v, n_nodes=n_nodes, threads=threads, iterations=iterations)
     sol = solution_arrays(shooting, end.w)
     shooting.close()
     info = {"source": "PD jog of the SLIP biped (studies.jog), one step mapped (studies.jog_run)",
-            "jog_distance": distance, "speed": _speed(guess), "step_time": guess.final_time,
+            "jog_distance": distance, "jog_speed": jog_speed, "jog_step_time": jog_time, "speed": v,
+            "step_time": guess.final_time, "share": share,
             "feasible": bool(end.converged), "max_defect": end.max_defect, "max_violation": end.max_violation,
             "iterations": end.iterations, "gears": gears.tolist(), "homotopy": log, **record_end,
             "wall_time": time.perf_counter() - begun}
