@@ -169,9 +169,16 @@ def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
                                      schedule=schedule, resume=True)
     assert info2["homotopy"] == info["homotopy"]  # both steps read back, none re-made
     np.testing.assert_allclose(again["qpos"], sol["qpos"])
-    with pytest.raises(ValueError, match="this stage asks for \\[\\(1.0, 0.0\\), \\(0.4, 1.0\\)\\]"):
-        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0,
-                          schedule=((1.0, 0.0), (0.4, 1.0)), resume=True)
+    # another second step: the first step's kept end is where it goes on, the second re-made
+    other = ((1.0, 0.0), (0.4, 1.0))
+    _, info3 = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=other,
+                                 resume=True)
+    assert info3["homotopy"][0] == info["homotopy"][0]
+    assert (info3["homotopy"][1]["range"], info3["homotopy"][1]["share"]) == (0.4, 1.0)
+    assert [(e["range"], e["share"]) for e in read_json(tmp_path / "homotopy.json")["homotopy"]] == list(other)
+    with pytest.raises(ValueError, match="this stage asks for \\[\\(0.5, 0.0\\)\\]: use another folder"):
+        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=((0.5, 0.0),),
+                          resume=True)
 
 
 @pytest.mark.parametrize("schedule", [(1.0, 0.5), ((0.5, 0.0), (1.0, 0.0)), ((1.0, 0.5), (0.5, 0.0)),
@@ -180,6 +187,8 @@ def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
 def test_a_malformed_homotopy_schedule_is_named(schedule):
     with pytest.raises(ValueError, match="schedule must be"):
         jog_run.checked_schedule(schedule)
+    # the range may widen again where the share moves
+    assert jog_run.checked_schedule([[0.1, 0], [0.5, 1]]) == ((0.1, 0.0), (0.5, 1.0))
 
 
 def test_the_default_homotopy_ends_at_the_run_with_the_smallest_range():

@@ -62,11 +62,13 @@ FORCE_FLOOR = 0.01  # share of F_max every muscle carries at least (a slack tend
 FIBRE_MARGIN = 0.01  # x l_opt: the fibre lengths kept this far inside FIBRE_BOUNDS
 RESIDUAL_MARGIN = 1.5  # a residual motor's gear: this x the largest generalised force it carries in the mapped motion
 RESIDUAL_FLOOR = 50.0  # N or N m: the smallest gear
-# the homotopy's steps (residual range, share): the residual controls' range, halved from 0.4 at the jog's speed
-# and step time (the first step at its widest, session 21), then held at 0.025 while the step moves in two halves
-# to the run's (share 1, "Session 22"), then shrunk again there
-RESIDUAL_SCHEDULE = ((1.0, 0.0), (0.4, 0.0), (0.2, 0.0), (0.1, 0.0), (0.05, 0.0), (0.025, 0.0), (0.025, 0.5),
-                     (0.025, 1.0), (0.0125, 1.0), (0.006, 1.0), (0.003, 1.0), (0.0015, 1.0))
+# the homotopy's steps (residual range, share): the residual controls' range halved from 0.4 at the jog's speed and
+# step time (the first step at its widest, session 21); then widened to 0.025 again while the step moves in two
+# halves to the run's (share 1): the motors at the bound of a small range leave it no room, and from range 0.025's
+# end, motors at that bound, the second half stalls ("Session 22"); then shrunk again at the run
+RESIDUAL_SCHEDULE = ((1.0, 0.0), (0.4, 0.0), (0.2, 0.0), (0.1, 0.0), (0.05, 0.0), (0.025, 0.0), (0.0125, 0.0),
+                     (0.006, 0.0), (0.003, 0.0), (0.0015, 0.0), (0.025, 0.5), (0.025, 1.0), (0.006, 1.0),
+                     (0.003, 1.0), (0.0015, 1.0))
 HOMOTOPY_ITERATIONS = 25  # Levenberg-Marquardt iterations per homotopy step (stopped earlier where it creeps)
 
 
@@ -350,17 +352,17 @@ def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, speed: float, n_no
 
 def checked_schedule(schedule) -> tuple[tuple[float, float], ...]:
     """``schedule`` as (residual range, share) pairs, or a ValueError naming what is wrong: ranges in
-    (0, 1] that never rise, shares in [0, 1] that never fall, every step moving one of them."""
+    (0, 1], shares in [0, 1] that never fall, every step moving one of them.  A range may rise again
+    where the share moves: motors at the bound of a small range leave the step no room to move."""
     try:
         steps = tuple((float(r), float(s)) for r, s in schedule)
     except (TypeError, ValueError):
         raise ValueError(f"schedule must be (residual range, share) pairs, got {schedule!r}") from None
     ranges, shares = np.array([r for r, _ in steps]), np.array([s for _, s in steps])
     if (not steps or np.any(~(ranges > 0) | (ranges > 1)) or np.any(~(shares >= 0) | (shares > 1))
-            or np.any(np.diff(ranges) > 0) or np.any(np.diff(shares) < 0)
-            or np.any((np.diff(ranges) == 0) & (np.diff(shares) == 0))):
-        raise ValueError(f"schedule must be (residual range in (0, 1], share in [0, 1]) pairs, the ranges never "
-                         f"rising, the shares never falling, each step moving one; got {schedule!r}")
+            or np.any(np.diff(shares) < 0) or np.any((np.diff(ranges) >= 0) & (np.diff(shares) == 0))):
+        raise ValueError(f"schedule must be (residual range in (0, 1], share in [0, 1]) pairs, the shares never "
+                         f"falling, the range falling at each step that keeps the share; got {schedule!r}")
     return steps
 
 
@@ -380,7 +382,8 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     the jog's speed and step time to ``speed`` and 1 / (2 ``stride_frequency``), its bounds from those
     widened to hold the mapped step to Appendix B's; then without the motors on ``model``.  Each homotopy
     step's end and the log go to ``folder`` (homotopy.npz, the last, and ``homotopy_step``'s file of each;
-    homotopy.json); with ``resume`` the homotopy goes on after the last written.  (solution, info)."""
+    homotopy.json); with ``resume`` the homotopy goes on after the last step written that ``schedule``
+    shares (from its kept end, where the written homotopy goes on differently).  (solution, info)."""
     schedule = checked_schedule(schedule)
     begun = time.perf_counter()
     step = jog_step(distance)
@@ -398,14 +401,21 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     log = []
     if resume and record.is_file() and checkpoint.is_file():
         log = read_json(record)["homotopy"]
-        saved = np.load(checkpoint)
-        guess, gears = Guess(float(saved["final_time"]), saved["states"], saved["controls"]), saved["gears"]
         done = [(entry["range"], entry.get("share", 0.0)) for entry in log]  # session 21's logs: all at the jog's
-        if done != list(schedule[:len(log)]):
+        common = next((k for k, (a, b) in enumerate(zip(done, schedule)) if a != b), min(len(done), len(schedule)))
+        kept = checkpoint if common == len(done) else homotopy_step(folder, common)
+        if common == 0 or not kept.is_file():
             raise ValueError(f"{record} holds a homotopy over the (range, share) steps {done}, this stage asks for "
-                             f"{list(schedule)}: use another folder")
-        share = done[-1][1]
-        print(f"jog: {len(log)} of {len(schedule)} homotopy steps read from {checkpoint}", flush=True)
+                             f"{list(schedule)}" + ("" if common == 0 else f": step {common}'s end, after which they "
+                             f"part, is not kept ({kept.name})") + ": use another folder")
+        saved = np.load(kept)
+        guess, gears = Guess(float(saved["final_time"]), saved["states"], saved["controls"]), saved["gears"]
+        if common < len(done):
+            print(f"jog: the homotopy in {record} parts from this schedule after step {common}: "
+                  f"going on from {kept} (steps {common + 1}-{len(done)} re-made)", flush=True)
+        log = log[:common]
+        share = schedule[common - 1][1]
+        print(f"jog: {len(log)} of {len(schedule)} homotopy steps read from {folder}", flush=True)
     residual = residual_model(gears, edits)
     print(f"jog: step of {step.t[-1]:.3f} s at {step.speed:.2f} m/s; residual gears "
           f"{np.round(gears).astype(int).tolist()} [N, N m]", flush=True)
