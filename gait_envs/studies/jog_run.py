@@ -22,8 +22,8 @@ Every continuation from the reflex walk stalls where the walk would have to beco
 The end is a periodic step of the sprint model at the run's speed and step time within Appendix B's
 bounds, where ``max_speed.periodic_run`` would take the walk; its IPOPT starts there.  At the jog's
 own speed the muscles cannot carry the step: with the motors below 2.5 % of their range the
-restorations creep (docs/model-notes.md, "Session 21"); at the run's they carry it to 0.6 %
-("Session 22").
+restorations creep (docs/model-notes.md, "Session 21"); at the run's the step is feasible with them at
+2.5 % (``results/max-speed-jog-s22``), and at 0.6 % in a scratch run ("Session 22").
 """
 from __future__ import annotations
 
