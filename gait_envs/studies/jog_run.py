@@ -388,11 +388,11 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     begun = time.perf_counter()
     step = jog_step(distance)
     mapped, gears = mapped_guess(model, step, n_nodes)
-    jog_speed, jog_time, run_time = _speed(mapped), mapped.final_time, 0.5 / stride_frequency
+    jog_speed, jog_time = _speed(mapped), mapped.final_time
 
     def target(share: float) -> tuple[float, float, tuple[np.ndarray, np.ndarray]]:
         """(speed, step time, state bounds) ``share`` of the way from the jog to the run."""
-        v, tf = jog_speed + (speed - jog_speed) * share, jog_time + (run_time - jog_time) * share
+        v, tf = ms.continuation_target(mapped, share, speed=speed, stride_frequency=stride_frequency)
         probe = ms.run_problem(model, n_nodes=n_nodes, substeps=1, speed=v, stride_frequency=0.5 / tf)
         return v, tf, ms.relaxed_bounds(probe, mapped.states, 1.0 - share)
 

@@ -213,22 +213,29 @@ def run_guess(step: tuple[np.ndarray, np.ndarray, np.ndarray], *, n_nodes: int, 
     return Guess(step_time, s, guess.controls)
 
 
-def continuation_guess(walk: Guess, previous: Guess, share: float, *, n_nodes: int, nq: int, speed: float = RUN_SPEED,
-                       stride_frequency: float = RUN_STRIDE_FREQUENCY,
-                       schedule: str = "time") -> tuple[Guess, float, float]:
-    """(guess, speed, step time) of the run continuation's step ``share`` of the way from the walk's
-    speed and step time (``schedule`` "time") or step length ("length": the step time is that
-    length over the speed) to the run's: ``previous`` (the last step's end, or the walk) stretched there."""
+def continuation_target(walk: Guess, share: float, *, speed: float = RUN_SPEED,
+                        stride_frequency: float = RUN_STRIDE_FREQUENCY, schedule: str = "time") -> tuple[float, float]:
+    """(speed, step time) ``share`` of the way from ``walk``'s to the run's: the speed evenly, and the
+    step time (``schedule`` "time") or the step length ("length": the step time is that length over
+    the speed) evenly."""
     if schedule not in STEP_SCHEDULES:
         raise ValueError(f"schedule must be one of {STEP_SCHEDULES}, got {schedule!r}")
     walk_speed = float((walk.states[-1, 0] - walk.states[0, 0]) / walk.final_time)
     v = walk_speed + (speed - walk_speed) * share
     run_time = 0.5 / stride_frequency
     if schedule == "time":
-        tf = walk.final_time + (run_time - walk.final_time) * share
-    else:
-        walk_length = walk_speed * walk.final_time
-        tf = (walk_length + (speed * run_time - walk_length) * share) / v
+        return v, walk.final_time + (run_time - walk.final_time) * share
+    walk_length = walk_speed * walk.final_time
+    return v, (walk_length + (speed * run_time - walk_length) * share) / v
+
+
+def continuation_guess(walk: Guess, previous: Guess, share: float, *, n_nodes: int, nq: int, speed: float = RUN_SPEED,
+                       stride_frequency: float = RUN_STRIDE_FREQUENCY,
+                       schedule: str = "time") -> tuple[Guess, float, float]:
+    """(guess, speed, step time) of the run continuation's step ``share`` of the way from the walk's
+    speed and step time (``schedule`` "time") or step length ("length": the step time is that
+    length over the speed) to the run's: ``previous`` (the last step's end, or the walk) stretched there."""
+    v, tf = continuation_target(walk, share, speed=speed, stride_frequency=stride_frequency, schedule=schedule)
     nodes = np.linspace(0.0, previous.final_time, n_nodes)
     return run_guess((nodes, previous.states, previous.controls), n_nodes=n_nodes, nq=nq, speed=v, step_time=tf), v, tf
 
