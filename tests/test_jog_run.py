@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gait_envs import muscle as hill
-from gait_envs.io import read_json
+from gait_envs.io import read_json, write_json
 from gait_envs.models import MUSCULO_BIPED, load_model_with_residuals
 from gait_envs.models.musculo import JOINTS, LEG_JOINTS, SIDES, equilibrium_act, standing_state
 from gait_envs.studies import jog_run, max_speed
@@ -147,20 +147,22 @@ def test_mapped_motion_keeps_loaded_feet_put_in_the_floor_and_swing_feet_clear(m
 
 
 def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
-    """Two homotopy steps, the second at half the range and at the run's speed and step time: the range
-    bounds the motors, the step is stretched to the run (t_f, x_n / t_f), both ends kept and read back
-    on resume, and another or a malformed schedule refused."""
-    schedule = ((1.0, 0.0), (0.5, 1.0))
+    """Two homotopy steps, the second at half the range, the root's motors removed, and at the run's speed
+    and step time: the ranges bound the motors, the step is stretched to the run (t_f, x_n / t_f), both
+    ends kept and read back on resume (also from a log written before root ranges), and another or a
+    malformed schedule refused."""
+    schedule = ((1.0, 0.0), (0.5, 1.0, 0.0))
     sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule)
     assert sol["qpos"].shape == (12, model.nq) and sol["ctrl"].shape == (11, model.nu)
     first_step, second = info["homotopy"]
-    assert [(e["range"], e["share"]) for e in info["homotopy"]] == list(schedule)
+    assert [(e["range"], e["share"], e["root_range"]) for e in info["homotopy"]] == [(1.0, 0.0, 1.0), (0.5, 1.0, 0.0)]
     assert first_step["speed"] == pytest.approx(info["jog_speed"]) and info["jog_speed"] > 3.5
     run_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
     assert second["speed"] == pytest.approx(max_speed.RUN_SPEED) and second["step_time"] == pytest.approx(run_time)
     assert sol["t"][-1] == pytest.approx(run_time)  # t_f is fixed by the run's stride frequency
     assert (sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1] == pytest.approx(max_speed.RUN_SPEED, rel=1e-6)
     assert all(p <= 0.5 * g * (1 + 1e-9) for p, g in zip(second["residual_peak"], info["gears"]))
+    assert second["residual_peak"][:3] == [0.0, 0.0, 0.0] and min(first_step["residual_peak"][:3]) > 0.0
     assert read_json(tmp_path / "homotopy.json")["homotopy"] == info["homotopy"]
     last, first = np.load(tmp_path / "homotopy.npz"), np.load(jog_run.homotopy_step(tmp_path, 1))
     np.testing.assert_array_equal(np.load(jog_run.homotopy_step(tmp_path, 2))["states"], last["states"])
@@ -176,24 +178,34 @@ def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
     assert info3["homotopy"][0] == info["homotopy"][0]
     assert (info3["homotopy"][1]["range"], info3["homotopy"][1]["share"]) == (0.4, 1.0)
     assert [(e["range"], e["share"]) for e in read_json(tmp_path / "homotopy.json")["homotopy"]] == list(other)
-    with pytest.raises(ValueError, match="this stage asks for \\[\\(0.5, 0.0\\)\\]: use another folder"):
+    with pytest.raises(ValueError, match="this stage asks for \\[\\(0.5, 0.0, 0.5\\)\\]: use another folder"):
         jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=((0.5, 0.0),),
                           resume=True)
+    old = read_json(tmp_path / "homotopy.json")  # session 22's logs: no root range, the root's motors with the joints'
+    for entry in old["homotopy"]:
+        del entry["root_range"]
+    write_json(tmp_path / "homotopy.json", old)
+    _, info_old = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0,
+                                    schedule=other, resume=True)
+    assert len(info_old["homotopy"]) == 2 and "root_range" not in info_old["homotopy"][1]  # both read back
 
 
 @pytest.mark.parametrize("schedule", [(1.0, 0.5), ((0.5, 0.0), (1.0, 0.0)), ((1.0, 0.5), (0.5, 0.0)),
                                       ((1.0, 0.0), (1.0, 0.0)), ((0.0, 0.0),), ((1.0, 1.5),), ((float("nan"), 0.0),),
-                                      ()])
+                                      (), ((0.5, 0.0, -0.1),), ((0.5, 0.0, 1.5),), ((0.5, 0.0, 0.0, 1.0),),
+                                      ((0.1, 1.0, 0.0), (0.05, 1.0, 0.1)), ((0.1, 1.0, 0.0), (0.2, 1.0, 0.0)),
+                                      ((0.1, 1.0, 0.0), (0.1, 1.0, 0.0))])
 def test_a_malformed_homotopy_schedule_is_named(schedule):
     with pytest.raises(ValueError, match="schedule must be"):
         jog_run.checked_schedule(schedule)
-    # the range may widen again where the share moves
-    assert jog_run.checked_schedule([[0.1, 0], [0.5, 1]]) == ((0.1, 0.0), (0.5, 1.0))
+    # the range may widen again where the share moves, the joints' also where the root's falls
+    assert jog_run.checked_schedule([[0.1, 0], [0.5, 1]]) == ((0.1, 0.0, 0.1), (0.5, 1.0, 0.5))
+    assert jog_run.checked_schedule([(0.025, 1.0), (0.05, 1.0, 0.0)]) == ((0.025, 1.0, 0.025), (0.05, 1.0, 0.0))
 
 
 def test_the_default_homotopy_ends_at_the_run_with_the_smallest_range():
     steps = jog_run.checked_schedule(jog_run.RESIDUAL_SCHEDULE)
-    assert steps[0] == (1.0, 0.0) and steps[-1][1] == 1.0 and steps[-1][0] <= 0.0015
+    assert steps[0] == (1.0, 0.0, 1.0) and steps[-1][1] == 1.0 and steps[-1][0] <= 0.0015 and steps[-1][2] == 0.0
 
 
 def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
@@ -209,7 +221,8 @@ def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
     assert set(summary["stages"]) == {"jog", "run"}
     assert not (tmp_path / "walk").exists() and not (tmp_path / "contact").exists()
     jog = read_json(tmp_path / "jog" / "stage.json")
-    assert [(e["range"], e["share"]) for e in jog["homotopy"]] == list(jog_run.RESIDUAL_SCHEDULE)
+    assert [(e["range"], e["share"], e["root_range"]) for e in jog["homotopy"]] == list(
+        jog_run.checked_schedule(jog_run.RESIDUAL_SCHEDULE))
     assert jog["speed"] == pytest.approx(max_speed.RUN_SPEED)  # the jog stage ends at the run's speed
     assert read_json(tmp_path / "run" / "continuation.json")["run_source"] == "jog"
     assert summary["stages"]["run"]["continuation"][0]["speed"] == pytest.approx(max_speed.RUN_SPEED)  # one step

@@ -15,7 +15,8 @@ Every continuation from the reflex walk stalls where the walk would have to beco
    and step time.
 5. The residual motors' range shrunk in steps (``RESIDUAL_SCHEDULE``), the step moved on the way from
    the jog's speed and step time (3.91 m/s, 0.423 s) to the 3.15 m/s run's (0.362 s) and from
-   bounds widened to hold the mapped motion to Appendix B's; each step a restoration at the RK4
+   bounds widened to hold the mapped motion to Appendix B's, the root's motors (forces from outside
+   the body) removed before the joints'; each step a restoration at the RK4
    steps the step's stiffness asks for (``max_speed.stable_substeps``).  Then the motors removed
    and the step restored on the sprint model itself.
 
@@ -23,7 +24,8 @@ The end is a periodic step of the sprint model at the run's speed and step time 
 bounds, where ``max_speed.periodic_run`` would take the walk; its IPOPT starts there.  At the jog's
 own speed the muscles cannot carry the step: with the motors below 2.5 % of their range the
 restorations creep (docs/model-notes.md, "Session 21"); at the run's the step is feasible with them at
-2.5 % (``results/max-speed-jog-s22``), and at 0.6 % in a scratch run ("Session 22").
+2.5 % (``results/max-speed-jog-s22``), and with the root's removed and the joints' at 1.25 %, all at the
+stance hip and knee (``results/max-speed-jog-s23``).
 """
 from __future__ import annotations
 
@@ -62,13 +64,16 @@ FORCE_FLOOR = 0.01  # share of F_max every muscle carries at least (a slack tend
 FIBRE_MARGIN = 0.01  # x l_opt: the fibre lengths kept this far inside FIBRE_BOUNDS
 RESIDUAL_MARGIN = 1.5  # a residual motor's gear: this x the largest generalised force it carries in the mapped motion
 RESIDUAL_FLOOR = 50.0  # N or N m: the smallest gear
-# the homotopy's steps (residual range, share): the residual controls' range halved from 0.4 at the jog's speed and
-# step time (the first step at its widest, session 21); then widened to 0.025 again while the step moves in two
-# halves to the run's (share 1): the motors at the bound of a small range leave it no room, and from range 0.025's
-# end, motors at that bound, the second half stalls ("Session 22"); then shrunk again at the run
+ROOT_JOINTS = JOINTS[:3]  # the root's motors (x, y, trunk pitch): forces from outside the body, not joint moments
+# the homotopy's steps (residual range, share, root range; a pair's root range is its range): the residual controls'
+# range halved from 0.4 at the jog's speed and step time (the first step at its widest, session 21); then widened
+# to 0.025 again while the step moves in two halves to the run's (share 1): the motors at the bound of a small range
+# leave it no room, and from range 0.025's end, motors at that bound, the second half stalls ("Session 22"); at the
+# run the root's motors removed at once with the joints' widened to 0.05 (a steady 35 N push at x is what the
+# motion lacks, and only the legs can give it: session 23), then the joints' halved to 0.0015
 RESIDUAL_SCHEDULE = ((1.0, 0.0), (0.4, 0.0), (0.2, 0.0), (0.1, 0.0), (0.05, 0.0), (0.025, 0.0), (0.0125, 0.0),
-                     (0.006, 0.0), (0.003, 0.0), (0.0015, 0.0), (0.025, 0.5), (0.025, 1.0), (0.006, 1.0),
-                     (0.003, 1.0), (0.0015, 1.0))
+                     (0.006, 0.0), (0.003, 0.0), (0.0015, 0.0), (0.025, 0.5), (0.025, 1.0), (0.05, 1.0, 0.0),
+                     (0.025, 1.0, 0.0), (0.0125, 1.0, 0.0), (0.006, 1.0, 0.0), (0.003, 1.0, 0.0), (0.0015, 1.0, 0.0))
 HOMOTOPY_ITERATIONS = 25  # Levenberg-Marquardt iterations per homotopy step (stopped earlier where it creeps)
 
 
@@ -319,21 +324,25 @@ def _speed(guess: Guess) -> float:
 
 
 def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, speed: float, n_nodes: int, threads: int,
-              iterations: int, scale: float | None = None, reseat_muscles: bool = False):
+              iterations: int, scale: float | None = None, root_scale: float | None = None,
+              reseat_muscles: bool = False):
     """(end, shooting, its step record) of ``guess`` restored on ``run_problem`` of ``model`` at ``speed``
     and its own step time within the state ``bounds``, at the RK4 steps its stiffness asks for; with
-    ``scale`` the residual controls limited to [-scale, scale] (and ``guess``' clipped there); with
+    ``scale`` the residual controls limited to [-scale, scale] (and ``guess``' clipped there), the root's
+    (``ROOT_JOINTS``) to [-root_scale, root_scale] where that is given (0: removed); with
     ``reseat_muscles`` its muscle states first re-made by integration (``feasibility.reseat``: the static
     optimisation's fibre lengths and activations leave defects that no derivative is needed for)."""
     controls = guess.controls.copy()
     columns = residual_columns(model)
+    roots = {model.actuator(RESIDUAL_PREFIX + joint).id for joint in ROOT_JOINTS} if columns.size else set()
+    ranges = np.array([scale if root_scale is None or c not in roots else root_scale for c in columns])
     if scale is not None:
-        controls[:, columns] = np.clip(controls[:, columns], -scale, scale)
+        controls[:, columns] = np.clip(controls[:, columns], -ranges, ranges)
     guess = Guess(guess.final_time, guess.states, controls)
     problem = ms.run_problem(model, n_nodes=n_nodes, substeps=ms.stable_substeps(model, guess, n_nodes),
                              speed=speed, stride_frequency=0.5 / guess.final_time)
-    for c in columns:
-        problem.bound_control(model.actuator(c).name, -scale, scale)
+    for c, limit in zip(columns, ranges):
+        problem.bound_control(model.actuator(c).name, -limit, limit)
     shooting = MultipleShooting(problem, threads=threads)
     try:
         if reseat_muscles:
@@ -350,19 +359,28 @@ def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, speed: float, n_no
         raise
 
 
-def checked_schedule(schedule) -> tuple[tuple[float, float], ...]:
-    """``schedule`` as (residual range, share) pairs, or a ValueError naming what is wrong: ranges in
-    (0, 1], shares in [0, 1] that never fall, every step moving one of them.  A range may rise again
-    where the share moves: motors at the bound of a small range leave the step no room to move."""
+def checked_schedule(schedule) -> tuple[tuple[float, float, float], ...]:
+    """``schedule`` as (residual range, share, root range) steps (a (range, share) pair's root range is its
+    range), or a ValueError naming what is wrong: ranges in (0, 1], root ranges in [0, 1] (0: the root's
+    motors removed), shares in [0, 1] that never fall; a step that keeps the share shrinks the root's range,
+    or the range with the root's held.  The ranges may rise again where the share moves (motors at the bound
+    of a small range leave the step no room to move), the joints' also where the root's falls (the legs
+    take over what the root's motors gave)."""
     try:
-        steps = tuple((float(r), float(s)) for r, s in schedule)
+        steps = tuple((float(step[0]), float(step[1]), float(step[2] if len(step) == 3 else step[0]))
+                      for step in schedule if len(step) in (2, 3))
+        if len(steps) != len(schedule):
+            raise ValueError
     except (TypeError, ValueError):
-        raise ValueError(f"schedule must be (residual range, share) pairs, got {schedule!r}") from None
-    ranges, shares = np.array([r for r, _ in steps]), np.array([s for _, s in steps])
-    if (not steps or np.any(~(ranges > 0) | (ranges > 1)) or np.any(~(shares >= 0) | (shares > 1))
-            or np.any(np.diff(shares) < 0) or np.any((np.diff(ranges) >= 0) & (np.diff(shares) == 0))):
-        raise ValueError(f"schedule must be (residual range in (0, 1], share in [0, 1]) pairs, the shares never "
-                         f"falling, the range falling at each step that keeps the share; got {schedule!r}")
+        raise ValueError(f"schedule must be (residual range, share[, root range]) steps, got {schedule!r}") from None
+    ranges, shares, roots = (np.array([step[k] for step in steps]) for k in range(3))
+    kept = np.diff(shares) == 0
+    moves = (np.diff(roots) < 0) | ((np.diff(ranges) < 0) & (np.diff(roots) == 0))
+    if (not steps or np.any(~(ranges > 0) | (ranges > 1)) or np.any(~(roots >= 0) | (roots > 1))
+            or np.any(~(shares >= 0) | (shares > 1)) or np.any(np.diff(shares) < 0) or np.any(kept & ~moves)):
+        raise ValueError(f"schedule must be (residual range in (0, 1], share in [0, 1][, root range in [0, 1]]) steps, "
+                         f"the shares never falling, each step that keeps the share shrinking the root's range or "
+                         f"the range with the root's held; got {schedule!r}")
     return steps
 
 
@@ -376,7 +394,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
               edits=(), resume: bool = False, distance: float = JOG_DISTANCE, schedule=RESIDUAL_SCHEDULE,
               speed: float = ms.RUN_SPEED, stride_frequency: float = ms.RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
     """The max-speed chain's ``jog`` stage on the sprint model ``model`` (with ``edits``): the jog's step
-    mapped (``mapped_guess``), restored with residual motors at each (range, share) of ``schedule``
+    mapped (``mapped_guess``), restored with residual motors at each (range, share, root range) of ``schedule``
     (``checked_schedule``; ``iterations`` Levenberg-Marquardt iterations each, stopped where they creep,
     then ``max_speed.finish_step``), the step stretched (``max_speed.run_guess``) ``share`` of the way from
     the jog's speed and step time to ``speed`` and 1 / (2 ``stride_frequency``), its bounds from those
@@ -401,12 +419,13 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     log = []
     if resume and record.is_file() and checkpoint.is_file():
         log = read_json(record)["homotopy"]
-        done = [(entry["range"], entry.get("share", 0.0)) for entry in log]  # session 21's logs: all at the jog's
+        done = [(entry["range"], entry.get("share", 0.0), entry.get("root_range", entry["range"]))
+                for entry in log]  # session 21's logs: all at the jog's; session 22's: the root with the joints
         common = next((k for k, (a, b) in enumerate(zip(done, schedule)) if a != b), min(len(done), len(schedule)))
         kept = checkpoint if common == len(done) else homotopy_step(folder, common)
         if common == 0 or not kept.is_file():
-            raise ValueError(f"{record} holds a homotopy over the (range, share) steps {done}, this stage asks for "
-                             f"{list(schedule)}" + ("" if common == 0 else f": step {common}'s end, after which they "
+            raise ValueError(f"{record} holds a homotopy over the (range, share, root range) steps {done}, this "
+                             f"stage asks for {list(schedule)}" + ("" if common == 0 else f": step {common}'s end, after which they "
                              f"part, is not kept ({kept.name})") + ": use another folder")
         saved = np.load(kept)
         guess, gears = Guess(float(saved["final_time"]), saved["states"], saved["controls"]), saved["gears"]
@@ -420,7 +439,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     print(f"jog: step of {step.t[-1]:.3f} s at {step.speed:.2f} m/s; residual gears "
           f"{np.round(gears).astype(int).tolist()} [N, N m]", flush=True)
     for k in range(len(log), len(schedule)):
-        scale, next_share = schedule[k]
+        scale, next_share, root_scale = schedule[k]
         v, tf, bounds = target(next_share)
         if next_share != share:
             guess = ms.run_guess((np.linspace(0.0, guess.final_time, n_nodes), guess.states, guess.controls),
@@ -428,17 +447,19 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         share = next_share
         started = time.perf_counter()
         end, shooting, record_k = _restored(residual, guess, bounds, speed=v, n_nodes=n_nodes, threads=threads,
-                                            iterations=iterations, scale=scale, reseat_muscles=k == 0)
+                                            iterations=iterations, scale=scale, root_scale=root_scale,
+                                            reseat_muscles=k == 0)
         final_time, states, controls = shooting.unpack(shooting.unscale(end.w))
         shooting.close()
         guess = Guess(final_time, states, controls)
         peak = np.abs(controls[:, residual_columns(residual)]).max(axis=0) * gears
-        log.append({"range": scale, "share": share, "speed": v, "step_time": tf, "feasible": bool(end.converged),
-                    "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
+        log.append({"range": scale, "share": share, "root_range": root_scale, "speed": v, "step_time": tf,
+                    "feasible": bool(end.converged), "max_violation": max(end.max_defect, end.max_violation),
+                    "iterations": end.iterations,
                     "residual_peak": peak.tolist(), "wall_time": time.perf_counter() - started, **record_k})
-        print(f"jog homotopy {k + 1}/{len(schedule)}: residual range x{scale:g} at {v:.3f} m/s, step {tf:.4f} s: "
-              f"{'feasible' if end.converged else 'not feasible'} (max violation {log[-1]['max_violation']:.1e}), "
-              f"largest residual {peak.max():.0f}", flush=True)
+        print(f"jog homotopy {k + 1}/{len(schedule)}: residual range x{scale:g} (root x{root_scale:g}) at "
+              f"{v:.3f} m/s, step {tf:.4f} s: {'feasible' if end.converged else 'not feasible'} "
+              f"(max violation {log[-1]['max_violation']:.1e}), largest residual {peak.max():.0f}", flush=True)
         for path in (homotopy_step(folder, k + 1), checkpoint):  # every step's end kept; the last read on resume
             path.parent.mkdir(parents=True, exist_ok=True)
             np.savez(path.with_suffix(".tmp.npz"), final_time=final_time, states=states, controls=controls, gears=gears)
