@@ -209,15 +209,26 @@ def test_the_default_homotopy_ends_at_the_run_with_the_smallest_range():
 
 
 def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
-    """``gait-reproduce max-speed --quick --run-source jog --stop-after run``: the jog stage in place of
-    the walk and contact stages, the run continuation from it, and a resume with the walk refused."""
+    """``gait-reproduce max-speed --quick --run-source jog --stop-after jog``, then ``--resume --stop-after
+    run``: the jog stage in place of the walk and contact stages, read back, the run continuation from
+    it; ``--stop-after jog`` without the jog refused, and a resume with the walk refused."""
     import argparse
 
     parser = argparse.ArgumentParser()
     max_speed.add_arguments(parser)
-    args = parser.parse_args(["--threads", "1", "--run-source", "jog", "--stop-after", "run"])
+    args = parser.parse_args(["--threads", "1", "--run-source", "jog", "--stop-after", "jog"])
     args.out, args.quick, args.video = tmp_path, True, None
+    alone = max_speed.run(args)
+    assert alone["stopped_after"] == "jog" and set(alone["stages"]) == {"jog"} and not (tmp_path / "run").exists()
+    assert alone["jog"]["speed"] == pytest.approx(max_speed.RUN_SPEED, rel=1e-6)
+    assert read_json(tmp_path / "summary.json")["stopped_after"] == "jog"
+    walk_args = parser.parse_args(["--threads", "1", "--stop-after", "jog"])
+    walk_args.out, walk_args.quick, walk_args.video = tmp_path / "walk_chain", True, None
+    with pytest.raises(ValueError, match="--stop-after jog needs --run-source jog"):
+        max_speed.run(walk_args)
+    args.resume, args.stop_after = True, "run"
     summary = max_speed.run(args)
+    assert summary["stages"]["jog"]["homotopy"] == alone["stages"]["jog"]["homotopy"]  # its steps read back
     assert set(summary["stages"]) == {"jog", "run"}
     assert not (tmp_path / "walk").exists() and not (tmp_path / "contact").exists()
     jog = read_json(tmp_path / "jog" / "stage.json")
@@ -226,6 +237,6 @@ def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
     assert jog["speed"] == pytest.approx(max_speed.RUN_SPEED)  # the jog stage ends at the run's speed
     assert read_json(tmp_path / "run" / "continuation.json")["run_source"] == "jog"
     assert summary["stages"]["run"]["continuation"][0]["speed"] == pytest.approx(max_speed.RUN_SPEED)  # one step
-    args.resume, args.run_source = True, None
+    args.run_source = None
     with pytest.raises(ValueError, match="run_source='jog', this chain asks for run_source='walk'"):
         max_speed.run(args)

@@ -886,8 +886,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="hold the feet off the floor as a run does in the run continuation and the run, the "
                              "stance foot from this share of the step on: the walk's depths in the floor allowed less "
                              "at each continuation step, none at the run (default: no clearance)")
-    parser.add_argument("--stop-after", choices=("run", "flight"), default=None,
-                        help="end the chain after this stage; summary.json then holds the stages and their read-outs")
+    parser.add_argument("--stop-after", choices=("jog", "run", "flight"), default=None,
+                        help="end the chain after this stage (jog: with --run-source jog); summary.json then holds the "
+                             "stages and their read-outs")
     parser.add_argument("--model-edits", type=json_list, default=None,
                         help="edits of the sprint model, from the contact stage on (a JSON list, or a file holding one, "
                              "of gait_envs.models.apply_edits entries, e.g. '[{\"element\": \"actuator\", \"name\": "
@@ -1115,6 +1116,9 @@ def run(args: argparse.Namespace) -> dict:
     threads = int(args.threads)
     if args.stop_after == "flight" and not settings.flight_liftoffs:
         raise ValueError("--stop-after flight needs --flight-liftoffs (there is no flight stage without them)")
+    if args.stop_after == "jog" and settings.run_source != "jog":
+        raise ValueError(f"--stop-after jog needs --run-source jog (this chain's run source is "
+                         f"{settings.run_source!r}: it has no jog stage)")
     _check_sprint_source(out / "sprint", "flight" if settings.flight_liftoffs else "run", args.resume)
     _check_run_stage(out / "run", settings, args.resume)
 
@@ -1127,6 +1131,8 @@ def run(args: argparse.Namespace) -> dict:
 
         walk_sol, walk_info = stage("jog", out, args.resume, jog)
         stages = {"jog": walk_info}
+        if args.stop_after == "jog":
+            return _stopped(out, args, stages, clock, jog=run_readout(model, walk_sol))
     else:
         def walk_stage(folder, start):
             walk_model = load_model(MUSCULO_BIPED)
@@ -1156,13 +1162,8 @@ def run(args: argparse.Namespace) -> dict:
         flight_sol, stages["flight"] = stage("flight", out, args.resume, flight_stage)
         source = "flight"
     if args.stop_after is not None:
-        summary = {"study": "max-speed", "quick": bool(args.quick), "stopped_after": args.stop_after,
-                   "model_edits": list(args.model_edits or []),
-                   "stages": stages, "run": run_readout(model, run_sol, liftoff=settings.run_liftoff),
-                   "flight": flight_readout(model, flight_sol, stages),
-                   "wall_time": time.perf_counter() - clock, "units": UNITS}
-        write_json(out / "summary.json", summary)
-        return summary
+        return _stopped(out, args, stages, clock, run=run_readout(model, run_sol, liftoff=settings.run_liftoff),
+                        flight=flight_readout(model, flight_sol, stages))
     guess_sol = run_sol if flight_sol is None else flight_sol
     run_step_length = float(guess_sol["qpos"][-1, 0] - guess_sol["qpos"][0, 0])
     build = partial(_sprint_factory, model, step_length=run_step_length)
@@ -1194,6 +1195,16 @@ def run(args: argparse.Namespace) -> dict:
     summary = report(model, sol, build=build, threads=threads, out=out, quick=bool(args.quick),
                      stages=stages, verification=verification, wall_time=time.perf_counter() - clock, video=args.video,
                      run_sol=run_sol, flight_sol=flight_sol) | {"model_edits": list(args.model_edits or [])}
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def _stopped(out: Path, args: argparse.Namespace, stages: dict, clock: float, **readouts) -> dict:
+    """The summary of a chain ended by ``--stop-after``: its stages and the ``readouts`` of the last ones,
+    written to OUT/summary.json."""
+    summary = {"study": "max-speed", "quick": bool(args.quick), "stopped_after": args.stop_after,
+               "model_edits": list(args.model_edits or []), "stages": stages, **readouts,
+               "wall_time": time.perf_counter() - clock, "units": UNITS}
     write_json(out / "summary.json", summary)
     return summary
 
