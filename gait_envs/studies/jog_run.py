@@ -366,11 +366,13 @@ def checked_schedule(schedule) -> tuple[tuple[float, float, float], ...]:
     or the range with the root's held.  The ranges may rise again where the share moves (motors at the bound
     of a small range leave the step no room to move), the joints' also where the root's falls (the legs
     take over what the root's motors gave)."""
-    try:
-        steps = tuple((float(step[0]), float(step[1]), float(step[2] if len(step) == 3 else step[0]))
-                      for step in schedule if len(step) in (2, 3))
-        if len(steps) != len(schedule):
+    def triple(step) -> tuple[float, float, float]:
+        if len(step) not in (2, 3):
             raise ValueError
+        return float(step[0]), float(step[1]), float(step[2] if len(step) == 3 else step[0])
+
+    try:
+        steps = tuple(triple(step) for step in schedule)
     except (TypeError, ValueError):
         raise ValueError(f"schedule must be (residual range, share[, root range]) steps, got {schedule!r}") from None
     ranges, shares, roots = (np.array([step[k] for step in steps]) for k in range(3))
@@ -378,9 +380,9 @@ def checked_schedule(schedule) -> tuple[tuple[float, float, float], ...]:
     moves = (np.diff(roots) < 0) | ((np.diff(ranges) < 0) & (np.diff(roots) == 0))
     if (not steps or np.any(~(ranges > 0) | (ranges > 1)) or np.any(~(roots >= 0) | (roots > 1))
             or np.any(~(shares >= 0) | (shares > 1)) or np.any(np.diff(shares) < 0) or np.any(kept & ~moves)):
-        raise ValueError(f"schedule must be (residual range in (0, 1], share in [0, 1][, root range in [0, 1]]) steps, "
-                         f"the shares never falling, each step that keeps the share shrinking the root's range or "
-                         f"the range with the root's held; got {schedule!r}")
+        raise ValueError(f"schedule must be (residual range in (0, 1], share in [0, 1][, root range in [0, 1]]) "
+                         f"steps, the shares never falling, each step that keeps the share shrinking the root's "
+                         f"range or the range with the root's held; got {schedule!r}")
     return steps
 
 
@@ -425,8 +427,8 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         kept = checkpoint if common == len(done) else homotopy_step(folder, common)
         if common == 0 or not kept.is_file():
             raise ValueError(f"{record} holds a homotopy over the (range, share, root range) steps {done}, this "
-                             f"stage asks for {list(schedule)}" + ("" if common == 0 else f": step {common}'s end, after which they "
-                             f"part, is not kept ({kept.name})") + ": use another folder")
+                             f"stage asks for {list(schedule)}" + ("" if common == 0 else f": step {common}'s end, "
+                             f"after which they part, is not kept ({kept.name})") + ": use another folder")
         saved = np.load(kept)
         guess, gears = Guess(float(saved["final_time"]), saved["states"], saved["controls"]), saved["gears"]
         if common < len(done):
@@ -455,8 +457,8 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         peak = np.abs(controls[:, residual_columns(residual)]).max(axis=0) * gears
         log.append({"range": scale, "share": share, "root_range": root_scale, "speed": v, "step_time": tf,
                     "feasible": bool(end.converged), "max_violation": max(end.max_defect, end.max_violation),
-                    "iterations": end.iterations,
-                    "residual_peak": peak.tolist(), "wall_time": time.perf_counter() - started, **record_k})
+                    "iterations": end.iterations, "residual_peak": peak.tolist(),
+                    "wall_time": time.perf_counter() - started, **record_k})
         print(f"jog homotopy {k + 1}/{len(schedule)}: residual range x{scale:g} (root x{root_scale:g}) at "
               f"{v:.3f} m/s, step {tf:.4f} s: {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e}), largest residual {peak.max():.0f}", flush=True)
