@@ -116,6 +116,24 @@ def test_jog_step_is_one_right_to_left_step_of_a_run(step):
     assert flight.mean() > 0.2  # a run: both feet off the floor for part of the step
 
 
+def test_scaled_step_runs_at_the_wanted_speed_with_its_flight_still_ballistic(step):
+    """``JogStep.scaled`` to the 3.15 m/s run: its speed and step time, the hip falling at g in flight as the
+    jog's does (the vertical excursions scale with the square of the time), the loading and lean kept."""
+    run_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
+    run = step.scaled(max_speed.RUN_SPEED, run_time)
+    assert run.t[-1] == pytest.approx(run_time) and run.speed == pytest.approx(max_speed.RUN_SPEED)
+    flight = ~step.loaded.any(axis=1)
+    inner = np.flatnonzero(flight)[5:-5]
+    for s in (step, run):
+        fall = np.gradient(np.gradient(s.hip[:, 1], s.t), s.t)[inner]
+        assert np.median(fall) == pytest.approx(-9.81, rel=0.05)  # ballistic (the SLIP's legs weigh little)
+    assert np.ptp(run.hip[:, 1]) == pytest.approx(np.ptp(step.hip[:, 1]) * (run_time / step.t[-1]) ** 2)
+    np.testing.assert_array_equal(run.loaded, step.loaded)
+    for bad in ((float("nan"), run_time), (3.0, 0.0)):
+        with pytest.raises(ValueError, match="speed > 0 and step_time > 0"):
+            step.scaled(*bad)
+
+
 def test_mapped_motion_keeps_loaded_feet_put_in_the_floor_and_swing_feet_clear(model, step):
     n = 50
     t, qpos = jog_run.mapped_motion(model, step, n)
@@ -190,6 +208,29 @@ def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
     assert len(info_old["homotopy"]) == 2 and "root_range" not in info_old["homotopy"][1]  # both read back
 
 
+def test_run_mapping_starts_the_homotopy_at_the_run_with_the_trunk_near_upright(model, tmp_path):
+    """``mapping="run"``: every step at the run's speed and step time, the trunk's pitch within ``TRUNK_PATH``
+    at every node, the mapping recorded, and a resume with the other mapping refused."""
+    schedule = ((1.0, 1.0), (0.5, 1.0, 0.0))
+    sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule,
+                                  mapping="run")
+    run_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
+    assert info["mapping"] == "run" and read_json(tmp_path / "homotopy.json")["mapping"] == "run"
+    assert info["jog_speed"] == pytest.approx(max_speed.RUN_SPEED) and info["jog_step_time"] == pytest.approx(run_time)
+    for entry in info["homotopy"]:
+        assert entry["speed"] == pytest.approx(max_speed.RUN_SPEED) and entry["step_time"] == pytest.approx(run_time)
+    pitch = sol["qpos"][:, model.joint("theta_t").qposadr[0]]
+    assert jog_run.TRUNK_PATH[0] <= pitch.min() and pitch.max() <= jog_run.TRUNK_PATH[1]
+    assert jog_run.checked_schedule(jog_run.SCHEDULES["run"])[0] == (1.0, 1.0, 1.0)
+    with pytest.raises(ValueError, match="homotopy of the 'run' mapping, this stage asks for 'slip'"):
+        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule,
+                          resume=True)
+    with pytest.raises(ValueError, match="mapping must be one of"):
+        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, mapping="walk")
+    with pytest.raises(ValueError, match="jog_mapping must be one of"):
+        max_speed.ChainSettings(jog_mapping="run")  # the walk's chain has no jog stage
+
+
 @pytest.mark.parametrize("schedule", [(1.0, 0.5), ((0.5, 0.0), (1.0, 0.0)), ((1.0, 0.5), (0.5, 0.0)),
                                       ((1.0, 0.0), (1.0, 0.0)), ((0.0, 0.0),), ((1.0, 1.5),), ((float("nan"), 0.0),),
                                       (), ((0.5, 0.0, -0.1),), ((0.5, 0.0, 1.5),), ((0.5, 0.0, 0.0, 1.0),),
@@ -237,6 +278,9 @@ def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
     assert jog["speed"] == pytest.approx(max_speed.RUN_SPEED)  # the jog stage ends at the run's speed
     assert read_json(tmp_path / "run" / "continuation.json")["run_source"] == "jog"
     assert summary["stages"]["run"]["continuation"][0]["speed"] == pytest.approx(max_speed.RUN_SPEED)  # one step
-    args.run_source = None
+    args.jog_mapping = "run"  # the stages were made from the jog's own step
+    with pytest.raises(ValueError, match="jog_mapping='slip', this chain asks for jog_mapping='run'"):
+        max_speed.run(args)
+    args.jog_mapping, args.run_source = None, None
     with pytest.raises(ValueError, match="run_source='jog', this chain asks for run_source='walk'"):
         max_speed.run(args)

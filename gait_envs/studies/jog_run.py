@@ -18,7 +18,9 @@ Every continuation from the reflex walk stalls where the walk would have to beco
    bounds widened to hold the mapped motion to Appendix B's, the root's motors (forces from outside
    the body) removed before the joints'; each step a restoration at the RK4
    steps the step's stiffness asks for (``max_speed.stable_substeps``).  Then the motors removed
-   and the step restored on the sprint model itself.
+   and the step restored on the sprint model itself.  With the "run" mapping the jog's step is scaled
+   to the run's speed and step time first (``JogStep.scaled``), so that every homotopy step is at the
+   run within Appendix B's bounds (``RUN_SCHEDULE``), the trunk's pitch held in ``TRUNK_PATH``.
 
 The end is a periodic step of the sprint model at the run's speed and step time within Appendix B's
 bounds, where ``max_speed.periodic_run`` would take the walk; its IPOPT starts there.  At the jog's
@@ -74,6 +76,17 @@ ROOT_JOINTS = JOINTS[:3]  # the root's motors (x, y, trunk pitch): forces from o
 RESIDUAL_SCHEDULE = ((1.0, 0.0), (0.4, 0.0), (0.2, 0.0), (0.1, 0.0), (0.05, 0.0), (0.025, 0.0), (0.0125, 0.0),
                      (0.006, 0.0), (0.003, 0.0), (0.0015, 0.0), (0.025, 0.5), (0.025, 1.0), (0.05, 1.0, 0.0),
                      (0.025, 1.0, 0.0), (0.0125, 1.0, 0.0), (0.006, 1.0, 0.0), (0.003, 1.0, 0.0), (0.0015, 1.0, 0.0))
+# the "run" mapping (``JogStep.scaled``): the jog's step scaled to the run's speed and step time before it is
+# mapped, so that the whole homotopy is at the run and within Appendix B's bounds; the residual range halved from 1,
+# the root's motors removed at 0.05 (as the default schedule's), then the joints' halved to 0.0015
+RUN_SCHEDULE = ((1.0, 1.0), (0.4, 1.0), (0.2, 1.0), (0.1, 1.0), (0.05, 1.0), (0.05, 1.0, 0.0), (0.025, 1.0, 0.0),
+                (0.0125, 1.0, 0.0), (0.006, 1.0, 0.0), (0.003, 1.0, 0.0), (0.0015, 1.0, 0.0))
+SCHEDULES = {"slip": RESIDUAL_SCHEDULE, "run": RUN_SCHEDULE}  # each mapping's default (ms.JOG_MAPPINGS)
+# rad: the trunk pitch's bounds on the "run" mapping's homotopy (a device of the path, not of the problem: the
+# run's IPOPT has Appendix B's).  The "slip" homotopy's restorations leaned the trunk from the mapped 0-6 deg to
+# 24-30 deg, whose weight asks ~70 N m of the stance hip's extensors, which shorten at f_v 0.3-0.5 there
+# (docs/model-notes.md, "Session 24"); -0.2 rad is a runner's forward lean at most
+TRUNK_PATH = (-0.2, 0.1)
 HOMOTOPY_ITERATIONS = 25  # Levenberg-Marquardt iterations per homotopy step (stopped earlier where it creeps)
 
 
@@ -92,6 +105,20 @@ class JogStep:
     @property
     def speed(self) -> float:
         return float((self.hip[-1, 0] - self.hip[0, 0]) / self.t[-1])
+
+    def scaled(self, speed: float, step_time: float) -> JogStep:
+        """The step at ``speed`` [m/s] and ``step_time`` [s]: time scaled by s = step_time / its own, the
+        horizontal positions (from the hip's first) by the step lengths' ratio, the heights' excursions (the
+        hip's about its mean, the feet's above the floor) by s^2, so that a flight stays ballistic and the
+        vertical impulse per step stays body weight x step time; the lean and the loading kept."""
+        if not (np.isfinite(speed) and speed > 0 and np.isfinite(step_time) and step_time > 0):
+            raise ValueError(f"a scaled jog step needs speed > 0 and step_time > 0, got {speed!r} and {step_time!r}")
+        s = step_time / float(self.t[-1])
+        k = speed * step_time / float(self.hip[-1, 0] - self.hip[0, 0])
+        x0, mean = self.hip[0, 0], float(np.mean(self.hip[:, 1]))
+        hip = np.column_stack([x0 + k * (self.hip[:, 0] - x0), mean + s * s * (self.hip[:, 1] - mean)])
+        feet = np.stack([x0 + k * (self.feet[..., 0] - x0), s * s * self.feet[..., 1]], axis=-1)
+        return JogStep(self.t * s, hip, feet, self.lean.copy(), self.loaded.copy())
 
 
 def _pitch(xmat: np.ndarray) -> float:
@@ -393,20 +420,26 @@ def homotopy_step(folder: Path, k: int) -> Path:
 
 
 def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path, iterations: int = HOMOTOPY_ITERATIONS,
-              edits=(), resume: bool = False, distance: float = JOG_DISTANCE, schedule=RESIDUAL_SCHEDULE,
+              edits=(), resume: bool = False, distance: float = JOG_DISTANCE, schedule=None, mapping: str = "slip",
               speed: float = ms.RUN_SPEED, stride_frequency: float = ms.RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
     """The max-speed chain's ``jog`` stage on the sprint model ``model`` (with ``edits``): the jog's step
-    mapped (``mapped_guess``), restored with residual motors at each (range, share, root range) of ``schedule``
-    (``checked_schedule``; ``iterations`` Levenberg-Marquardt iterations each, stopped where they creep,
+    mapped (``mapped_guess``; with ``mapping`` "run" scaled to ``speed`` and 1 / (2 ``stride_frequency``)
+    first, ``JogStep.scaled``, and the trunk's pitch held in ``TRUNK_PATH`` on the way), restored with residual motors at each (range, share, root range) of ``schedule``
+    (``checked_schedule``; None: ``SCHEDULES[mapping]``; ``iterations`` Levenberg-Marquardt iterations each, stopped where they creep,
     then ``max_speed.finish_step``), the step stretched (``max_speed.run_guess``) ``share`` of the way from
     the jog's speed and step time to ``speed`` and 1 / (2 ``stride_frequency``), its bounds from those
     widened to hold the mapped step to Appendix B's; then without the motors on ``model``.  Each homotopy
     step's end and the log go to ``folder`` (homotopy.npz, the last, and ``homotopy_step``'s file of each;
     homotopy.json); with ``resume`` the homotopy goes on after the last step written that ``schedule``
-    shares (from its kept end, where the written homotopy goes on differently).  (solution, info)."""
-    schedule = checked_schedule(schedule)
+    shares (from its kept end, where the written homotopy goes on differently) and was mapped alike.
+    (solution, info)."""
+    if mapping not in ms.JOG_MAPPINGS:
+        raise ValueError(f"mapping must be one of {ms.JOG_MAPPINGS}, got {mapping!r}")
+    schedule = checked_schedule(SCHEDULES[mapping] if schedule is None else schedule)
     begun = time.perf_counter()
     step = jog_step(distance)
+    if mapping == "run":
+        step = step.scaled(speed, 0.5 / stride_frequency)
     mapped, gears = mapped_guess(model, step, n_nodes)
     jog_speed, jog_time = _speed(mapped), mapped.final_time
 
@@ -414,13 +447,23 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         """(speed, step time, state bounds) ``share`` of the way from the jog to the run."""
         v, tf = ms.continuation_target(mapped, share, speed=speed, stride_frequency=stride_frequency)
         probe = ms.run_problem(model, n_nodes=n_nodes, substeps=1, speed=v, stride_frequency=0.5 / tf)
-        return v, tf, ms.relaxed_bounds(probe, mapped.states, 1.0 - share)
+        lower, upper = ms.relaxed_bounds(probe, mapped.states, 1.0 - share)
+        if mapping == "run":
+            lower, upper = lower.copy(), upper.copy()
+            lower[..., trunk], upper[..., trunk] = (np.maximum(lower[..., trunk], TRUNK_PATH[0]),
+                                                    np.minimum(upper[..., trunk], TRUNK_PATH[1]))
+        return v, tf, (lower, upper)
 
+    trunk = model.joint("theta_t").qposadr[0]
     guess, share = mapped, 0.0
     checkpoint, record = folder / "homotopy.npz", folder / "homotopy.json"
     log = []
     if resume and record.is_file() and checkpoint.is_file():
-        log = read_json(record)["homotopy"]
+        saved_record = read_json(record)
+        if saved_record.get("mapping", "slip") != mapping:  # written before mappings: the jog's own step
+            raise ValueError(f"{record} holds a homotopy of the {saved_record.get('mapping', 'slip')!r} mapping, this "
+                             f"stage asks for {mapping!r}: use another folder")
+        log = saved_record["homotopy"]
         done = [(entry["range"], entry.get("share", 0.0), entry.get("root_range", entry["range"]))
                 for entry in log]  # session 21's logs: all at the jog's; session 22's: the root with the joints
         common = next((k for k, (a, b) in enumerate(zip(done, schedule)) if a != b), min(len(done), len(schedule)))
@@ -438,7 +481,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         share = schedule[common - 1][1]
         print(f"jog: {len(log)} of {len(schedule)} homotopy steps read from {folder}", flush=True)
     residual = residual_model(gears, edits)
-    print(f"jog: step of {step.t[-1]:.3f} s at {step.speed:.2f} m/s; residual gears "
+    print(f"jog: step of {step.t[-1]:.3f} s at {step.speed:.2f} m/s ({mapping} mapping); residual gears "
           f"{np.round(gears).astype(int).tolist()} [N, N m]", flush=True)
     for k in range(len(log), len(schedule)):
         scale, next_share, root_scale = schedule[k]
@@ -466,7 +509,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
             path.parent.mkdir(parents=True, exist_ok=True)
             np.savez(path.with_suffix(".tmp.npz"), final_time=final_time, states=states, controls=controls, gears=gears)
             path.with_suffix(".tmp.npz").replace(path)
-        write_json(record, {"homotopy": log, "gears": gears.tolist()})
+        write_json(record, {"homotopy": log, "gears": gears.tolist(), "mapping": mapping})
     v, tf, bounds = target(share)
     muscles = np.setdiff1d(np.arange(residual.nu), residual_columns(residual))
     end, shooting, record_end = _restored(model, Guess(guess.final_time, guess.states, guess.controls[:, muscles]),
@@ -474,7 +517,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     sol = solution_arrays(shooting, end.w)
     shooting.close()
     info = {"source": "PD jog of the SLIP biped (studies.jog), one step mapped (studies.jog_run)",
-            "jog_distance": distance, "jog_speed": jog_speed, "jog_step_time": jog_time, "speed": v,
+            "jog_distance": distance, "mapping": mapping, "jog_speed": jog_speed, "jog_step_time": jog_time, "speed": v,
             "step_time": guess.final_time, "share": share,
             "feasible": bool(end.converged), "max_defect": end.max_defect, "max_violation": end.max_violation,
             "iterations": end.iterations, "gears": gears.tolist(), "homotopy": log, **record_end,

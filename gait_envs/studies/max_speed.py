@@ -81,10 +81,11 @@ FINISH_NEWTON_MAX = 6  # ... and at most, going on while each step cuts the max 
 FINISH_CONTRACTION = 0.1  # a fall slower than this: Newton has stopped converging quadratically, re-seat instead
 STEP_SCHEDULES = ("time", "length")  # what the run continuation moves evenly from the walk's to the run's
 RUN_SOURCES = ("walk", "jog")  # where the run continuation starts: the reflex walk, or the PD jog (studies.jog_run)
+JOG_MAPPINGS = ("slip", "run")  # the jog stage maps the jog's own step, or that step scaled to the run's (jog_run)
 # chain options a run continuation and its run stage record, with their CLI flag and the value a file
 # written before the option existed was made with
 RECORDED_OPTIONS = (("run_liftoff", "--run-liftoff", None), ("step_schedule", "--step-schedule", "time"),
-                    ("run_source", "--run-source", "walk"))
+                    ("run_source", "--run-source", "walk"), ("jog_mapping", "--jog-mapping", "slip"))
 # IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
 # monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
 # adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
@@ -115,6 +116,7 @@ class ChainSettings:
     flight_clearance_steps: int = 0  # > 0: the flight stage's last liftoff met in this many steps of clearance_schedule
     step_schedule: str = "time"  # the run continuation moves the step time ("time") or length ("length") evenly
     run_source: str = "walk"  # the run continuation starts from the reflex walk ("walk") or the PD jog ("jog")
+    jog_mapping: str = "slip"  # the jog stage's step: the jog's own ("slip") or scaled to the run's ("run")
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
@@ -132,6 +134,9 @@ class ChainSettings:
                              f"got {self.flight_liftoffs!r}")
         if self.run_source not in RUN_SOURCES:
             raise ValueError(f"ChainSettings.run_source must be one of {RUN_SOURCES}, got {self.run_source!r}")
+        if self.jog_mapping not in JOG_MAPPINGS or (self.jog_mapping != "slip" and self.run_source != "jog"):
+            raise ValueError(f"ChainSettings.jog_mapping must be one of {JOG_MAPPINGS} (other than 'slip' only with "
+                             f"run_source 'jog'), got {self.jog_mapping!r} with run_source {self.run_source!r}")
         if self.step_schedule not in STEP_SCHEDULES:
             raise ValueError(f"ChainSettings.step_schedule must be one of {STEP_SCHEDULES}, got {self.step_schedule!r}")
         if self.run_liftoff is not None and not (np.isfinite(self.run_liftoff) and 0 < self.run_liftoff <= 1):
@@ -879,6 +884,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where the run continuation starts: the reflex walk on the sprint's contact (walk, the "
                              "default), or a running step made from the Ch. 3 PD jog (jog: the jog stage, "
                              "studies.jog_run)")
+    parser.add_argument("--jog-mapping", choices=JOG_MAPPINGS, default=None,
+                        help="with --run-source jog, the step the jog stage maps: the jog's own, 3.9 m/s and 0.42 s "
+                             "(slip, the default), or that step scaled to the run's speed and step time with the trunk "
+                             "kept near upright on the way (run: studies.jog_run.JogStep.scaled)")
     parser.add_argument("--step-schedule", choices=STEP_SCHEDULES, default=None,
                         help="what the run continuation moves evenly from the walk's to the run's with the speed: "
                              "the step time (time, the default) or the step length (length: shorter steps on the way)")
@@ -924,7 +933,7 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
                                                     "flight_liftoffs", "run_liftoff", "flight_clearance_steps",
-                                                    "step_schedule", "run_source")
+                                                    "step_schedule", "run_source", "jog_mapping")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
@@ -1127,7 +1136,14 @@ def run(args: argparse.Namespace) -> dict:
 
         def jog(folder, start):
             return jog_stage(model, n_nodes=n_nodes, threads=threads, folder=folder, edits=args.model_edits or (),
-                             resume=args.resume, iterations=HOMOTOPY_ITERATIONS if settings.restoration_iterations else 0)
+                             resume=args.resume, iterations=HOMOTOPY_ITERATIONS if settings.restoration_iterations else 0,
+                             mapping=settings.jog_mapping)
+
+        jog_record = out / "jog" / "stage.json"  # one written before mappings holds the jog's own step's
+        made = read_json(jog_record).get("mapping", "slip") if args.resume and jog_record.is_file() else None
+        if made not in (None, settings.jog_mapping):
+            raise ValueError(f"{out / 'jog'} was made with jog_mapping={made!r}, this chain asks for "
+                             f"jog_mapping={settings.jog_mapping!r}: use the same --jog-mapping, or another --out")
 
         walk_sol, walk_info = stage("jog", out, args.resume, jog)
         stages = {"jog": walk_info}
