@@ -208,9 +208,9 @@ def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
     assert len(info_old["homotopy"]) == 2 and "root_range" not in info_old["homotopy"][1]  # both read back
 
 
-def test_run_mapping_starts_the_homotopy_at_the_run_with_the_trunk_near_upright(model, tmp_path):
-    """``mapping="run"``: every step at the run's speed and step time, the trunk's pitch within ``TRUNK_PATH``
-    at every node, the mapping recorded, and a resume with the other mapping refused."""
+def test_run_mapping_starts_the_homotopy_at_the_run(model, tmp_path):
+    """``mapping="run"``: every step at the run's speed and step time within Appendix B's bounds, the mapping
+    recorded, and a resume with the other mapping refused."""
     schedule = ((1.0, 1.0), (0.5, 1.0, 0.0))
     sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule,
                                   mapping="run")
@@ -219,8 +219,9 @@ def test_run_mapping_starts_the_homotopy_at_the_run_with_the_trunk_near_upright(
     assert info["jog_speed"] == pytest.approx(max_speed.RUN_SPEED) and info["jog_step_time"] == pytest.approx(run_time)
     for entry in info["homotopy"]:
         assert entry["speed"] == pytest.approx(max_speed.RUN_SPEED) and entry["step_time"] == pytest.approx(run_time)
-    pitch = sol["qpos"][:, model.joint("theta_t").qposadr[0]]
-    assert jog_run.TRUNK_PATH[0] <= pitch.min() and pitch.max() <= jog_run.TRUNK_PATH[1]
+    problem = max_speed.run_problem(model, n_nodes=12, substeps=1)
+    qpos = problem.state_lower[..., :model.nq], problem.state_upper[..., :model.nq]
+    assert np.all(sol["qpos"] >= qpos[0] - 1e-9) and np.all(sol["qpos"] <= qpos[1] + 1e-9)  # Appendix B's
     assert jog_run.checked_schedule(jog_run.SCHEDULES["run"])[0] == (1.0, 1.0, 1.0)
     with pytest.raises(ValueError, match="homotopy of the 'run' mapping, this stage asks for 'slip'"):
         jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule,

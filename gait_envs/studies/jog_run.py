@@ -20,7 +20,7 @@ Every continuation from the reflex walk stalls where the walk would have to beco
    steps the step's stiffness asks for (``max_speed.stable_substeps``).  Then the motors removed
    and the step restored on the sprint model itself.  With the "run" mapping the jog's step is scaled
    to the run's speed and step time first (``JogStep.scaled``), so that every homotopy step is at the
-   run within Appendix B's bounds (``RUN_SCHEDULE``), the trunk's pitch held in ``TRUNK_PATH``.
+   run within Appendix B's bounds (``RUN_SCHEDULE``).
 
 The end is a periodic step of the sprint model at the run's speed and step time within Appendix B's
 bounds, where ``max_speed.periodic_run`` would take the walk; its IPOPT starts there.  At the jog's
@@ -78,15 +78,11 @@ RESIDUAL_SCHEDULE = ((1.0, 0.0), (0.4, 0.0), (0.2, 0.0), (0.1, 0.0), (0.05, 0.0)
                      (0.025, 1.0, 0.0), (0.0125, 1.0, 0.0), (0.006, 1.0, 0.0), (0.003, 1.0, 0.0), (0.0015, 1.0, 0.0))
 # the "run" mapping (``JogStep.scaled``): the jog's step scaled to the run's speed and step time before it is
 # mapped, so that the whole homotopy is at the run and within Appendix B's bounds; the residual range halved from 1,
-# the root's motors removed at 0.05 (as the default schedule's), then the joints' halved to 0.0015
-RUN_SCHEDULE = ((1.0, 1.0), (0.4, 1.0), (0.2, 1.0), (0.1, 1.0), (0.05, 1.0), (0.05, 1.0, 0.0), (0.025, 1.0, 0.0),
-                (0.0125, 1.0, 0.0), (0.006, 1.0, 0.0), (0.003, 1.0, 0.0), (0.0015, 1.0, 0.0))
+# the root's motors removed with the joints' widened to 0.1 (at 0.05 the stance hip's motor sat at its bound, 161 N m,
+# and the step stalled at 3.8e-3: session 24), then the joints' halved to 0.0015
+RUN_SCHEDULE = ((1.0, 1.0), (0.4, 1.0), (0.2, 1.0), (0.1, 1.0), (0.05, 1.0), (0.1, 1.0, 0.0), (0.05, 1.0, 0.0),
+                (0.025, 1.0, 0.0), (0.0125, 1.0, 0.0), (0.006, 1.0, 0.0), (0.003, 1.0, 0.0), (0.0015, 1.0, 0.0))
 SCHEDULES = {"slip": RESIDUAL_SCHEDULE, "run": RUN_SCHEDULE}  # each mapping's default (ms.JOG_MAPPINGS)
-# rad: the trunk pitch's bounds on the "run" mapping's homotopy (a device of the path, not of the problem: the
-# run's IPOPT has Appendix B's).  The "slip" homotopy's restorations leaned the trunk from the mapped 0-6 deg to
-# 24-30 deg, whose weight asks ~70 N m of the stance hip's extensors, which shorten at f_v 0.3-0.5 there
-# (docs/model-notes.md, "Session 24"); -0.2 rad is a runner's forward lean at most
-TRUNK_PATH = (-0.2, 0.1)
 HOMOTOPY_ITERATIONS = 25  # Levenberg-Marquardt iterations per homotopy step (stopped earlier where it creeps)
 
 
@@ -424,7 +420,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
               speed: float = ms.RUN_SPEED, stride_frequency: float = ms.RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
     """The max-speed chain's ``jog`` stage on the sprint model ``model`` (with ``edits``): the jog's step
     mapped (``mapped_guess``; with ``mapping`` "run" scaled to ``speed`` and 1 / (2 ``stride_frequency``)
-    first, ``JogStep.scaled``, and the trunk's pitch held in ``TRUNK_PATH`` on the way), restored with residual motors at each (range, share, root range) of ``schedule``
+    first, ``JogStep.scaled``), restored with residual motors at each (range, share, root range) of ``schedule``
     (``checked_schedule``; None: ``SCHEDULES[mapping]``; ``iterations`` Levenberg-Marquardt iterations each, stopped where they creep,
     then ``max_speed.finish_step``), the step stretched (``max_speed.run_guess``) ``share`` of the way from
     the jog's speed and step time to ``speed`` and 1 / (2 ``stride_frequency``), its bounds from those
@@ -447,14 +443,8 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         """(speed, step time, state bounds) ``share`` of the way from the jog to the run."""
         v, tf = ms.continuation_target(mapped, share, speed=speed, stride_frequency=stride_frequency)
         probe = ms.run_problem(model, n_nodes=n_nodes, substeps=1, speed=v, stride_frequency=0.5 / tf)
-        lower, upper = ms.relaxed_bounds(probe, mapped.states, 1.0 - share)
-        if mapping == "run":
-            lower, upper = lower.copy(), upper.copy()
-            lower[..., trunk], upper[..., trunk] = (np.maximum(lower[..., trunk], TRUNK_PATH[0]),
-                                                    np.minimum(upper[..., trunk], TRUNK_PATH[1]))
-        return v, tf, (lower, upper)
+        return v, tf, ms.relaxed_bounds(probe, mapped.states, 1.0 - share)
 
-    trunk = model.joint("theta_t").qposadr[0]
     guess, share = mapped, 0.0
     checkpoint, record = folder / "homotopy.npz", folder / "homotopy.json"
     log = []

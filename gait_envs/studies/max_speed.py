@@ -886,8 +886,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "studies.jog_run)")
     parser.add_argument("--jog-mapping", choices=JOG_MAPPINGS, default=None,
                         help="with --run-source jog, the step the jog stage maps: the jog's own, 3.9 m/s and 0.42 s "
-                             "(slip, the default), or that step scaled to the run's speed and step time with the trunk "
-                             "kept near upright on the way (run: studies.jog_run.JogStep.scaled)")
+                             "(slip, the default), or that step scaled to the run's speed and step time, every "
+                             "homotopy step at the run (run: studies.jog_run.JogStep.scaled)")
     parser.add_argument("--step-schedule", choices=STEP_SCHEDULES, default=None,
                         help="what the run continuation moves evenly from the walk's to the run's with the speed: "
                              "the step time (time, the default) or the step length (length: shorter steps on the way)")
