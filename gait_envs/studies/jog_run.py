@@ -409,6 +409,12 @@ def checked_schedule(schedule) -> tuple[tuple[float, float, float], ...]:
     return steps
 
 
+def recorded_mapping(record: dict) -> str:
+    """The mapping a jog stage's homotopy.json or stage.json ``record`` was made with (one written before
+    mappings existed: the jog's own step, "slip")."""
+    return record.get("mapping", "slip")
+
+
 def homotopy_step(folder: Path, k: int) -> Path:
     """The file of homotopy step k's end (1-based) in a jog stage's folder: final_time, states, controls
     (on ``residual_model(gears)``) and gears."""
@@ -420,11 +426,12 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
               speed: float = ms.RUN_SPEED, stride_frequency: float = ms.RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
     """The max-speed chain's ``jog`` stage on the sprint model ``model`` (with ``edits``): the jog's step
     mapped (``mapped_guess``; with ``mapping`` "run" scaled to ``speed`` and 1 / (2 ``stride_frequency``)
-    first, ``JogStep.scaled``), restored with residual motors at each (range, share, root range) of ``schedule``
-    (``checked_schedule``; None: ``SCHEDULES[mapping]``; ``iterations`` Levenberg-Marquardt iterations each, stopped where they creep,
-    then ``max_speed.finish_step``), the step stretched (``max_speed.run_guess``) ``share`` of the way from
-    the jog's speed and step time to ``speed`` and 1 / (2 ``stride_frequency``), its bounds from those
-    widened to hold the mapped step to Appendix B's; then without the motors on ``model``.  Each homotopy
+    first, ``JogStep.scaled``), restored with residual motors at each (range, share, root range) of
+    ``schedule`` (``checked_schedule``; None: ``SCHEDULES[mapping]``; ``iterations`` Levenberg-Marquardt
+    iterations each, stopped where they creep, then ``max_speed.finish_step``), the step stretched
+    (``max_speed.run_guess``) ``share`` of the way from the jog's speed and step time to ``speed`` and
+    1 / (2 ``stride_frequency``), its bounds from those widened to hold the mapped step to Appendix B's;
+    then without the motors on ``model``.  Each homotopy
     step's end and the log go to ``folder`` (homotopy.npz, the last, and ``homotopy_step``'s file of each;
     homotopy.json); with ``resume`` the homotopy goes on after the last step written that ``schedule``
     shares (from its kept end, where the written homotopy goes on differently) and was mapped alike.
@@ -450,8 +457,8 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     log = []
     if resume and record.is_file() and checkpoint.is_file():
         saved_record = read_json(record)
-        if saved_record.get("mapping", "slip") != mapping:  # written before mappings: the jog's own step
-            raise ValueError(f"{record} holds a homotopy of the {saved_record.get('mapping', 'slip')!r} mapping, this "
+        if recorded_mapping(saved_record) != mapping:
+            raise ValueError(f"{record} holds a homotopy of the {recorded_mapping(saved_record)!r} mapping, this "
                              f"stage asks for {mapping!r}: use another folder")
         log = saved_record["homotopy"]
         done = [(entry["range"], entry.get("share", 0.0), entry.get("root_range", entry["range"]))

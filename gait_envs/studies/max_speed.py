@@ -1132,15 +1132,15 @@ def run(args: argparse.Namespace) -> dict:
     _check_run_stage(out / "run", settings, args.resume)
 
     if settings.run_source == "jog":
-        from gait_envs.studies.jog_run import HOMOTOPY_ITERATIONS, jog_stage  # jog_run builds on this module
+        from gait_envs.studies.jog_run import HOMOTOPY_ITERATIONS, jog_stage, recorded_mapping  # builds on this module
 
         def jog(folder, start):
             return jog_stage(model, n_nodes=n_nodes, threads=threads, folder=folder, edits=args.model_edits or (),
-                             resume=args.resume, iterations=HOMOTOPY_ITERATIONS if settings.restoration_iterations else 0,
-                             mapping=settings.jog_mapping)
+                             resume=args.resume, mapping=settings.jog_mapping,
+                             iterations=HOMOTOPY_ITERATIONS if settings.restoration_iterations else 0)
 
-        jog_record = out / "jog" / "stage.json"  # one written before mappings holds the jog's own step's
-        made = read_json(jog_record).get("mapping", "slip") if args.resume and jog_record.is_file() else None
+        jog_record = out / "jog" / "stage.json"
+        made = recorded_mapping(read_json(jog_record)) if args.resume and jog_record.is_file() else None
         if made not in (None, settings.jog_mapping):
             raise ValueError(f"{out / 'jog'} was made with jog_mapping={made!r}, this chain asks for "
                              f"jog_mapping={settings.jog_mapping!r}: use the same --jog-mapping, or another --out")
