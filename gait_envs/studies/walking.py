@@ -90,7 +90,9 @@ class WalkingSettings:
     continuation_steps: int = 3  # restorations from the reflex walk to the 1.306 m/s start
     restoration_iterations: int = max_speed.RESTORATION_ITERATIONS  # per restoration
     iterations: int = 300  # IPOPT iterations of a run
-    max_wall_time: float = 900.0  # s of restoration and IPOPT per run (issue 13: <= 15 min)
+    # s of restoration and IPOPT per run: results/walking-s20's budget, where the projection, verification
+    # and report after it took 1-5.5 min (runs of 11-15.5 min in all; issue 13 asks <= 15)
+    max_wall_time: float = 600.0
     burst: int = 10  # IPOPT iterations per restart while infeasible
     timestep: float | None = None  # s: RK4 step (None: from the guess' stiffest mode, max_speed.stable_substeps)
     verify_timestep: float | None = None  # s (None: the run's step / VERIFY_REFINEMENT; 0: no verification)
