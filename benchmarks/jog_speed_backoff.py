@@ -4,10 +4,9 @@ The jog stage (``studies.jog_run.jog_stage``) ends with its residual motors remo
 restored at the 3.15 m/s run. On `results/max-speed-jog-s23` that end is not feasible (max defect
 4.3e-4). The stance soleus is asked for more than it gives (``benchmarks/muscle_capacity.py``).
 This script restores that end at each of ``--speeds`` in turn (m/s, the step time held, so the step
-shortens). Each guess is the last end stretched to the next speed (``max_speed.run_guess``). Each
-restoration runs on the sprint model within Appendix B's bounds at its stable RK4 substeps (Levenberg–
-Marquardt stopped where it creeps, then ``max_speed.finish_step``), as the jog stage's own are. The
-script stops at the first feasible end. Each end is written to OUT/speed_V.npz in the common format.
+shortens), each from the last end, by ``studies.max_speed.slower_run``: the restoration the jog stage
+itself backs off with (``--backoff``), here at any speeds. The script stops at the first feasible
+end. Each end is written to OUT/speed_V.npz in the common format.
 OUT/summary.json holds each restoration's record and the read-out of the last end
 (``max_speed.run_readout``: gait, loophole audit, active bounds).
 
@@ -17,15 +16,13 @@ OUT/summary.json holds each restoration's record and the read-out of the last en
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 
 from gait_envs.io import read_solution, write_json, write_solution
-from gait_envs.optimizers import Guess, solution_guess
+from gait_envs.optimizers import solution_guess
 from gait_envs.studies import max_speed
-from gait_envs.studies.jog_run import _restored
 
 
 def speeds(text: str) -> list[float]:
@@ -47,28 +44,12 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     model = max_speed.sprint_model()
     guess = solution_guess(read_solution(args.solution))
-    n, step_time = len(guess.states), guess.final_time
     log, sol = [], None
     for v in args.speeds:
-        started = time.perf_counter()
-        stretched = max_speed.run_guess((np.linspace(0.0, guess.final_time, n), guess.states, guess.controls),
-                                        n_nodes=n, nq=model.nq, speed=v, step_time=step_time)
-        probe = max_speed.run_problem(model, n_nodes=n, substeps=1, speed=v, stride_frequency=0.5 / step_time)
-        end, shooting, record = _restored(model, stretched, (probe.state_lower, probe.state_upper), speed=v,
-                                          n_nodes=n, threads=args.threads, iterations=args.iterations)
-        try:
-            sol = max_speed.solution_arrays(shooting, end.w)
-            guess = Guess(*shooting.unpack(shooting.unscale(end.w)))
-        finally:
-            shooting.close()
+        sol, guess, entry = max_speed.slower_run(model, guess, v, threads=args.threads, iterations=args.iterations)
         write_solution(out / f"speed_{v:g}.npz", model=max_speed.MUSCULO_BIPED, **sol)
-        log.append({"speed": v, "step_time": step_time, "feasible": bool(end.converged), "max_defect": end.max_defect,
-                    "max_violation": end.max_violation, "iterations": end.iterations,
-                    "wall_time": time.perf_counter() - started, **record})
-        print(f"{v:.3f} m/s, step {step_time:.4f} s: {'feasible' if end.converged else 'not feasible'} "
-              f"(max defect {end.max_defect:.1e}, {end.iterations} iterations, {log[-1]['wall_time']:.0f} s)",
-              flush=True)
-        if end.converged:
+        log.append(entry)
+        if entry["feasible"]:
             break
     readout = max_speed.run_readout(model, sol)
     write_json(out / "summary.json", {"source": str(args.solution), "restorations": log, "readout": readout})

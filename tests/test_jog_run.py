@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gait_envs import muscle as hill
-from gait_envs.io import read_json, write_json
+from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import MUSCULO_BIPED, load_model_with_residuals
 from gait_envs.models.musculo import JOINTS, LEG_JOINTS, SIDES, equilibrium_act, standing_state
 from gait_envs.studies import jog_run, max_speed
@@ -170,7 +170,7 @@ def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
     ends kept and read back on resume (also from a log written before root ranges), and another or a
     malformed schedule refused."""
     schedule = ((1.0, 0.0), (0.5, 1.0, 0.0))
-    sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule)
+    sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, backoff_steps=0, schedule=schedule)
     assert sol["qpos"].shape == (12, model.nq) and sol["ctrl"].shape == (11, model.nu)
     first_step, second = info["homotopy"]
     assert [(e["range"], e["share"], e["root_range"]) for e in info["homotopy"]] == [(1.0, 0.0, 1.0), (0.5, 1.0, 0.0)]
@@ -185,25 +185,25 @@ def test_jog_stage_writes_its_homotopy_and_resumes_it(model, tmp_path):
     last, first = np.load(tmp_path / "homotopy.npz"), np.load(jog_run.homotopy_step(tmp_path, 1))
     np.testing.assert_array_equal(np.load(jog_run.homotopy_step(tmp_path, 2))["states"], last["states"])
     assert np.abs(first["controls"][:, 16:]).max() > 0.5 and np.abs(last["controls"][:, 16:]).max() <= 0.5
-    again, info2 = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0,
+    again, info2 = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, backoff_steps=0,
                                      schedule=schedule, resume=True)
     assert info2["homotopy"] == info["homotopy"]  # both steps read back, none re-made
     np.testing.assert_allclose(again["qpos"], sol["qpos"])
     # another second step: the first step's kept end is where it goes on, the second re-made
     other = ((1.0, 0.0), (0.4, 1.0))
-    _, info3 = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=other,
+    _, info3 = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, backoff_steps=0, schedule=other,
                                  resume=True)
     assert info3["homotopy"][0] == info["homotopy"][0]
     assert (info3["homotopy"][1]["range"], info3["homotopy"][1]["share"]) == (0.4, 1.0)
     assert [(e["range"], e["share"]) for e in read_json(tmp_path / "homotopy.json")["homotopy"]] == list(other)
     with pytest.raises(ValueError, match="this stage asks for \\[\\(0.5, 0.0, 0.5\\)\\]: use another folder"):
-        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=((0.5, 0.0),),
+        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, backoff_steps=0, schedule=((0.5, 0.0),),
                           resume=True)
     old = read_json(tmp_path / "homotopy.json")  # session 22's logs: no root range, the root's motors with the joints'
     for entry in old["homotopy"]:
         del entry["root_range"]
     write_json(tmp_path / "homotopy.json", old)
-    _, info_old = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0,
+    _, info_old = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, backoff_steps=0,
                                     schedule=other, resume=True)
     assert len(info_old["homotopy"]) == 2 and "root_range" not in info_old["homotopy"][1]  # both read back
 
@@ -212,7 +212,7 @@ def test_run_mapping_starts_the_homotopy_at_the_run(model, tmp_path):
     """``mapping="run"``: every step at the run's speed and step time within Appendix B's bounds, the mapping
     recorded, and a resume with the other mapping refused."""
     schedule = ((1.0, 1.0), (0.5, 1.0, 0.0))
-    sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule,
+    sol, info = jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, backoff_steps=0, schedule=schedule,
                                   mapping="run")
     run_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
     assert info["mapping"] == "run" and read_json(tmp_path / "homotopy.json")["mapping"] == "run"
@@ -224,12 +224,51 @@ def test_run_mapping_starts_the_homotopy_at_the_run(model, tmp_path):
     assert np.all(sol["qpos"] >= qpos[0] - 1e-9) and np.all(sol["qpos"] <= qpos[1] + 1e-9)  # Appendix B's
     assert jog_run.checked_schedule(jog_run.SCHEDULES["run"])[0] == (1.0, 1.0, 1.0)
     with pytest.raises(ValueError, match="homotopy of the 'run' mapping, this stage asks for 'slip'"):
-        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule,
+        jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, iterations=0, backoff_steps=0, schedule=schedule,
                           resume=True)
     with pytest.raises(ValueError, match="mapping must be one of"):
         jog_run.jog_stage(model, n_nodes=12, threads=1, folder=tmp_path, mapping="walk")
     with pytest.raises(ValueError, match="jog_mapping must be one of"):
         max_speed.ChainSettings(jog_mapping="run")  # the walk's chain has no jog stage
+
+
+def test_an_infeasible_motor_free_end_backs_off_in_speed_and_resumes(model, tmp_path):
+    """With no restoration iterations the motor-free end is not feasible: it is restored 0.15 m/s slower
+    twice, the step time held and x_n / t_f at each speed, every end kept; a resume reads them back
+    (none re-made), one asking for more back-offs goes on from the last, another step is refused, and
+    a stage.json written before back-offs gives the motor-free end."""
+    schedule = ((1.0, 1.0), (0.5, 1.0, 0.0))
+    kwargs = dict(n_nodes=12, threads=1, folder=tmp_path, iterations=0, schedule=schedule, mapping="run")
+    sol, info = jog_run.jog_stage(model, **kwargs, backoff=0.15, backoff_steps=2)
+    run_time = 0.5 / max_speed.RUN_STRIDE_FREQUENCY
+    assert not info["motor_free"]["feasible"] and info["motor_free"]["speed"] == pytest.approx(max_speed.RUN_SPEED)
+    assert [e["speed"] for e in info["backoff"]] == [3.0, 2.85] and info["speed"] == 2.85 and info["run_speed"] == 3.15
+    assert all(e["step_time"] == pytest.approx(run_time) for e in info["backoff"])
+    assert info["feasible"] == info["backoff"][-1]["feasible"] and info["max_defect"] == info["backoff"][-1]["max_defect"]
+    assert sol["t"][-1] == pytest.approx(run_time)
+    assert (sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1] == pytest.approx(2.85, rel=1e-6)
+    for v in (None, 3.0, 2.85):
+        assert jog_run.backoff_file(tmp_path, v).is_file()
+    np.testing.assert_array_equal(read_solution(jog_run.backoff_file(tmp_path, 2.85))["qpos"], sol["qpos"])
+    before = jog_run.backoff_file(tmp_path, 2.85).stat().st_mtime_ns
+    again, info2 = jog_run.jog_stage(model, **kwargs, backoff=0.15, backoff_steps=2, resume=True)
+    assert info2["backoff"] == info["backoff"] and jog_run.backoff_file(tmp_path, 2.85).stat().st_mtime_ns == before
+    np.testing.assert_array_equal(again["qpos"], sol["qpos"])
+    _, info3 = jog_run.jog_stage(model, **kwargs, backoff=0.15, backoff_steps=3, resume=True)
+    assert info3["backoff"][:2] == info["backoff"] and info3["backoff"][2]["speed"] == 2.7
+    with pytest.raises(ValueError, match="back-offs of 0.15 m/s from 3.15 m/s, this stage asks for 0.1 m/s"):
+        jog_run.jog_stage(model, **kwargs, backoff=0.1, backoff_steps=3, resume=True)
+    # a stage written before back-offs: its solution (the motor-free end) and stage.json, no backoff.json
+    write_solution(tmp_path / "solution.npz", **read_solution(jog_run.backoff_file(tmp_path)))
+    old = {k: v for k, v in info["motor_free"].items()} | {"homotopy": info["homotopy"]}
+    write_json(tmp_path / "stage.json", old)
+    (tmp_path / "backoff.json").unlink()
+    _, info4 = jog_run.jog_stage(model, **kwargs, backoff=0.15, backoff_steps=1, resume=True)
+    assert info4["motor_free"] == info["motor_free"] and [e["speed"] for e in info4["backoff"]] == [3.0]
+    with pytest.raises(ValueError, match="backoff >= 0 m/s and backoff_steps a count"):
+        jog_run.jog_stage(model, **kwargs, backoff=float("nan"))
+    with pytest.raises(ValueError, match="backoff must be a speed step"):
+        max_speed.ChainSettings(run_source="jog", backoff=-0.1)
 
 
 @pytest.mark.parametrize("schedule", [(1.0, 0.5), ((0.5, 0.0), (1.0, 0.0)), ((1.0, 0.5), (0.5, 0.0)),
@@ -262,7 +301,10 @@ def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
     args.out, args.quick, args.video = tmp_path, True, None
     alone = max_speed.run(args)
     assert alone["stopped_after"] == "jog" and set(alone["stages"]) == {"jog"} and not (tmp_path / "run").exists()
-    assert alone["jog"]["speed"] == pytest.approx(max_speed.RUN_SPEED, rel=1e-6)
+    # --quick's motor-free end is not feasible (no restoration iterations): one back-off, 0.15 m/s slower
+    backed_off = max_speed.RUN_SPEED - max_speed.BACKOFF
+    assert alone["jog"]["speed"] == pytest.approx(backed_off, rel=1e-6)
+    assert [e["speed"] for e in alone["stages"]["jog"]["backoff"]] == [pytest.approx(backed_off)]
     assert read_json(tmp_path / "summary.json")["stopped_after"] == "jog"
     walk_args = parser.parse_args(["--threads", "1", "--stop-after", "jog"])
     walk_args.out, walk_args.quick, walk_args.video = tmp_path / "walk_chain", True, None
@@ -276,9 +318,11 @@ def test_max_speed_chain_starts_its_run_from_the_jog(tmp_path):
     jog = read_json(tmp_path / "jog" / "stage.json")
     assert [(e["range"], e["share"], e["root_range"]) for e in jog["homotopy"]] == list(
         jog_run.checked_schedule(jog_run.RESIDUAL_SCHEDULE))
-    assert jog["speed"] == pytest.approx(max_speed.RUN_SPEED)  # the jog stage ends at the run's speed
+    assert jog["run_speed"] == pytest.approx(max_speed.RUN_SPEED)  # the homotopy ends at the run's speed
     assert read_json(tmp_path / "run" / "continuation.json")["run_source"] == "jog"
-    assert summary["stages"]["run"]["continuation"][0]["speed"] == pytest.approx(max_speed.RUN_SPEED)  # one step
+    run = summary["stages"]["run"]["continuation"]
+    assert len(run) == 1 and run[0]["speed"] == pytest.approx(backed_off)  # one step, at the jog stage's end
+    assert run[0]["step_time"] == pytest.approx(jog["step_time"])
     args.jog_mapping = "run"  # the stages were made from the jog's own step
     with pytest.raises(ValueError, match="jog_mapping='slip', this chain asks for jog_mapping='run'"):
         max_speed.run(args)

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from gait_envs.io import read_solution, write_json
 from gait_envs.models import body_weight, load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, set_contact_points, standing_state
 from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral, solution_guess
@@ -67,6 +68,12 @@ def test_run_problem_prescribes_speed_and_stride_frequency(model):
     assert p.state_upper[1, p.layout.state("qpos.x")] == pytest.approx(2 * max_speed.RUN_SPEED * step_time)
     sprint = max_speed.sprint_problem(model, n_nodes=8, substeps=2, step_length=1.2)
     assert not sprint.trajectory_constraints and sprint.final_time_bounds == max_speed.SPRINT_FINAL_TIME
+    # a run verified at its own speed and step time (max_speed.verify_run's problem): 2.85 m/s, 0.3623 s
+    slower = max_speed._run_factory(model, n_nodes=8, substeps=2, final_time_max=step_time, speed=2.85)
+    (c,) = slower.trajectory_constraints
+    assert c.lower == pytest.approx([2.85]) and c.upper == pytest.approx([2.85])
+    assert slower.final_time_bounds == pytest.approx((step_time, step_time))
+    assert slower.state_upper[1, slower.layout.state("qpos.x")] == pytest.approx(2 * 2.85 * step_time)
 
 
 def test_flight_clearance_holds_the_feet_off_the_floor_where_a_run_flies(model):
@@ -632,7 +639,13 @@ def test_quick_flight_stage_starts_the_sprint(quick_run, tmp_path):
     assert [c["liftoff"] for c in stopped["stages"]["flight"]["continuation"]] == [1.0]
     assert summary["stages"]["flight"]["liftoffs"] == [1.0, 0.8]
     assert summary["stages"]["sprint"]["guess"] == "flight" and (tmp_path / "flight" / "solution.npz").is_file()
-    assert summary["flight"]["speed"] >= max_speed.RUN_SPEED - 0.1 and np.isfinite(summary["speed"])
+    # not feasible with no restoration iterations: one back-off (QUICK's), 0.15 m/s slower than the run; the
+    # resumed (infeasible) stage went on from that end at its speed, and backed off once more
+    (first,), (backoff,) = stopped["stages"]["flight"]["backoff"], summary["stages"]["flight"]["backoff"]
+    assert first["speed"] == pytest.approx(summary["run"]["speed"] - max_speed.BACKOFF, abs=1e-5)
+    assert backoff["speed"] == pytest.approx(first["speed"] - max_speed.BACKOFF, abs=1e-5)
+    assert summary["stages"]["flight"]["end"] == "backoff" and summary["stages"]["flight"]["speed"] == backoff["speed"]
+    assert summary["flight"]["speed"] == pytest.approx(backoff["speed"], rel=1e-3) and np.isfinite(summary["speed"])
     args.out = out
     with pytest.raises(ValueError, match="solved from the run stage"):
         max_speed.run(args)
@@ -906,3 +919,30 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
         assert row["change_percent"] == pytest.approx(100 * (row["speed"] / summary["baseline_speed"] - 1))
         assert not row["feasible"] or row["max_defect"] <= 1e-6
     assert (tmp_path / "fig5-4_5-6_plantarflexor.png").is_file()
+
+
+def test_flight_stage_from_a_run_cut_at_its_swing_landing(tmp_path):
+    """``flight_heel_strike``: the flight stage starts from the run cut where its swing foot lands (the
+    2.85 m/s jog-chain step of results/max-speed-jog-s25 lands at node 43 of 49), at the run's own speed
+    and step time, and its infeasible end backs off in speed; the node is recorded, and a resume that
+    would cut elsewhere is refused.  No restoration or IPOPT iterations: what the stage starts from and
+    the order of its parts are tested, not its solve."""
+    from gait_envs.studies.musculo_step import rephased
+
+    model = max_speed.sprint_model()
+    run = read_solution("results/max-speed-jog-s25/speed_2.85.npz")
+    run.pop("model")
+    settings = replace(max_speed.QUICK, nodes=50, flight_liftoffs=(1.0,), run_iterations=0, flight_heel_strike=True)
+    sol, info = max_speed.flight_run(model, run, settings, threads=2, folder=tmp_path)
+    cut = rephased(model, run, 43)
+    assert info["heel_strike_node"] == 43
+    np.testing.assert_allclose(sol["qpos"][0, :3], cut["qpos"][0, :3], atol=1e-3)  # x, hip height, trunk
+    # not feasible with no iterations: restored 0.15 m/s slower once (QUICK's back-off), the step time held
+    assert [e["speed"] for e in info["backoff"]] == [2.7] and info["speed"] == 2.7 and not info["feasible"]
+    assert info["end"] == "backoff" and info["max_defect"] == info["backoff"][0]["max_defect"]
+    assert (sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1] == pytest.approx(2.7, rel=1e-3)
+    assert sol["t"][-1] == pytest.approx(run["t"][-1])
+    write_json(tmp_path / "stage.json", info)
+    with pytest.raises(ValueError, match="started from the run cut at node 43, this chain cuts it at node 49"):
+        max_speed._check_flight_cut(tmp_path, model, run, replace(settings, flight_heel_strike=False), True)
+    max_speed._check_flight_cut(tmp_path, model, run, settings, True)  # the same cut: read back

@@ -3,12 +3,13 @@ bounds."""
 from __future__ import annotations
 
 import casadi as ca
+import mujoco
 import numpy as np
 import pytest
 
 from gait_envs.models import MUSCULO_BIPED, load_model
 from gait_envs.models.musculo import MUSCLES, standing_state
-from gait_envs.optimizers import Guess, MultipleShooting
+from gait_envs.optimizers import Guess, MultipleShooting, StateLayout
 from gait_envs.studies.musculo_step import DEG, step_problem, symmetry
 
 STEP = 1.39  # m, a step length of the guess
@@ -204,3 +205,50 @@ def test_eccentric_limit_reads_where_the_eccentric_damper_engages(problem):
     np.testing.assert_allclose(jac[:, col], fd, rtol=1e-4, atol=1e-6)
     assert np.count_nonzero(jac[:, col]) == np.count_nonzero(fd) >= 1 and np.all(jac[:16 * 2, col] == 0)
     shooting.close()
+
+
+def test_a_step_cut_at_another_node_is_the_same_periodic_step():
+    """``rephased`` at the 2.85 m/s jog-chain step's left landing (node 43, results/max-speed-jog-s25): the
+    same intervals, so its defects stay those of the step (4.5e-10) and it is periodic; its right heel
+    is on the floor at node 0; cut back at the complementary node it is the step again."""
+    from gait_envs.io import read_solution
+    from gait_envs.optimizers import solution_guess, solution_substeps
+    from gait_envs.studies import max_speed
+    from gait_envs.studies.musculo_step import ContactPointHeights, periodicity_violation, rephased, swing_landing
+
+    model = max_speed.sprint_model()
+    sol = read_solution("results/max-speed-jog-s25/speed_2.85.npz")
+    sol.pop("model")
+    n, tf = len(sol["t"]), float(sol["t"][-1])
+    assert swing_landing(model, sol["qpos"]) == 43  # the left heel is in the floor from node 43 on
+    cut = rephased(model, sol, 43)
+    assert swing_landing(model, cut["qpos"]) == n - 1  # heel strike to heel strike
+    assert cut["qpos"][0, 0] == 0.0 and cut["qpos"][-1, 0] == pytest.approx(sol["qpos"][-1, 0], rel=1e-12)
+    for s in (sol, cut):  # each at its own RK4 steps
+        problem = max_speed.run_problem(model, n_nodes=n, substeps=solution_substeps(s), speed=2.85,
+                                        stride_frequency=0.5 / tf)
+        shooting, g = MultipleShooting(problem, threads=1), solution_guess(s)
+        try:
+            defects = shooting.defects(shooting.scale(shooting.pack(g.final_time, g.states, g.controls)))
+        finally:
+            shooting.close()
+        assert np.abs(defects).max() < 1e-9
+        assert periodicity_violation(problem, g.states) < 1e-12
+    heights, data = ContactPointHeights(model), mujoco.MjData(model)
+
+    def right_heel(qpos):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        return heights(model, data)[0]
+
+    assert right_heel(cut["qpos"][0]) < 0.0 < right_heel(sol["qpos"][43])  # the landing foot is now the right
+    # cut again at the complementary node: the step after the original, i.e. the original with the legs swapped
+    back, mirror = rephased(model, cut, n - 1 - 43), symmetry(StateLayout(model))
+    np.testing.assert_allclose(np.hstack([back["qpos"], back["qvel"], back["act"]]),
+                               mirror(np.hstack([sol["qpos"], sol["qvel"], sol["act"]])), rtol=0, atol=1e-12)
+    twin = {"R": "L", "L": "R"}
+    swapped = [model.actuator(name[:-1] + twin[name[-1]]).id for name in (model.actuator(u).name for u in range(model.nu))]
+    np.testing.assert_array_equal(back["ctrl"], sol["ctrl"][:, swapped])
+    np.testing.assert_array_equal(back["timestep"], sol["timestep"])
+    with pytest.raises(ValueError, match="node must be an inner node 1..48"):
+        rephased(model, sol, n - 1)

@@ -23,7 +23,9 @@ Every continuation from the reflex walk stalls where the walk would have to beco
    run within Appendix B's bounds (``RUN_SCHEDULE``).
 
 The end is a periodic step of the sprint model at the run's speed and step time within Appendix B's
-bounds, where ``max_speed.periodic_run`` would take the walk; its IPOPT starts there.  At the jog's
+bounds, where ``max_speed.periodic_run`` would take the walk; its IPOPT starts there.  Where that end is
+not feasible it is restored slower, the step time held (``max_speed.slower_run``, ``max_speed.BACKOFF`` m/s at a
+time), until one is: the chain's run stage is then at that speed.  At the jog's
 own speed the muscles cannot carry the step: with the motors below 2.5 % of their range the
 restorations creep (docs/model-notes.md, "Session 21"); at the run's the step is feasible with them at
 2.5 % (``results/max-speed-jog-s22``), and with the root's removed and the joints' at 1.25 %, all at the
@@ -44,11 +46,11 @@ from gait_envs import muscle as hill
 from gait_envs.contact import ContactParameters
 from gait_envs.controllers.jog import run_jog
 from gait_envs.gait import REPLAY_SUBSTEPS, resimulate
-from gait_envs.io import read_json, write_json
+from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import (RESIDUAL_PREFIX, SIDES, SLIP_BIPED, apply_edits, body_mass, load_model,
                               load_model_with_residuals)
 from gait_envs.models.musculo import JOINTS, LEG_JOINTS, MUSCULO_BIPED, set_contact_points
-from gait_envs.optimizers import Guess, MultipleShooting
+from gait_envs.optimizers import Guess, MultipleShooting, solution_guess
 from gait_envs.optimizers.feasibility import reseat
 from gait_envs.optimizers.shooting import solution_arrays
 from gait_envs.studies import max_speed as ms
@@ -382,6 +384,12 @@ def _restored(model: mujoco.MjModel, guess: Guess, bounds, *, speed: float, n_no
         raise
 
 
+def backoff_file(folder: Path, speed: float | None = None) -> Path:
+    """A jog stage's motor-free end at the run (``speed`` None: motor_free.npz) or a back-off's end at
+    ``speed`` [m/s] (backoff/speed_V.npz), in the solution format."""
+    return Path(folder) / ("motor_free.npz" if speed is None else f"backoff/speed_{speed:g}.npz")
+
+
 def checked_schedule(schedule) -> tuple[tuple[float, float, float], ...]:
     """``schedule`` as (residual range, share, root range) steps (a (range, share) pair's root range is its
     range), or a ValueError naming what is wrong: ranges in (0, 1], root ranges in [0, 1] (0: the root's
@@ -423,7 +431,8 @@ def homotopy_step(folder: Path, k: int) -> Path:
 
 def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path, iterations: int = HOMOTOPY_ITERATIONS,
               edits=(), resume: bool = False, distance: float = JOG_DISTANCE, schedule=None, mapping: str = "slip",
-              speed: float = ms.RUN_SPEED, stride_frequency: float = ms.RUN_STRIDE_FREQUENCY) -> tuple[dict, dict]:
+              speed: float = ms.RUN_SPEED, stride_frequency: float = ms.RUN_STRIDE_FREQUENCY,
+              backoff: float = ms.BACKOFF, backoff_steps: int = ms.BACKOFF_STEPS) -> tuple[dict, dict]:
     """The max-speed chain's ``jog`` stage on the sprint model ``model`` (with ``edits``): the jog's step
     mapped (``mapped_guess``; with ``mapping`` "run" scaled to ``speed`` and 1 / (2 ``stride_frequency``)
     first, ``JogStep.scaled``), restored with residual motors at each (range, share, root range) of
@@ -431,13 +440,20 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
     iterations each, stopped where they creep, then ``max_speed.finish_step``), the step stretched
     (``max_speed.run_guess``) ``share`` of the way from the jog's speed and step time to ``speed`` and
     1 / (2 ``stride_frequency``), its bounds from those widened to hold the mapped step to Appendix B's;
-    then without the motors on ``model``.  Each homotopy
-    step's end and the log go to ``folder`` (homotopy.npz, the last, and ``homotopy_step``'s file of each;
-    homotopy.json); with ``resume`` the homotopy goes on after the last step written that ``schedule``
-    shares (from its kept end, where the written homotopy goes on differently) and was mapped alike.
-    (solution, info)."""
+    then without the motors on ``model``; where that end is not feasible, restored ``backoff`` m/s slower
+    (``max_speed.slower_run``, the step time held) at each of at most ``backoff_steps`` back-offs until one is.
+    Each homotopy step's end and the log go to ``folder`` (homotopy.npz, the last, and ``homotopy_step``'s
+    file of each; homotopy.json), the motor-free end and each back-off's to ``backoff_file``'s, their log
+    to backoff.json; with ``resume`` the homotopy goes on after the last step written that ``schedule``
+    shares (from its kept end, where the written homotopy goes on differently) and was mapped alike, and
+    where it was all read back the back-off goes on after its last end (a stage.json written before
+    back-offs: its infeasible solution.npz is the motor-free end).  (solution, info): the last end's,
+    its ``speed`` and ``step_time`` those it reached."""
     if mapping not in ms.JOG_MAPPINGS:
         raise ValueError(f"mapping must be one of {ms.JOG_MAPPINGS}, got {mapping!r}")
+    if not (np.isfinite(backoff) and backoff >= 0 and float(backoff_steps).is_integer() and backoff_steps >= 0):
+        raise ValueError(f"a jog stage needs backoff >= 0 m/s and backoff_steps a count >= 0, got {backoff!r} and "
+                         f"{backoff_steps!r}")
     schedule = checked_schedule(SCHEDULES[mapping] if schedule is None else schedule)
     begun = time.perf_counter()
     step = jog_step(distance)
@@ -454,7 +470,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
 
     guess, share = mapped, 0.0
     checkpoint, record = folder / "homotopy.npz", folder / "homotopy.json"
-    log = []
+    log, read_back = [], False
     if resume and record.is_file() and checkpoint.is_file():
         saved_record = read_json(record)
         if recorded_mapping(saved_record) != mapping:
@@ -476,6 +492,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
                   f"going on from {kept} (steps {common + 1}-{len(done)} re-made)", flush=True)
         log = log[:common]
         share = schedule[common - 1][1]
+        read_back = common == len(schedule)
         print(f"jog: {len(log)} of {len(schedule)} homotopy steps read from {folder}", flush=True)
     residual = residual_model(gears, edits)
     print(f"jog: step of {step.t[-1]:.3f} s at {step.speed:.2f} m/s ({mapping} mapping); residual gears "
@@ -508,17 +525,61 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
             path.with_suffix(".tmp.npz").replace(path)
         write_json(record, {"homotopy": log, "gears": gears.tolist(), "mapping": mapping})
     v, tf, bounds = target(share)
-    muscles = np.setdiff1d(np.arange(residual.nu), residual_columns(residual))
-    end, shooting, record_end = _restored(model, Guess(guess.final_time, guess.states, guess.controls[:, muscles]),
-                                          bounds, speed=v, n_nodes=n_nodes, threads=threads, iterations=iterations)
-    sol = solution_arrays(shooting, end.w)
-    shooting.close()
+    saved = _saved_backoff(folder, v, backoff) if read_back else None
+    if saved is None:
+        muscles = np.setdiff1d(np.arange(residual.nu), residual_columns(residual))
+        end, shooting, record_end = _restored(model, Guess(guess.final_time, guess.states, guess.controls[:, muscles]),
+                                              bounds, speed=v, n_nodes=n_nodes, threads=threads, iterations=iterations)
+        sol = solution_arrays(shooting, end.w)
+        shooting.close()
+        motor_free = {"speed": v, "step_time": guess.final_time, "feasible": bool(end.converged),
+                      "max_defect": end.max_defect, "max_violation": end.max_violation, "iterations": end.iterations,
+                      **record_end}
+        backoffs = []
+        print(f"jog: without the residual motors: {'feasible' if end.converged else 'not feasible'} "
+              f"(max violation {max(end.max_defect, end.max_violation):.1e})", flush=True)
+        write_solution(backoff_file(folder), model=MUSCULO_BIPED, **sol)
+        write_json(folder / "backoff.json", {"backoff_step": backoff, "motor_free": motor_free, "backoff": backoffs})
+    else:
+        motor_free, backoffs = saved["motor_free"], saved["backoff"]
+        sol = read_solution(backoff_file(folder, backoffs[-1]["speed"] if backoffs else None))
+        sol.pop("model", None)  # solution arrays, as a restoration's
+        print(f"jog: the motor-free end and {len(backoffs)} back-offs read from {folder}", flush=True)
+    last = backoffs[-1] if backoffs else motor_free
+    while (not last["feasible"] and backoff > 0 and len(backoffs) < backoff_steps
+           and round(v - (len(backoffs) + 1) * backoff, 6) > 0):
+        slower = round(v - (len(backoffs) + 1) * backoff, 6)
+        sol, _, last = ms.slower_run(model, solution_guess(sol), slower, threads=threads, iterations=iterations)
+        backoffs.append(last)
+        write_solution(backoff_file(folder, slower), model=MUSCULO_BIPED, **sol)
+        write_json(folder / "backoff.json", {"backoff_step": backoff, "motor_free": motor_free, "backoff": backoffs})
     info = {"source": "PD jog of the SLIP biped (studies.jog), one step mapped (studies.jog_run)",
-            "jog_distance": distance, "mapping": mapping, "jog_speed": jog_speed, "jog_step_time": jog_time, "speed": v,
-            "step_time": guess.final_time, "share": share,
-            "feasible": bool(end.converged), "max_defect": end.max_defect, "max_violation": end.max_violation,
-            "iterations": end.iterations, "gears": gears.tolist(), "homotopy": log, **record_end,
-            "wall_time": time.perf_counter() - begun}
-    print(f"jog: without the residual motors: {'feasible' if end.converged else 'not feasible'} "
-          f"(max violation {max(end.max_defect, end.max_violation):.1e})", flush=True)
+            "jog_distance": distance, "mapping": mapping, "jog_speed": jog_speed, "jog_step_time": jog_time,
+            "share": share, "gears": gears.tolist(), "homotopy": log, **last, "run_speed": v, "motor_free": motor_free,
+            "backoff_step": backoff, "backoff": backoffs, "wall_time": time.perf_counter() - begun}
     return sol, info
+
+
+def _saved_backoff(folder: Path, speed: float, backoff: float) -> dict | None:
+    """The motor-free end's and back-offs' log of a jog stage in ``folder`` whose homotopy was read back
+    whole, ending at ``speed``: backoff.json (refused if made with another ``backoff`` step or at another
+    speed), else a stage.json written before back-offs existed, whose solution.npz is the motor-free end
+    (kept as ``backoff_file``'s); None if neither."""
+    record, stage_record = folder / "backoff.json", folder / "stage.json"
+    if record.is_file():
+        saved = read_json(record)
+        if saved["motor_free"]["speed"] != speed or (saved["backoff"] and saved["backoff_step"] != backoff):
+            raise ValueError(f"{record} holds back-offs of {saved['backoff_step']!r} m/s from "
+                             f"{saved['motor_free']['speed']!r} m/s, this stage asks for {backoff!r} m/s from "
+                             f"{speed!r} m/s: use the same --backoff, or another folder")
+        return saved
+    if not (stage_record.is_file() and (folder / "solution.npz").is_file()):
+        return None
+    old = read_json(stage_record)
+    if "motor_free" in old or old["speed"] != speed:
+        return None
+    keys = ("speed", "step_time", "feasible", "max_defect", "max_violation", "iterations", "timestep", "timestep_max",
+            "stiffest_rate_nodes", "stiffest_rate", "rk4_stability_ratio", "eccentric_cap_nodes", "eccentric_excess_max")
+    motor_free = {k: old[k] for k in keys if k in old}
+    write_solution(backoff_file(folder), **read_solution(folder / "solution.npz"))
+    return {"backoff_step": backoff, "motor_free": motor_free, "backoff": []}

@@ -15,6 +15,11 @@ guesses (§5.2.3):
    (widened) bounds to the run's, then IPOPT;
 4. from that run, the step that maximises the mean forward hip speed at the nodes (eq. 5.14).
 
+With ``--run-source jog`` a step made from the Ch. 3 PD jog (``studies.jog_run``) replaces stages 1-2 and
+the run continuation: the run stage re-seats the jog stage's end and runs IPOPT at that end's speed and
+step time (the run's, or slower where the stance soleus could not carry the run and the jog stage backed
+off, ``--backoff``).
+
 From an infeasible start each optimisation stage restores feasibility first (Levenberg-Marquardt,
 then restarted IPOPT bursts if that stops short), then runs IPOPT from the first feasible point;
 each stage ends with a Newton projection of its last (or best near-feasible) iterate; the optimum
@@ -53,7 +58,8 @@ from gait_envs.optimizers.feasibility import Projection, project, reseat, restor
 from gait_envs.optimizers.ipopt import default_threads
 from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies.musculo_step import (ContactPointHeights, EccentricLimit, FlightClearance, loophole_audit,
-                                           periodicity_violation, replay, step_measures, step_problem)
+                                           periodicity_violation, rephased, replay, step_measures, step_problem,
+                                           swing_landing)
 from gait_envs.studies.reflex_walk import stance_starts
 
 N_NODES = 50  # thesis: 50 nodes per step (3301 variables with one excitation per node)
@@ -82,6 +88,12 @@ FINISH_CONTRACTION = 0.1  # a fall slower than this: Newton has stopped convergi
 STEP_SCHEDULES = ("time", "length")  # what the run continuation moves evenly from the walk's to the run's
 RUN_SOURCES = ("walk", "jog")  # where the run continuation starts: the reflex walk, or the PD jog (studies.jog_run)
 JOG_MAPPINGS = ("slip", "run")  # the jog stage maps the jog's own step, or that step scaled to the run's (jog_run)
+# the jog stage's motor-free end and the flight stage's end, where not feasible, restored this much slower (m/s, the
+# step time held, ``slower_run``) at each of at most BACKOFF_STEPS back-offs: the jog's at the run's 3.15 m/s stops at
+# 4.3e-4 (the stance soleus cannot carry the step), at 3.0 m/s at 6.5e-5, at 2.85 m/s it is feasible
+# (results/max-speed-jog-s25, docs/model-notes.md "Session 25")
+BACKOFF = 0.15
+BACKOFF_STEPS = 3
 # chain options a run continuation and its run stage record, with their CLI flag and the value a file
 # written before the option existed was made with
 RECORDED_OPTIONS = (("run_liftoff", "--run-liftoff", None), ("step_schedule", "--step-schedule", "time"),
@@ -114,13 +126,17 @@ class ChainSettings:
     flight_liftoffs: tuple[float, ...] = ()  # the flight stage's liftoffs (shares of the step; (): no flight stage)
     run_liftoff: float | None = None  # the run continuation's FlightClearance liftoff (share of the step; None: none)
     flight_clearance_steps: int = 0  # > 0: the flight stage's last liftoff met in this many steps of clearance_schedule
+    flight_heel_strike: bool = False  # the flight stage starts from the run cut at its swing foot's landing
     step_schedule: str = "time"  # the run continuation moves the step time ("time") or length ("length") evenly
     run_source: str = "walk"  # the run continuation starts from the reflex walk ("walk") or the PD jog ("jog")
     jog_mapping: str = "slip"  # the jog stage's step: the jog's own ("slip") or scaled to the run's ("run")
+    backoff: float = BACKOFF  # m/s: an infeasible jog or flight stage end restored this much slower (0: not)
+    backoff_steps: int = BACKOFF_STEPS  # ... at most this many times
 
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
-                  self.sprint_iterations, self.burst - 1, self.speed_steps, self.flight_clearance_steps)
+                  self.sprint_iterations, self.burst - 1, self.speed_steps, self.flight_clearance_steps,
+                  self.backoff_steps)
         if min(counts) < 0 or not all(float(c).is_integer() for c in counts):
             raise ValueError(f"ChainSettings needs nodes >= 2, continuation_steps >= 1 and iteration counts >= 0, "
                              f"got {self!r}")
@@ -137,6 +153,9 @@ class ChainSettings:
         if self.jog_mapping not in JOG_MAPPINGS or (self.jog_mapping != "slip" and self.run_source != "jog"):
             raise ValueError(f"ChainSettings.jog_mapping must be one of {JOG_MAPPINGS} (other than 'slip' only with "
                              f"run_source 'jog'), got {self.jog_mapping!r} with run_source {self.run_source!r}")
+        if not (np.isfinite(self.backoff) and 0 <= self.backoff < RUN_SPEED):
+            raise ValueError(f"ChainSettings.backoff must be a speed step in [0, {RUN_SPEED:g}) m/s, "
+                             f"got {self.backoff!r}")
         if self.step_schedule not in STEP_SCHEDULES:
             raise ValueError(f"ChainSettings.step_schedule must be one of {STEP_SCHEDULES}, got {self.step_schedule!r}")
         if self.run_liftoff is not None and not (np.isfinite(self.run_liftoff) and 0 < self.run_liftoff <= 1):
@@ -150,7 +169,7 @@ INFEASIBLE_SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6)
 # A pipeline check, not a solve: one IPOPT iteration per stage and no Levenberg-Marquardt steps (each
 # costs a Jacobian, 1 + nx + nu rollouts of the whole step: 15 s at 12 nodes and 0.1 ms on 2 cores).
 QUICK = ChainSettings(nodes=12, continuation_steps=1, restoration_iterations=0, run_iterations=1, sprint_iterations=1,
-                      speed_steps=1, timestep=MAX_TIMESTEP, verify_timestep=0.0)
+                      speed_steps=1, timestep=MAX_TIMESTEP, verify_timestep=0.0, backoff_steps=1)
 WALK_MODEL_NOTE = "walk stage on the 11-point walking model (the reflex walk's own), the contact stage and later on heel and ball"
 THESIS = {  # Ch. 5, nominal maximum-speed sprint (§5.3)
     "speed": 6.10, "stride_length": 2.78, "stride_frequency": 2.19, "peak_grf_bw": 3.96, "contact_fraction": 0.279,
@@ -524,6 +543,48 @@ def restored_step(shooting: MultipleShooting, guess: Guess, bounds: tuple[np.nda
                                                 max_iterations=settings.restoration_iterations), bounds)
 
 
+def slower_run(model, end: Guess, speed: float, *, threads: int, iterations: int,
+               liftoff: float | None = None) -> tuple[dict, Guess, dict]:
+    """(solution arrays, guess, record) of a periodic run ``end`` restored at ``speed`` [m/s] with its step
+    time held (so the step shortens): ``end`` stretched there (``run_guess``), restored on ``run_problem``
+    (with the flight clearance of ``liftoff`` where given) within Appendix B's bounds at the RK4 steps its
+    stiffness asks for (``iterations`` Levenberg-Marquardt iterations, stopped where they creep, then
+    ``finish_step``).  Where the stance soleus cannot carry a step a slower one needs less of it."""
+    if not (np.isfinite(speed) and speed > 0):
+        raise ValueError(f"a slower run needs a speed > 0 m/s, got {speed!r}")
+    started, n_nodes, step_time = time.perf_counter(), len(end.states), end.final_time
+    stretched = run_guess((np.linspace(0.0, step_time, n_nodes), end.states, end.controls), n_nodes=n_nodes,
+                          nq=model.nq, speed=speed, step_time=step_time)
+    problem = run_problem(model, n_nodes=n_nodes, substeps=stable_substeps(model, stretched, n_nodes), speed=speed,
+                          stride_frequency=0.5 / step_time, liftoff=liftoff)
+    shooting = MultipleShooting(problem, threads=threads)
+    try:
+        bounds = (problem.state_lower, problem.state_upper)
+        restored = restore_within(shooting, stretched, bounds, max_iterations=iterations, stall=RESTORATION_STALL)
+        restored, _ = finish_step(shooting, restored, bounds)
+        sol = solution_arrays(shooting, restored.w)
+        guess = Guess(*shooting.unpack(shooting.unscale(restored.w)))
+        record = step_record(shooting, guess)
+    finally:
+        shooting.close()
+    entry = {"speed": speed, "step_time": step_time, "feasible": bool(restored.converged),
+             "max_defect": restored.max_defect, "max_violation": restored.max_violation,
+             "iterations": restored.iterations, "wall_time": time.perf_counter() - started, **record}
+    print(f"slower run: {speed:.3f} m/s, step {step_time:.4f} s: {'feasible' if restored.converged else 'not feasible'}"
+          f" (max defect {restored.max_defect:.1e}, {restored.iterations} iterations, {entry['wall_time']:.0f} s)",
+          flush=True)
+    return sol, guess, entry
+
+
+def backoff_speeds(speed: float, settings: ChainSettings, done: int = 0) -> list[float]:
+    """The speeds [m/s] a back-off from ``speed`` tries after ``done`` of them: ``settings.backoff`` slower
+    each, at most ``settings.backoff_steps``, all above 0 (rounded to 1e-6 m/s)."""
+    if settings.backoff <= 0:
+        return []
+    speeds = [round(speed - k * settings.backoff, 6) for k in range(done + 1, settings.backoff_steps + 1)]
+    return [v for v in speeds if v > 0]
+
+
 def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, float]:
     """How far each state of ``states`` lies outside the problem's bounds (only those that do)."""
     below = (problem.state_lower - states).max(axis=0)
@@ -758,7 +819,7 @@ def lifted_feet(problem: ShootingProblem, guess: Guess, *, height: float = FLIGH
 
 def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folder: Path,
                resume_from: dict | None = None) -> tuple[dict, dict]:
-    """Stage 2b (``settings.flight_liftoffs``): the 3.15 m/s run made to fly.  The run stage's
+    """Stage 2b (``settings.flight_liftoffs``): the run made to fly, at its own speed and step time.  The run stage's
     step keeps the landings of the stretched walking step it came from (``touchdowns_per_stride``
     3: the swing foot taps the floor mid-step and both feet are down at the heel strike), and
     that stalls the sprint's continuation (docs/model-notes.md).  Here the ``FlightClearance`` of
@@ -776,8 +837,16 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
     (0.018 ms), as their interval samples start from nodes off the trajectory."""
     start, log = time.perf_counter(), []
     n_nodes = settings.nodes
+    landing = swing_landing(model, run["qpos"]) if settings.flight_heel_strike else len(run["t"]) - 1
+    if 0 < landing < len(run["t"]) - 1:  # the same step, cut at its swing foot's landing (exact)
+        run = rephased(model, run, landing)
+        print(f"flight: the run cut at node {landing}, where its swing foot lands", flush=True)
     previous = solution_guess(run if resume_from is None else resume_from)
     liftoffs = settings.flight_liftoffs
+    # every problem at the run's own speed and step time (the jog's may be slower), or a resumed end's (a back-off's)
+    own = run if resume_from is None else resume_from
+    step_time = float(own["t"][-1])
+    at_run = {"speed": float(own["qpos"][-1, 0] - own["qpos"][0, 0]) / step_time, "stride_frequency": 0.5 / step_time}
     substeps = (solution_substeps(run) if settings.timestep is None
                 else substeps_for(previous.final_time, n_nodes, settings.timestep))
     steps = settings.flight_clearance_steps
@@ -785,7 +854,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
         depths = walk_depths(model, previous.states, liftoffs[-1])
         for k in range(1, steps):
             problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoffs[-1],
-                                  clearance_lower=clearance_schedule(depths, k / steps))
+                                  clearance_lower=clearance_schedule(depths, k / steps), **at_run)
             shooting = MultipleShooting(problem, threads=threads)
             bounds = (problem.state_lower, problem.state_upper)
             end, reseated = restored_step(shooting, previous, bounds, settings)
@@ -799,7 +868,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
             previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
             shooting.close()
     for liftoff in (liftoffs[:-1] if resume_from is None and not steps else ()):
-        problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoff)
+        problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoff, **at_run)
         shooting = MultipleShooting(problem, threads=threads)
         end = restore(shooting, shooting.check_guess(interior(problem, lifted_feet(problem, previous))),
                       tolerance=PROJECTION_TOLERANCE, max_iterations=settings.restoration_iterations, verbose=True)
@@ -809,14 +878,24 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
         previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
         shooting.close()
-    problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoffs[-1])
+    problem = run_problem(model, n_nodes=n_nodes, substeps=substeps, liftoff=liftoffs[-1], **at_run)
     shooting = MultipleShooting(problem, threads=threads)
     guess = interior(problem, previous if resume_from is not None or steps else lifted_feet(problem, previous))
     sol, info = optimise_stage(shooting, guess, settings=settings, iterations=settings.run_iterations, folder=folder,
                                label="flight")
     shooting.close()
+    backoffs = []
+    for v in [] if info["feasible"] else backoff_speeds(at_run["speed"], settings):
+        sol, _, entry = slower_run(model, solution_guess(sol), v, threads=threads,
+                                   iterations=settings.restoration_iterations, liftoff=liftoffs[-1])
+        backoffs.append(entry)
+        if entry["feasible"]:
+            break
+    if backoffs:  # the stage's end is the last back-off's
+        info.update({k: backoffs[-1][k] for k in ("feasible", "max_defect", "max_violation")}, end="backoff")
     info.update(liftoffs=list(liftoffs), continuation=log, wall_time=time.perf_counter() - start,
-                clearance_steps=steps)
+                clearance_steps=steps, heel_strike_node=landing, speed=backoffs[-1]["speed"] if backoffs else at_run["speed"],
+                backoff=backoffs)
     return sol, info
 
 
@@ -888,6 +967,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --run-source jog, the step the jog stage maps: the jog's own, 3.9 m/s and 0.42 s "
                              "(slip, the default), or that step scaled to the run's speed and step time, every "
                              "homotopy step at the run (run: studies.jog_run.JogStep.scaled)")
+    parser.add_argument("--flight-heel-strike", action="store_true", default=None,
+                        help="start the flight stage from the run cut at the node where its swing foot lands, "
+                             "if that is before t_f (musculo_step.swing_landing, rephased: the same periodic step, "
+                             "heel strike to heel strike as the flight clearance holds it)")
+    parser.add_argument("--backoff", type=float, default=None,
+                        help=f"restore the jog stage's motor-free end (--run-source jog) and the flight stage's end "
+                             f"this much slower [m/s] while it is not feasible, the step time held ({d.backoff:g}; "
+                             f"0: not); the next stage is then at the speed reached")
+    parser.add_argument("--backoff-steps", type=int, default=None,
+                        help=f"the most such back-offs ({d.backoff_steps}; --quick: {QUICK.backoff_steps})")
     parser.add_argument("--step-schedule", choices=STEP_SCHEDULES, default=None,
                         help="what the run continuation moves evenly from the walk's to the run's with the speed: "
                              "the step time (time, the default) or the step length (length: shorter steps on the way)")
@@ -933,7 +1022,8 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
                                                     "run_iterations", "sprint_iterations", "max_wall_time",
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
                                                     "flight_liftoffs", "run_liftoff", "flight_clearance_steps",
-                                                    "step_schedule", "run_source", "jog_mapping")
+                                                    "step_schedule", "run_source", "jog_mapping", "backoff",
+                                                    "backoff_steps", "flight_heel_strike")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
@@ -1137,7 +1227,8 @@ def run(args: argparse.Namespace) -> dict:
         def jog(folder, start):
             return jog_stage(model, n_nodes=n_nodes, threads=threads, folder=folder, edits=args.model_edits or (),
                              resume=args.resume, mapping=settings.jog_mapping,
-                             iterations=HOMOTOPY_ITERATIONS if settings.restoration_iterations else 0)
+                             iterations=HOMOTOPY_ITERATIONS if settings.restoration_iterations else 0,
+                             backoff=settings.backoff, backoff_steps=settings.backoff_steps)
 
         jog_record = out / "jog" / "stage.json"
         made = recorded_mapping(read_json(jog_record)) if args.resume and jog_record.is_file() else None
@@ -1160,18 +1251,25 @@ def run(args: argparse.Namespace) -> dict:
     def contact_stage(folder, start):
         return contact_walk(model, walk_sol, settings, threads=threads, start=start)
 
+    run_settings, run_target = settings, {}
+    if settings.run_source == "jog":  # the run at the jog stage's end (slower where it backed off): re-seated, then IPOPT
+        run_settings = replace(settings, continuation_steps=1)
+        run_target = {"speed": walk_info["speed"], "stride_frequency": 0.5 / walk_info["step_time"]}
+
     def run_stage(folder, start):
         begin = walk_sol
         if start is None and settings.run_source == "walk":  # from the walk on the sprint's contact
             begin, stages["contact"] = stage("contact", out, args.resume, contact_stage)
-        return periodic_run(model, begin, settings, threads=threads, folder=folder, resume=args.resume,
-                            resume_from=start)
+        return periodic_run(model, begin, run_settings, threads=threads, folder=folder, resume=args.resume,
+                            resume_from=start, **run_target)
 
     run_sol, stages["run"] = stage("run", out, args.resume, run_stage)
     if settings.run_source == "walk" and "contact" not in stages and (out / "contact" / "stage.json").is_file():
         stages = {"walk": walk_info, "contact": read_json(out / "contact" / "stage.json"), "run": stages["run"]}
     source, flight_sol = "run", None
     if settings.flight_liftoffs:
+        _check_flight_cut(out / "flight", model, run_sol, settings, args.resume)
+
         def flight_stage(folder, start):
             return flight_run(model, run_sol, settings, threads=threads, folder=folder, resume_from=start)
 
@@ -1210,7 +1308,8 @@ def run(args: argparse.Namespace) -> dict:
         verification = driver.verify(sol, **verify_steps(sol, settings.verify_timestep))
     summary = report(model, sol, build=build, threads=threads, out=out, quick=bool(args.quick),
                      stages=stages, verification=verification, wall_time=time.perf_counter() - clock, video=args.video,
-                     run_sol=run_sol, flight_sol=flight_sol) | {"model_edits": list(args.model_edits or [])}
+                     run_sol=run_sol, flight_sol=flight_sol,
+                     final_time_max=float(guess_sol["t"][-1])) | {"model_edits": list(args.model_edits or [])}
     write_json(out / "summary.json", summary)
     return summary
 
@@ -1261,6 +1360,19 @@ def _refuse_other_options(saved: dict, settings: ChainSettings, what: str) -> No
                              f"{option}, or another --out")
 
 
+def _check_flight_cut(folder: Path, model, run_sol: dict, settings: ChainSettings, resume: bool) -> None:
+    """With ``resume``, a flight stage in ``folder`` that started from the run cut at another node than
+    this chain's (``--flight-heel-strike``) is an error, not a read-back (a stage written before the
+    option started at the run's own first node)."""
+    if resume and (folder / "stage.json").is_file():
+        last = len(run_sol["t"]) - 1
+        made = read_json(folder / "stage.json").get("heel_strike_node", last)
+        asked = swing_landing(model, run_sol["qpos"]) if settings.flight_heel_strike else last
+        if made != asked:
+            raise ValueError(f"{folder} started from the run cut at node {made}, this chain cuts it at node {asked}: "
+                             f"use the same --flight-heel-strike, or another --out")
+
+
 def _check_sprint_source(folder: Path, source: str, resume: bool) -> None:
     """With ``resume``, a sprint stage in ``folder`` solved from another stage (run or flight) than
     this chain's is an error, not a read-back."""
@@ -1276,19 +1388,37 @@ def _sprint_factory(model, *, n_nodes: int, substeps: int, final_time_max: float
                           final_time_bounds=(SPRINT_FINAL_TIME[0], final_time_max))
 
 
+def _run_factory(model, *, n_nodes: int, substeps: int, final_time_max: float, speed: float):
+    return run_problem(model, n_nodes=n_nodes, substeps=substeps, speed=speed, stride_frequency=0.5 / final_time_max)
+
+
+def verify_run(model, run_sol: dict, *, threads: int, verify_timestep: float | None = None):
+    """``StageDriver.verify`` of a periodic run (``run_problem`` at its own speed and step time, t_f
+    held) at ``verify_steps``' finer RK4 step: is it feasible for finer dynamics, or only at its own?"""
+    step_time = float(run_sol["t"][-1])
+    speed = float(run_sol["qpos"][-1, 0] - run_sol["qpos"][0, 0]) / step_time
+    driver = StageDriver(partial(_run_factory, model, speed=speed), max_timestep=MAX_TIMESTEP, threads=threads,
+                         projection_tolerance=PROJECTION_TOLERANCE)
+    return driver.verify(run_sol, **verify_steps(run_sol, verify_timestep))
+
+
 MEASURES = ("speed", "mean_node_hip_speed", "stride_length", "step_length", "stride_frequency", "step_time",
             "peak_grf_bw", "contact_time", "contact_fraction", "swing_time", "effective_impulse", "propulsive_work",
             "peak_ankle_power", "touchdowns_per_stride")
 
 
 def run_readout(model, run_sol: dict, *, liftoff: float | None = None) -> dict:
-    """The 3.15 m/s run's measures, its objective (the trapezoid integral of the summed squared
+    """A periodic run's measures, its objective (the trapezoid integral of the summed squared
     activations), loophole audit, and the bounds and trajectory constraints active on its problem
-    (``run_problem``, with the run's ``run_liftoff`` or the flight stage's last ``liftoff``)."""
+    (``run_problem`` at its own speed and step time, with the run's ``run_liftoff`` or the flight
+    stage's last ``liftoff``)."""
     fine = replay(model, run_sol, REPLAY_SUBSTEPS)
     measures = step_measures(model, run_sol, fine)
     act = run_sol["act"][:, model.actuator_actadr[np.arange(model.nu)] + 1]
-    problem = run_problem(model, n_nodes=len(run_sol["t"]), substeps=1, liftoff=liftoff)  # the bounds need no step
+    step_time = float(run_sol["t"][-1])
+    problem = run_problem(model, n_nodes=len(run_sol["t"]), substeps=1, liftoff=liftoff,  # the bounds need no step
+                          speed=float(run_sol["qpos"][-1, 0] - run_sol["qpos"][0, 0]) / step_time,
+                          stride_frequency=0.5 / step_time)
     shooting = MultipleShooting(problem, threads=1)
     guess = solution_guess(run_sol)
     w = shooting.scale(shooting.pack(guess.final_time, guess.states, guess.controls))
@@ -1303,15 +1433,17 @@ def run_readout(model, run_sol: dict, *, liftoff: float | None = None) -> dict:
 
 def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, stages: dict, verification,
            wall_time: float, video: Path | None = None, run_sol: dict | None = None,
-           flight_sol: dict | None = None) -> dict:
-    """summary.json's content: the measures of the step, its checks and the active bounds (and
-    ``run_sol``'s and ``flight_sol``'s read-outs); writes solution.npz, the figures and (``video``) an MP4 of a few strides."""
+           flight_sol: dict | None = None, final_time_max: float | None = None) -> dict:
+    """summary.json's content: the measures of the step, its checks and the active bounds on the sprint's
+    problem with t_f <= ``final_time_max`` (the run's step time, as the sprint stage had it; None: the
+    step's own t_f, which is then always listed as at its bound) (and ``run_sol``'s and ``flight_sol``'s
+    read-outs); writes solution.npz, the figures and (``video``) an MP4 of a few strides."""
     from gait_envs.studies.musculo_figures import stride_video, write_all
 
     n = len(sol["t"])
     substeps = solution_substeps(sol)
-    shooting = MultipleShooting(build(n_nodes=n, substeps=substeps, final_time_max=float(sol["t"][-1])),
-                                threads=threads)
+    tf_max = float(sol["t"][-1]) if final_time_max is None else max(final_time_max, float(sol["t"][-1]))
+    shooting = MultipleShooting(build(n_nodes=n, substeps=substeps, final_time_max=tf_max), threads=threads)
     w = shooting.check_guess(solution_guess(sol), tolerance=1e-6)
     defects = shooting.defects(w)
     problem = shooting.problem

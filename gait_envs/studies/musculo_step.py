@@ -182,6 +182,53 @@ def add_eccentric_limit(problem: ShootingProblem) -> None:
                            upper=np.zeros(limit.size(problem.n_nodes)))
 
 
+def swing_landing(model: mujoco.MjModel, qpos: np.ndarray) -> int:
+    """The node from which the swing (left) foot stays on the floor to the step's end (a contact point
+    below it at every node from there; the last node if only there, or if it is not down at the end):
+    where a step that should end at the left heel strike lands early."""
+    heights, data = ContactPointHeights(model), mujoco.MjData(model)
+    n_right = len(heights.sites[0])
+    down = np.zeros(len(qpos), dtype=bool)
+    for k, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        down[k] = bool(np.any(heights(model, data)[n_right:] < 0.0))
+    node = len(qpos) - 1
+    while down[-1] and node > 0 and down[node - 1]:
+        node -= 1
+    return node
+
+
+def rephased(model: mujoco.MjModel, solution: dict, node: int) -> dict[str, np.ndarray]:
+    """The same periodic step cut at another node: one step from ``node`` of ``solution`` (solution
+    arrays of a symmetric step, s_n = mirror(s_1) but for x) into the next, mirrored step, itself
+    mirrored so that the foot which leads at ``node`` is the right one, x from 0.  Nodes, excitations and
+    RK4 steps are those of the same intervals, so the defects are the step's own; e.g. a step whose left
+    foot lands before t_f (``stance_starts``) cut at that landing, heel strike to heel strike as the
+    thesis' step is and as ``FlightClearance`` holds it."""
+    n = len(solution["t"])
+    if not (isinstance(node, (int, np.integer)) and 0 < node < n - 1):
+        raise ValueError(f"node must be an inner node 1..{n - 2} of the {n}-node step, got {node!r}")
+    layout = StateLayout(model)
+    mirror = symmetry(layout)
+    states = np.hstack([solution["qpos"], solution["qvel"], solution["act"]])
+    shift = np.zeros(layout.nx)
+    shift[layout.state("qpos.x")] = states[-1, layout.state("qpos.x")] - states[0, layout.state("qpos.x")]
+    right, left = SIDES
+    swap = {model.actuator(f"{m}_{a}").id: model.actuator(f"{m}_{b}").id for m in MUSCLES for a, b in ((right, left),
+                                                                                                    (left, right))}
+    columns = np.array([swap.get(u, u) for u in range(model.nu)])
+    # nodes node..n-1 of this step, mirrored, then 1..node of the next step (this one's mirror, moved on by
+    # the step length), mirrored back: the leading foot of ``node`` is now the right
+    cut = np.vstack([mirror(states[node:]), states[1:node + 1] + shift])
+    cut[:, layout.state("qpos.x")] -= cut[0, layout.state("qpos.x")]
+    ctrl = np.vstack([solution["ctrl"][node:][:, columns], solution["ctrl"][:node]])
+    timestep = np.concatenate([solution["timestep"][node:], solution["timestep"][:node]])
+    nq, nv = model.nq, model.nv
+    return {"t": solution["t"].copy(), "qpos": cut[:, :nq], "qvel": cut[:, nq:nq + nv], "act": cut[:, nq + nv:],
+            "ctrl": ctrl, "timestep": timestep}
+
+
 def periodicity_violation(problem: ShootingProblem, states: np.ndarray) -> float:
     """max |s_n - mirror(s_1)| over the states the problem's (first) periodicity constrains."""
     periodic = problem.periodicity[0]
