@@ -763,7 +763,8 @@ def test_flight_clearance_steps_meet_the_liftoff_from_the_runs_own_depths(quick_
     depths = max_speed.walk_depths(model, solution_guess(run).states, 0.8)
     monkeypatch.setattr(max_speed, "run_problem", recorded)
     monkeypatch.setattr(max_speed, "lifted_feet", no_lift)
-    settings = replace(max_speed.QUICK, flight_liftoffs=(1.0, 0.8), flight_clearance_steps=3, run_iterations=0)
+    settings = replace(max_speed.QUICK, flight_liftoffs=(1.0, 0.8), flight_clearance_steps=3, run_iterations=0,
+                       backoff=0.0)  # no back-off of its (infeasible) end
     _, info = max_speed.flight_run(model, run, settings, threads=2, folder=tmp_path)
     assert len(lowers) == 3 + 1  # the depths' probe, steps 1 and 2, then the stage's own problem
     for k, lower in ((1, lowers[1]), (2, lowers[2])):
