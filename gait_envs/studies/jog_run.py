@@ -546,13 +546,13 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         sol.pop("model", None)  # solution arrays, as a restoration's
         print(f"jog: the motor-free end and {len(backoffs)} back-offs read from {folder}", flush=True)
     last = backoffs[-1] if backoffs else motor_free
-    while (not last["feasible"] and backoff > 0 and len(backoffs) < backoff_steps
-           and round(v - (len(backoffs) + 1) * backoff, 6) > 0):
-        slower = round(v - (len(backoffs) + 1) * backoff, 6)
+    for slower in [] if last["feasible"] else ms.backoff_speeds(v, backoff, backoff_steps, len(backoffs)):
         sol, _, last = ms.slower_run(model, solution_guess(sol), slower, threads=threads, iterations=iterations)
         backoffs.append(last)
         write_solution(backoff_file(folder, slower), model=MUSCULO_BIPED, **sol)
         write_json(folder / "backoff.json", {"backoff_step": backoff, "motor_free": motor_free, "backoff": backoffs})
+        if last["feasible"]:
+            break
     info = {"source": "PD jog of the SLIP biped (studies.jog), one step mapped (studies.jog_run)",
             "jog_distance": distance, "mapping": mapping, "jog_speed": jog_speed, "jog_step_time": jog_time,
             "share": share, "gears": gears.tolist(), "homotopy": log, **last, "run_speed": v, "motor_free": motor_free,

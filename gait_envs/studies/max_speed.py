@@ -576,13 +576,20 @@ def slower_run(model, end: Guess, speed: float, *, threads: int, iterations: int
     return sol, guess, entry
 
 
-def backoff_speeds(speed: float, settings: ChainSettings, done: int = 0) -> list[float]:
-    """The speeds [m/s] a back-off from ``speed`` tries after ``done`` of them: ``settings.backoff`` slower
-    each, at most ``settings.backoff_steps``, all above 0 (rounded to 1e-6 m/s)."""
-    if settings.backoff <= 0:
+def backoff_speeds(speed: float, backoff: float, steps: int, done: int = 0) -> list[float]:
+    """The speeds [m/s] a back-off from ``speed`` tries after ``done`` of them: ``backoff`` slower each, at
+    most ``steps`` in all, all above 0 (rounded to 1e-6 m/s; none with ``backoff`` 0)."""
+    if backoff <= 0:
         return []
-    speeds = [round(speed - k * settings.backoff, 6) for k in range(done + 1, settings.backoff_steps + 1)]
+    speeds = [round(speed - k * backoff, 6) for k in range(done + 1, steps + 1)]
     return [v for v in speeds if v > 0]
+
+
+def own_pace(sol: dict) -> dict[str, float]:
+    """``run_problem``'s speed [m/s] and stride frequency [Hz] of a periodic step's solution arrays: its
+    own, (x_n - x_1) / t_f and 1 / (2 t_f)."""
+    step_time = float(sol["t"][-1])
+    return {"speed": float(sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / step_time, "stride_frequency": 0.5 / step_time}
 
 
 def _bound_excess(problem: ShootingProblem, states: np.ndarray) -> dict[str, float]:
@@ -844,9 +851,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
     previous = solution_guess(run if resume_from is None else resume_from)
     liftoffs = settings.flight_liftoffs
     # every problem at the run's own speed and step time (the jog's may be slower), or a resumed end's (a back-off's)
-    own = run if resume_from is None else resume_from
-    step_time = float(own["t"][-1])
-    at_run = {"speed": float(own["qpos"][-1, 0] - own["qpos"][0, 0]) / step_time, "stride_frequency": 0.5 / step_time}
+    at_run = own_pace(run if resume_from is None else resume_from)
     substeps = (solution_substeps(run) if settings.timestep is None
                 else substeps_for(previous.final_time, n_nodes, settings.timestep))
     steps = settings.flight_clearance_steps
@@ -885,7 +890,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
                                label="flight")
     shooting.close()
     backoffs = []
-    for v in [] if info["feasible"] else backoff_speeds(at_run["speed"], settings):
+    for v in [] if info["feasible"] else backoff_speeds(at_run["speed"], settings.backoff, settings.backoff_steps):
         sol, _, entry = slower_run(model, solution_guess(sol), v, threads=threads,
                                    iterations=settings.restoration_iterations, liftoff=liftoffs[-1])
         backoffs.append(entry)
@@ -1395,10 +1400,8 @@ def _run_factory(model, *, n_nodes: int, substeps: int, final_time_max: float, s
 def verify_run(model, run_sol: dict, *, threads: int, verify_timestep: float | None = None):
     """``StageDriver.verify`` of a periodic run (``run_problem`` at its own speed and step time, t_f
     held) at ``verify_steps``' finer RK4 step: is it feasible for finer dynamics, or only at its own?"""
-    step_time = float(run_sol["t"][-1])
-    speed = float(run_sol["qpos"][-1, 0] - run_sol["qpos"][0, 0]) / step_time
-    driver = StageDriver(partial(_run_factory, model, speed=speed), max_timestep=MAX_TIMESTEP, threads=threads,
-                         projection_tolerance=PROJECTION_TOLERANCE)
+    build = partial(_run_factory, model, speed=own_pace(run_sol)["speed"])
+    driver = StageDriver(build, max_timestep=MAX_TIMESTEP, threads=threads, projection_tolerance=PROJECTION_TOLERANCE)
     return driver.verify(run_sol, **verify_steps(run_sol, verify_timestep))
 
 
@@ -1415,10 +1418,8 @@ def run_readout(model, run_sol: dict, *, liftoff: float | None = None) -> dict:
     fine = replay(model, run_sol, REPLAY_SUBSTEPS)
     measures = step_measures(model, run_sol, fine)
     act = run_sol["act"][:, model.actuator_actadr[np.arange(model.nu)] + 1]
-    step_time = float(run_sol["t"][-1])
     problem = run_problem(model, n_nodes=len(run_sol["t"]), substeps=1, liftoff=liftoff,  # the bounds need no step
-                          speed=float(run_sol["qpos"][-1, 0] - run_sol["qpos"][0, 0]) / step_time,
-                          stride_frequency=0.5 / step_time)
+                          **own_pace(run_sol))
     shooting = MultipleShooting(problem, threads=1)
     guess = solution_guess(run_sol)
     w = shooting.scale(shooting.pack(guess.final_time, guess.states, guess.controls))

@@ -204,7 +204,7 @@ def rephased(model: mujoco.MjModel, solution: dict, node: int) -> dict[str, np.n
     arrays of a symmetric step, s_n = mirror(s_1) but for x) into the next, mirrored step, itself
     mirrored so that the foot which leads at ``node`` is the right one, x from 0.  Nodes, excitations and
     RK4 steps are those of the same intervals, so the defects are the step's own; e.g. a step whose left
-    foot lands before t_f (``stance_starts``) cut at that landing, heel strike to heel strike as the
+    foot lands before t_f (``swing_landing``) cut at that landing, heel strike to heel strike as the
     thesis' step is and as ``FlightClearance`` holds it."""
     n = len(solution["t"])
     if not (isinstance(node, (int, np.integer)) and 0 < node < n - 1):
