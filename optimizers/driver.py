@@ -22,7 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from gait_envs.optimizers.checkpoint import load_stages, save_stage, stage_dir
-from gait_envs.optimizers.feasibility import Projection, project, restore_then_project
+from gait_envs.optimizers.feasibility import Projection, past, project, restore_then_project
 from gait_envs.optimizers.ipopt import SolveResult, SolverOptions, solve
 from gait_envs.optimizers.problem import ShootingProblem
 from gait_envs.optimizers.shooting import Guess, MultipleShooting, solution_arrays, solution_guess
@@ -111,28 +111,57 @@ def time_scaled(states: np.ndarray, factor: float, problem: ShootingProblem) -> 
 
 def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance: float,
                    final_time_limit: float = np.inf, label: str = "",
-                   restoration_iterations: int = 0) -> Projection | None:
+                   restoration_iterations: int = 0, deadline: float | None = None) -> Projection | None:
     """The first of IPOPT's last iterate and its near-feasible candidates (``solve`` sorts them,
     lowest t_f first) that projects onto the constraints with t_f held and t_f <=
     ``final_time_limit``; None if none does.  With ``restoration_iterations``, a last iterate
     from which Newton's projection fails is restored first (``restore_then_project``) before the
     candidates are tried: the walking problem's IPOPT iterates stay about 1e-2 off the
     constraints, and from the (1,0,1) run's last one Newton stalled at 1.6e-4, where the
-    restoration reached 8e-9 in 9 iterations at its objective (docs/model-notes.md)."""
-    for k, w_try in enumerate([result.last_w] + [c.w for c in result.candidates]):
-        tf = shooting.unscale(w_try)[0]
-        if tf > final_time_limit:
-            continue
-        trial = project(shooting, w_try, tolerance=tolerance, verbose=False)
+    restoration reached 8e-9 in 9 iterations at its objective (docs/model-notes.md).
+
+    With a ``deadline`` (a ``time.perf_counter()`` value) what comes after IPOPT has a bound of its
+    own: no projection or restoration starts an iteration past it, and the candidates' Newton
+    projections come before the last iterate's restoration.  The restored last iterate is the end if
+    it converges in time, else the first candidate that projected: a restoration that creeps
+    (walking's metabolic (1,1,1): 1.5e-5 after 180 s) no longer costs the run every candidate."""
+
+    def newton(w, tf):
+        trial = project(shooting, w, tolerance=tolerance, verbose=False, deadline=deadline)
         print(f"{label}: projecting an iterate at t_f {tf:.4f} s: "
               f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
-        if not trial.converged and k == 0 and restoration_iterations:
-            trial = restore_then_project(shooting, w_try, tolerance=tolerance, iterations=restoration_iterations)
-            print(f"{label}: restoring the last iterate: "
-                  f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
+        return trial
+
+    def restoration(w):
+        trial = restore_then_project(shooting, w, tolerance=tolerance, iterations=restoration_iterations,
+                                     deadline=deadline)
+        print(f"{label}: restoring the last iterate: "
+              f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
+        return trial
+
+    tries = [(k, w, shooting.unscale(w)[0]) for k, w in enumerate([result.last_w] + [c.w for c in result.candidates])]
+    tries = [t for t in tries if t[2] <= final_time_limit]
+    restorable = bool(restoration_iterations) and bool(tries) and tries[0][0] == 0
+    fallback = None
+    for n, (k, w_try, tf) in enumerate(tries):
+        if n and past(deadline):
+            print(f"{label}: projection deadline passed; {len(tries) - n} candidates not tried", flush=True)
+            break
+        trial = newton(w_try, tf)
+        if trial.converged and (k == 0 or deadline is None):
+            return trial
+        if trial.converged:
+            fallback = trial  # a candidate, with a deadline: the last iterate's restoration may still beat it
+            break
+        if k == 0 and restorable and deadline is None:
+            trial = restoration(w_try)
+            if trial.converged:
+                return trial
+    if deadline is not None and restorable and not past(deadline):
+        trial = restoration(result.last_w)
         if trial.converged:
             return trial
-    return None
+    return fallback
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ trajectory comes out of any stopped solve.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -27,6 +28,16 @@ LM_MIN_GAIN = 1e-3  # restore: least gain ratio (actual over predicted fall of |
 ACTIVE_SET_PASSES = 4  # restore: step recomputations holding the variables it pushes through a bound
 
 
+def past(deadline: float | None, verbose: bool = False, what: str = "") -> bool:
+    """Whether ``deadline`` (a ``time.perf_counter()`` value; None: none) has passed: a projection or
+    restoration then starts no further iteration, so the time after a solve is bounded too."""
+    if deadline is None or time.perf_counter() < deadline:
+        return False
+    if verbose:
+        print(f"{what}: deadline passed; stopped", flush=True)
+    return True
+
+
 @dataclass
 class Projection:
     w: np.ndarray  # scaled variables
@@ -38,12 +49,13 @@ class Projection:
 
 def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 30,
             verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-            contraction: float | None = None, min_iterations: int = 0) -> Projection:
+            contraction: float | None = None, min_iterations: int = 0, deadline: float | None = None) -> Projection:
     """Newton iterations on the defects and node constraints with t_f fixed, until the
     largest violation is below ``tolerance`` (physical units) or ``max_iterations``; ``bounds``
     (scaled lower, upper) as ``restore``'s.  With ``contraction``, also once an iteration past
     ``min_iterations`` cut the largest violation by less than that factor: Newton has left its
-    quadratic convergence, and more steps of it are spent in vain."""
+    quadratic convergence, and more steps of it are spent in vain.  No iteration starts after
+    ``deadline`` (a ``time.perf_counter()`` value; ``past``)."""
     if contraction is not None and not 0.0 < contraction < 1.0:
         raise ValueError(f"contraction={contraction!r} must lie in (0, 1)")
     _check_tolerance(tolerance)
@@ -74,7 +86,7 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
             best.converged = True
             break
         if iteration == max_iterations or (contraction is not None and iteration >= max(min_iterations, 1)
-                                           and worst > contraction * before):
+                                           and worst > contraction * before) or past(deadline, verbose, "projection"):
             break
         rows = np.flatnonzero((lower == upper) | (r_node != 0))
         jac = sp.vstack([shooting.jacobian_matrix(w), sp.csc_matrix(je.sparse())[rows]]).tocsc()
@@ -100,7 +112,8 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
 
 def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-7, max_iterations: int = 60,
             verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-            hold_final_time: bool = True, stall: tuple[int, float] | None = None) -> Projection:
+            hold_final_time: bool = True, stall: tuple[int, float] | None = None,
+            deadline: float | None = None) -> Projection:
     """Levenberg-Marquardt on the sum of squared violations (defects, node, trajectory and
     periodicity constraints) with t_f fixed, for a guess far from feasible (e.g. a resampled
     reflex walk clipped to the bounds), where ``project``'s max-norm step halving stalls:
@@ -114,7 +127,8 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     that hold a guess outside them.  ``hold_final_time=False`` lets t_f move within its bounds too
     (a continuation whose constraints fix no step time).  ``stall`` = (k, fall) also stops once the
     residual's 2-norm fell by less than the fraction ``fall`` over the last k iterations: they
-    creep there, and a finish from that end (``max_speed.finish_step``) gains more per Jacobian."""
+    creep there, and a finish from that end (``max_speed.finish_step``) gains more per Jacobian.
+    No iteration starts after ``deadline`` (a ``time.perf_counter()`` value; ``past``)."""
     if stall is not None and not (int(stall[0]) >= 1 and 0.0 < stall[1] < 1.0):
         raise ValueError(f"stall={stall!r} must be (iterations >= 1, a fall in (0, 1))")
     _check_tolerance(tolerance)
@@ -135,7 +149,7 @@ def restore(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         if verbose:
             print(f"restoration {iteration:2d}: max violation {np.max(np.abs(r)):.3e}, 2-norm {norms[-1]:.3e}, "
                   f"damping {damping:.1e}", flush=True)
-        if np.max(np.abs(r)) <= tolerance or iteration == max_iterations:
+        if np.max(np.abs(r)) <= tolerance or iteration == max_iterations or past(deadline, verbose, "restoration"):
             break
         if stall is not None and iteration >= stall[0] and norms[-1] > (1.0 - stall[1]) * norms[-1 - int(stall[0])]:
             if verbose:
@@ -187,13 +201,15 @@ def restoration_residual(shooting: MultipleShooting, w: np.ndarray, *,
 
 
 def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float, iterations: int,
-                         verbose: bool = True) -> Projection:
+                         verbose: bool = True, deadline: float | None = None) -> Projection:
     """``restore`` (at most ``iterations``), then ``project`` from its end if it stopped short:
-    Levenberg-Marquardt reaches the region where Newton's steps converge, Newton finishes there."""
-    restored = restore(shooting, w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
+    Levenberg-Marquardt reaches the region where Newton's steps converge, Newton finishes there.
+    Neither starts an iteration after ``deadline``."""
+    restored = restore(shooting, w, tolerance=tolerance, max_iterations=iterations, verbose=verbose, deadline=deadline)
     if restored.converged:
         return restored
-    projected = project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose)
+    projected = project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose,
+                        deadline=deadline)
     return replace(projected, iterations=restored.iterations + projected.iterations)
 
 

@@ -50,19 +50,25 @@ class SolverOptions:
     # violations [physical units] is kept (IPOPT's iterates on stiff contact cycle near,
     # not on, the constraints; ``optimizers.feasibility.project`` finishes the job).
     candidate_violations: tuple[float, ...] = (1e-3, 3e-3, 1e-2)
+    # Stall stop (0: none): IPOPT stops once its iterate, near-feasible (within the largest candidate violation),
+    # has moved the objective by at most stall_change x max(1, |objective|) over the last stall_iterations
+    # iterations while the violation did not halve. On the muscle sprint the iterates creep at violations of
+    # about 1e-3 for the rest of the budget there (docs/model-notes.md, "Session 27"); the projection then ends it.
+    stall_iterations: int = 0
+    stall_change: float = 1e-4
     print_level: int = 0  # IPOPT's own output (0: only the progress lines below)
     progress: bool = True  # one line per iteration
 
     def __post_init__(self):
         for name in ("max_iterations", "acceptable_iterations", "hessian_memory", "checkpoint_every", "print_level",
-                     "second_order_corrections"):
+                     "second_order_corrections", "stall_iterations"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 0:
                 raise ValueError(f"SolverOptions.{name} must be a non-negative integer, got {value!r}")
         if not (np.isfinite(self.hessian_start) and self.hessian_start >= 0):
             raise ValueError(f"SolverOptions.hessian_start must be a non-negative number, got {self.hessian_start!r}")
         for name in ("tolerance", "constraint_tolerance", "acceptable_tolerance", "max_wall_time", "mu_init",
-                     "bound_push", "bound_frac", "objective_scaling", "infeasibility_limit"):
+                     "bound_push", "bound_frac", "objective_scaling", "infeasibility_limit", "stall_change"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"SolverOptions.{name} must be a positive number, got {value!r}")
@@ -194,6 +200,7 @@ class _Monitor(ca.Callback):
         self.best: Checkpoint | None = None
         self.candidates: dict[float, Checkpoint] = {}
         self.start = time.perf_counter()
+        self.stalled = False
         self.construct("monitor", {})
 
     def get_n_in(self):
@@ -235,7 +242,20 @@ class _Monitor(ca.Callback):
         if self.out_dir is not None and every and cp.iteration % every == 0:
             cp.save(self.out_dir / CHECKPOINT)
             self.best.save(self.out_dir / BEST)
-        return [0]
+        self.stalled = self._stalled()
+        if self.stalled:
+            print(f"IPOPT stalled: the objective moved by at most {self.options.stall_change:g} (relative) in "
+                  f"{self.options.stall_iterations} iterations near the constraints; stopped", flush=True)
+        return [int(self.stalled)]  # non-zero: IPOPT stops (User_Requested_Stop)
+
+    def _stalled(self) -> bool:
+        """``SolverOptions.stall_iterations``' test on the history of this solve."""
+        k = self.options.stall_iterations
+        if not k or len(self.history) <= k:
+            return False
+        (_, f0, v0), (_, f, v) = self.history[-1 - k], self.history[-1]
+        return (v <= max(self.options.candidate_violations) and v >= 0.5 * v0
+                and abs(f - f0) <= self.options.stall_change * max(1.0, abs(f)))
 
     def _better(self, a: Checkpoint, b: Checkpoint) -> bool:
         """Feasible beats infeasible; among feasible the lower objective, else the lower violation."""
@@ -312,7 +332,7 @@ def solve(shooting: MultipleShooting, guess: Guess, options: SolverOptions = Sol
     sol = solver(**args)
     wall = time.perf_counter() - start
     stats = solver.stats()
-    status = str(stats.get("return_status", "unknown"))
+    status = "Stalled" if monitor.stalled else str(stats.get("return_status", "unknown"))
     success = bool(stats.get("success", False))
     w_final = np.asarray(sol["x"]).ravel()
     final = Checkpoint(w=w_final, lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(),

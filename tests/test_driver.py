@@ -178,4 +178,47 @@ def test_a_last_iterate_newton_cannot_project_is_restored_before_the_candidates(
     tried.clear()
     plain = project_result(shooting, result, tolerance=1e-9)
     assert len(tried) == 2 and np.array_equal(plain.w, candidate)
+    # With a deadline the candidate's Newton projection comes first, then the last iterate's restoration,
+    # which is the end if it converges in time; else the candidate is.
+    import time
+    tried.clear()
+    ahead = time.perf_counter() + 600.0
+    late = project_result(shooting, result, tolerance=1e-9, restoration_iterations=20, deadline=ahead)
+    assert len(tried) == 2 and late.converged and shooting.unscale(late.w)[0] == pytest.approx(3.0)
+    tried.clear()
+    monkeypatch.setattr(driver_module, "restore_then_project",
+                        lambda shooting_, w, **kwargs: Projection(w, 1e-3, 0.0, 5, False))  # creeps past the deadline
+    kept = project_result(shooting, result, tolerance=1e-9, restoration_iterations=20, deadline=ahead)
+    assert len(tried) == 2 and np.array_equal(kept.w, candidate)
+    shooting.close()
+
+
+def test_a_passed_deadline_stops_the_projection_and_the_candidates():
+    """After its ``deadline`` no Newton or Levenberg-Marquardt iteration starts and no further
+    candidate is tried: a bumped iterate (node 1 moved) that both reach the constraints from comes
+    back unprojected, so the time after IPOPT is bounded; a deadline still ahead changes nothing."""
+    import time
+
+    from gait_envs.optimizers import SolveResult, project_result
+    from gait_envs.optimizers.feasibility import project, restore
+
+    driver = point_mass_driver()
+    shooting = driver.transcribe(n_nodes=N_NODES, substeps=1, final_time_max=3.0)
+    bumped = shooting.unscale(shooting.check_guess(guess()))
+    bumped[1 + shooting.nx:1 + 2 * shooting.nx] += 0.2
+    last = shooting.scale(bumped)
+    gone, ahead = time.perf_counter() - 1.0, time.perf_counter() + 600.0
+    for method in (project, restore):
+        stopped = method(shooting, last, tolerance=1e-9, verbose=False, deadline=gone)
+        assert not stopped.converged and stopped.iterations == 0
+        assert stopped.max_defect == pytest.approx(np.max(np.abs(shooting.defects(last)))) and stopped.max_defect > 0.1
+        assert np.array_equal(stopped.w, last)
+        assert method(shooting, last, tolerance=1e-9, verbose=False, deadline=ahead).converged
+    Candidate = type("Candidate", (), {})
+    c = Candidate()
+    c.w = shooting.check_guess(guess(2.9))  # feasible: projects at once if it is tried
+    result = SolveResult(w=last, status="", success=False, iterations=1, objective=0.0, max_defect=0.2,
+                         max_violation=0.2, wall_time=0.0, history=[], last_w=last, candidates=[c])
+    assert project_result(shooting, result, tolerance=1e-9, restoration_iterations=20, deadline=gone) is None
+    assert project_result(shooting, result, tolerance=1e-9, restoration_iterations=20, deadline=ahead).converged
     shooting.close()

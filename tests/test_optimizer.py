@@ -1,6 +1,8 @@
 """Multiple-shooting optimiser on problems with known optima, and its building blocks."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import mujoco
 import numpy as np
@@ -452,3 +454,26 @@ def test_solve_keeps_near_feasible_candidates():
             pytest.approx(min(f for _, f in within))
     with pytest.raises(ValueError, match="candidate_violations"):
         SolverOptions(candidate_violations=(0.0,))
+
+
+def test_a_stalled_solve_stops_where_its_objective_stops_moving():
+    """``stall_iterations``: IPOPT stops at the first iterate, within the largest candidate violation,
+    whose objective moved by at most ``stall_change`` (relative) over that many iterations with the
+    violation not halved; found here on the unstopped solve's own history (IPOPT is deterministic),
+    and the stopped solve is that history's prefix, with status "Stalled"."""
+    distance = 1.5
+    p = point_mass_problem(distance)
+    shooting = MultipleShooting(p)
+    base = SolverOptions(tolerance=1e-10, constraint_tolerance=1e-10, progress=False, checkpoint_every=0)
+    full = solve(shooting, line_guess(p, distance, 3.0), base)
+    k, change = 2, 1e-3
+    fires = [n for n in range(k, len(full.history))
+             if full.history[n][2] <= max(base.candidate_violations) and full.history[n][2] >= 0.5 * full.history[n - k][2]
+             and abs(full.history[n][1] - full.history[n - k][1]) <= change * max(1.0, abs(full.history[n][1]))]
+    assert full.success and fires and fires[0] < len(full.history) - 1  # it fires before IPOPT's own stop
+    stopped = solve(shooting, line_guess(p, distance, 3.0), replace(base, stall_iterations=k, stall_change=change))
+    assert stopped.status == "Stalled" and not stopped.success
+    assert stopped.history == full.history[:fires[0] + 1]
+    assert solve(shooting, line_guess(p, distance, 3.0), replace(base, stall_iterations=k, stall_change=1e-14)).success
+    with pytest.raises(ValueError, match="stall_change"):
+        SolverOptions(stall_change=0.0)

@@ -253,5 +253,49 @@ def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     tabulated = json.loads((out / "summary.json").read_text())
     assert "stage read from" not in capsys.readouterr().out and tabulated["tabulated"] is True
     assert tabulated["runs"] == summary["runs"] and row["max_wall_time"] == walking.QUICK.max_wall_time
+    assert row["projection_time"] == walking.QUICK.projection_time
     with pytest.raises(ValueError, match="no record of \\['metabolic_111'\\]"):
         walking.recorded_cases(out, walking.chosen_cases("activation_101,metabolic_111"))
+
+
+def test_the_projection_after_ipopt_keeps_its_deadline(tmp_path, monkeypatch):
+    """With ``projection_time`` spent, no Newton or restoration iteration runs on IPOPT's last iterate
+    (the feasible 50-node start of ``results/walking`` with one node moved by 1 mm, handed back by a
+    stand-in for IPOPT): the run ends at its feasible start, says so, and the time after IPOPT stays
+    bounded."""
+    from dataclasses import replace
+
+    from gait_envs.optimizers import SolveResult, solution_guess, solution_substeps
+    from gait_envs.studies import max_speed
+
+    start = read_solution("results/walking/start/solution.npz")
+    model = walking.walking_model()
+    guess = solution_guess(start)
+    shooting = MultipleShooting(walking._factory(
+        model, effort="activation", weights=(1.0, 0.0, 0.0), step_length=float(start["qpos"][-1, 0] - start["qpos"][0, 0]),
+        n_nodes=len(guess.states), substeps=solution_substeps(start), final_time_max=walking.STEP_TIME[1]), threads=1)
+    z = shooting.unscale(shooting.check_guess(guess))
+    z[1 + 3 * shooting.nx:1 + 3 * shooting.nx + 2] += 1e-3  # node 3's x and y
+    last = shooting.scale(z)
+    handed, linearised = [], []
+
+    def ipopt_stand_in(shooting_, guess_, options, **kwargs):
+        handed.append(options.max_iterations)
+        return SolveResult(w=last, status="Maximum_Iterations_Exceeded", success=False, iterations=1, objective=0.0,
+                           max_defect=1e-3, max_violation=1e-3, wall_time=0.0, history=[], last_w=last, candidates=[])
+
+    def jacobian_matrix(w):
+        linearised.append(1)
+        return MultipleShooting.jacobian_matrix(shooting, w)
+
+    monkeypatch.setattr(max_speed, "solve", ipopt_stand_in)
+    monkeypatch.setattr(shooting, "jacobian_matrix", jacobian_matrix)
+    settings = replace(walking.WalkingSettings(), projection_time=1e-9).chain()
+    sol, info = max_speed.optimise_stage(shooting, guess, settings=settings, iterations=1, folder=tmp_path, label="t",
+                                         solver=walking.SOLVER)
+    shooting.close()
+    assert handed == [1] and not linearised  # IPOPT was asked for its iteration; nothing was linearised after it
+    assert info["end"] == "restoration" and info["feasible"] and info["projection_deadline_passed"]
+    assert np.allclose(sol["qpos"], start["qpos"], rtol=0, atol=1e-12) and info["max_defect"] <= max_speed.PROJECTION_TOLERANCE
+    with pytest.raises(ValueError, match="projection_time"):
+        replace(walking.QUICK, projection_time=0.0)

@@ -54,7 +54,7 @@ from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleSho
                                   SolverOptions, SquaredStateIntegral, StageDriver, project_result, resample,
                                   solution_arrays, solution_guess, solution_substeps, solve, substeps_for)
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
-from gait_envs.optimizers.feasibility import Projection, project, reseat, restore, restore_then_project
+from gait_envs.optimizers.feasibility import Projection, past, project, reseat, restore, restore_then_project
 from gait_envs.optimizers.ipopt import default_threads
 from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies.musculo_step import (ContactPointHeights, EccentricLimit, FlightClearance, loophole_audit,
@@ -101,9 +101,13 @@ RECORDED_OPTIONS = (("run_liftoff", "--run-liftoff", None), ("step_schedule", "-
 # IPOPT from a feasible start whose activations and excitations sit on their bounds (as the sprint's): a
 # monotone barrier from 1e-7 and a filter that refuses steps beyond a 1-norm violation of 1e-2.  With the
 # adaptive barrier (or mu 1e-3) and IPOPT's default filter limit the sprint's first iterates lost speed and
-# feasibility together (0.57 m/s and a violation of 3 in 6 iterations, docs/model-notes.md).
+# feasibility together (0.57 m/s and a violation of 3 in 6 iterations, docs/model-notes.md).  It stops where
+# the objective moved by at most 1e-4 (relative) in 15 iterations: the sprint stage's IPOPT of
+# results/max-speed-jog-s26 gained 0.0005 m/s in its last 65 iterations (1000 s) at violations of about 1e-3
+# (docs/model-notes.md, "Session 27"); the projection then ends the stage.
 SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6, bound_push=1e-6, bound_frac=1e-6, mu_init=1e-7,
-                       mu_strategy="monotone", infeasibility_limit=1e-2, second_order_corrections=0)
+                       mu_strategy="monotone", infeasibility_limit=1e-2, second_order_corrections=0,
+                       stall_iterations=15, stall_change=1e-4)
 
 
 @dataclass(frozen=True)
@@ -118,6 +122,9 @@ class ChainSettings:
     run_iterations: int = 300  # IPOPT, the 3.15 m/s run
     sprint_iterations: int = 300  # IPOPT, the sprint
     max_wall_time: float = 1800.0  # s of IPOPT per optimisation stage
+    # s after IPOPT for projecting (and restoring) its iterates; None: no deadline. Past it the stage ends at its
+    # feasible start if nothing projected (optimise_stage)
+    projection_time: float | None = None
     burst: int = 10  # IPOPT iterations per restart while infeasible
     speed_increment: float = SPEED_INCREMENT  # m/s, first step of the sprint's speed continuation (0: none)
     speed_steps: int = 40  # most target speeds the continuation tries
@@ -145,6 +152,9 @@ class ChainSettings:
                 and self.speed_increment >= 0 and (self.timestep is None or 0 < self.timestep <= MAX_TIMESTEP)):
             raise ValueError(f"ChainSettings needs max_wall_time > 0, verify_timestep >= 0, speed_increment >= 0 and "
                              f"timestep None or in (0, MAX_TIMESTEP], got {self!r}")
+        if self.projection_time is not None and not (np.isfinite(self.projection_time) and self.projection_time > 0):
+            raise ValueError(f"ChainSettings.projection_time must be a positive number of seconds or None, "
+                             f"got {self.projection_time!r}")
         if not all(np.isfinite(x) and 0 < x <= 1 for x in self.flight_liftoffs):
             raise ValueError(f"ChainSettings.flight_liftoffs must be shares of the step in (0, 1], "
                              f"got {self.flight_liftoffs!r}")
@@ -1137,15 +1147,21 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     one's end projects onto the constraints.  From there one run of ``solver`` (``SOLVER``) and its
     projection (a last iterate that Newton's steps do not project is restored first, at most
     ``settings.restoration_iterations``).  If nothing projects, the most feasible iterate's
-    restoration is the end (then not feasible)."""
+    restoration is the end (then not feasible).  The projection after IPOPT, and that last restoration,
+    start no iteration past ``settings.projection_time``; the restoration before IPOPT has no deadline (a
+    stage whose continuation spent the budget still re-seats its start)."""
     start = time.perf_counter()
     done, bursts, feasible, end, method, restoration, restored = 0, [], None, None, "ipopt", None, None
+    cut = False  # the projection after IPOPT ran out of settings.projection_time
     w_guess, result = guess, None
 
     budget = settings.max_wall_time if wall_time is None else wall_time
 
     def remaining() -> float:
         return budget - (time.perf_counter() - start)
+
+    def projection_deadline() -> float | None:
+        return None if settings.projection_time is None else time.perf_counter() + settings.projection_time
 
     if settings.restoration_iterations:
         restored = restore_then_project(shooting, shooting.check_guess(guess), tolerance=PROJECTION_TOLERANCE,
@@ -1177,24 +1193,28 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
         options = replace(solver, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
         done += result.iterations
+        deadline = projection_deadline()
         end = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label,
-                             restoration_iterations=settings.restoration_iterations) or feasible
+                             restoration_iterations=settings.restoration_iterations, deadline=deadline) or feasible
         method = "ipopt" if end is not feasible else method
+        cut = end is feasible and past(deadline)
     elif feasible is not None:
         end = feasible  # no IPOPT iterations asked for: the feasible point is the end
     if end is None and result is None and restored is not None:
         end, method = restored, "restoration"  # no IPOPT iterations: the restoration's end is the stage's
     elif end is None:
         last = result.w if result is not None else shooting.check_guess(guess)
+        deadline = projection_deadline()
         end = restore_then_project(shooting, last, tolerance=PROJECTION_TOLERANCE,
-                                   iterations=settings.restoration_iterations)
-        method = "restoration"
+                                   iterations=settings.restoration_iterations, deadline=deadline)
+        method, cut = "restoration", not end.converged and past(deadline)
     converged = result is not None and result.success and method == "ipopt"
     info = {"iterations": done, "status": result.status if result else "no iterations", "ipopt_converged": converged,
             "ipopt_objective": result.objective if result else None, "objective": _objective(shooting, end.w),
             "feasible": bool(end.converged), "end": method,
             "max_defect": end.max_defect, "max_violation": end.max_violation, "restoration": restoration,
-            "bursts": bursts, **step_record(shooting, Guess(*shooting.unpack(shooting.unscale(end.w)))),
+            "bursts": bursts, "projection_deadline_passed": bool(cut),
+            **step_record(shooting, Guess(*shooting.unpack(shooting.unscale(end.w)))),
             "wall_time": time.perf_counter() - start}
     print(f"{label}: {info['status']} after {done} iterations; end {method}, "
           f"{'feasible' if end.converged else 'not feasible'} (max defect {end.max_defect:.1e})", flush=True)

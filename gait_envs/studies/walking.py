@@ -56,8 +56,9 @@ STEP_TIME = (0.3, 1.0)  # s, bounds of t_f (the thesis prints none): stride freq
 # IPOPT from the feasible start: the sprint's settings with IPOPT's limited-memory Hessian and a filter
 # that admits iterates up to a 1-norm violation of 0.1 (the sprint's 1e-2 held the walk's steps to
 # 0.2-1 % of eps1 per iteration); the stage's Newton projection brings the end back onto the
-# constraints (benchmarks/walking_solver.py; docs/model-notes.md, "Walking objective").
-SOLVER = replace(max_speed.SOLVER, hessian="limited-memory", infeasibility_limit=0.1)
+# constraints (benchmarks/walking_solver.py; docs/model-notes.md, "Walking objective").  No stall stop: every
+# walking run's IPOPT was still lowering its objective at the budget.
+SOLVER = replace(max_speed.SOLVER, hessian="limited-memory", infeasibility_limit=0.1, stall_iterations=0)
 FIGURES = {"activation": ("fig4-2", "fig4-3"), "mechanical": ("fig4-4", "fig4-5"), "metabolic": ("fig4-6", "fig4-7")}
 THESIS = {  # §4.3: ranges over the four weight sets of each effort
     "stride_length": {"activation": [1.15, 1.26], "mechanical (1,1,0), (1,1,1)": 1.35},
@@ -93,6 +94,9 @@ class WalkingSettings:
     # s of restoration and IPOPT per run: results/walking-s20's budget, where the projection, verification
     # and report after it took 1-5.5 min (runs of 11-15.5 min in all; issue 13 asks <= 15)
     max_wall_time: float = 600.0
+    # s after IPOPT for projecting its iterates (results/walking-s25-budget540: 235-410 s with no deadline); past it
+    # the run ends at its feasible start if nothing projected. 600 + 180 + verification and report (30-65 s) < 15 min
+    projection_time: float | None = 180.0
     burst: int = 10  # IPOPT iterations per restart while infeasible
     timestep: float | None = None  # s: RK4 step (None: from the guess' stiffest mode, max_speed.stable_substeps)
     verify_timestep: float | None = None  # s (None: the run's step / VERIFY_REFINEMENT; 0: no verification)
@@ -107,7 +111,8 @@ class WalkingSettings:
         ``optimise_stage``)."""
         return max_speed.ChainSettings(nodes=self.nodes, continuation_steps=self.continuation_steps,
                                        restoration_iterations=self.restoration_iterations, run_iterations=0,
-                                       max_wall_time=self.max_wall_time, burst=self.burst, timestep=self.timestep,
+                                       max_wall_time=self.max_wall_time, projection_time=self.projection_time,
+                                       burst=self.burst, timestep=self.timestep,
                                        verify_timestep=self.verify_timestep)
 
 
@@ -352,7 +357,8 @@ def run_all(args: argparse.Namespace, settings: WalkingSettings) -> dict:
         result = record.get("result") or {}
         rows.append({"name": record["name"], "status": record["status"], "error": record.get("error"),
                      **{k: result.get(k) for k in ROW if k != "status"}, "ipopt_status": result.get("status"),
-                     "max_wall_time": record["params"]["settings"]["max_wall_time"]})
+                     "max_wall_time": record["params"]["settings"]["max_wall_time"],
+                     "projection_time": record["params"]["settings"].get("projection_time")})
     summary = {"study": "walking", "quick": bool(args.quick), "speed": SPEED, "runs": rows,
                "experiment": EXPERIMENT, "thesis": THESIS, "units": UNITS, "wall_time": time.perf_counter() - clock,
                "settings": None if args.tabulate else asdict(settings), "tabulated": bool(args.tabulate)}
@@ -433,6 +439,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"{QUICK.restoration_iterations})")
     parser.add_argument("--max-wall-time", type=float, default=None,
                         help=f"seconds of restoration and IPOPT per run ({d.max_wall_time:g})")
+    parser.add_argument("--projection-time", type=float, default=None,
+                        help=f"seconds after IPOPT for projecting its iterates onto the constraints "
+                             f"({d.projection_time:g})")
     parser.add_argument("--timestep", type=float, default=None,
                         help=f"RK4 step [s] (default: from the guess' stiffest mode, at most {max_speed.MAX_TIMESTEP:g})")
     parser.add_argument("--verify-timestep", type=float, default=None,
@@ -448,7 +457,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def settings_from(args: argparse.Namespace) -> WalkingSettings:
     base = QUICK if args.quick else WalkingSettings()
     given = {name: getattr(args, name) for name in ("nodes", "iterations", "continuation_steps",
-                                                    "restoration_iterations", "max_wall_time", "timestep",
+                                                    "restoration_iterations", "max_wall_time", "projection_time",
+                                                    "timestep",
                                                     "verify_timestep") if getattr(args, name) is not None}
     return replace(base, **given)
 
