@@ -16,7 +16,10 @@ muscles whose a_needed peaks highest, that peak with its interval, the activatio
 fibre velocity the nodes ask against the one the dynamics give at the interval's start.
 
     python benchmarks/muscle_capacity.py results/max-speed-contact/contact/solution.npz \\
-        results/max-speed-finish12/run/continuation.npz [--show 4]
+        results/max-speed-finish12/run/continuation.npz [--show 4] [--ranges]
+
+``--ranges`` adds where each muscle works: its fibre length and f_l over the nodes, its activation range and
+the nodes where it is near full activation (is the step a saturated coordination?).
 """
 from __future__ import annotations
 
@@ -31,6 +34,7 @@ from gait_envs.io import read_solution
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_step import replay, step_measures
 
+SATURATED = 0.95  # --ranges: an activation above this counts as (near) full
 FAST = -0.9  # vbar: shortening faster than this is skipped (f_v -> 0 at -1; the estimate is ill-conditioned)
 
 
@@ -65,6 +69,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("solutions", type=Path, nargs="+", help="solution.npz / continuation.npz files of steps")
     parser.add_argument("--show", type=int, default=4, help="muscles to list per solution")
+    parser.add_argument("--ranges", action="store_true",
+                        help="also each muscle's fibre length (l_CE / l_opt), f_l and activation over the nodes, and "
+                             f"the nodes where its activation is above {SATURATED}")
     args = parser.parse_args()
     model = max_speed.sprint_model()
     names = [model.actuator(i).name for i in range(model.nu)]
@@ -87,6 +94,13 @@ def main() -> None:
             print(f"  {names[i]:6s} a_needed {needed[j, i]:6.3f} in interval {j:2d} (activation {activation[j, i]:.3f} "
                   f"-> {activation[j + 1, i]:.3f}; vbar asked {vbar[j, i]:+.3f}, given {dynamic:+.3f}); "
                   f"intervals above 1: {int(np.sum(needed[:, i] > 1.0))}")
+        if args.ranges:
+            fibre = sol["act"][:, model.actuator_actadr] / g[:, 1]
+            for i, name in enumerate(names):
+                print(f"  {name:6s} l_CE/l_opt {fibre[:, i].min():.2f}-{fibre[:, i].max():.2f}, f_l from "
+                      f"{states[:, i, 3].min():.2f}, activation {activation[:, i].min():.2f}-{activation[:, i].max():.2f}"
+                      f", above {SATURATED} at {int(np.sum(activation[:, i] > SATURATED))} of {len(activation)} nodes, "
+                      f"F_SEE up to {states[:, i, 0].max():.0f} N of F_max {g[i, 0]:.0f} N")
 
 
 if __name__ == "__main__":
