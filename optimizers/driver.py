@@ -141,23 +141,28 @@ def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance
 
     tries = [(k, w, shooting.unscale(w)[0]) for k, w in enumerate([result.last_w] + [c.w for c in result.candidates])]
     tries = [t for t in tries if t[2] <= final_time_limit]
-    restorable = bool(restoration_iterations) and bool(tries) and tries[0][0] == 0
+    restore_last = bool(restoration_iterations) and bool(tries) and tries[0][0] == 0
+    if deadline is None:  # the last iterate (restored where Newton fails), then each candidate
+        for k, w_try, tf in tries:
+            trial = newton(w_try, tf)
+            if not trial.converged and k == 0 and restore_last:
+                trial = restoration(w_try)
+            if trial.converged:
+                return trial
+        return None
+    # under the deadline: Newton from each until one converges, then the last iterate's restoration
     fallback = None
     for n, (k, w_try, tf) in enumerate(tries):
         if n and past(deadline):
             print(f"{label}: projection deadline passed; {len(tries) - n} candidates not tried", flush=True)
             break
         trial = newton(w_try, tf)
-        if trial.converged and (k == 0 or deadline is None):
+        if trial.converged and k == 0:
             return trial
         if trial.converged:
-            fallback = trial  # a candidate, with a deadline: the last iterate's restoration may still beat it
+            fallback = trial  # a candidate: the last iterate's restoration may still beat it
             break
-        if k == 0 and restorable and deadline is None:
-            trial = restoration(w_try)
-            if trial.converged:
-                return trial
-    if deadline is not None and restorable and not past(deadline):
+    if restore_last and not past(deadline):
         trial = restoration(result.last_w)
         if trial.converged:
             return trial

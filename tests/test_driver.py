@@ -2,6 +2,7 @@
 known minimum time, independent of the sprint study."""
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import mujoco
@@ -180,7 +181,6 @@ def test_a_last_iterate_newton_cannot_project_is_restored_before_the_candidates(
     assert len(tried) == 2 and np.array_equal(plain.w, candidate)
     # With a deadline the candidate's Newton projection comes first, then the last iterate's restoration,
     # which is the end if it converges in time; else the candidate is.
-    import time
     tried.clear()
     ahead = time.perf_counter() + 600.0
     late = project_result(shooting, result, tolerance=1e-9, restoration_iterations=20, deadline=ahead)
@@ -197,8 +197,6 @@ def test_a_passed_deadline_stops_the_projection_and_the_candidates():
     """After its ``deadline`` no Newton or Levenberg-Marquardt iteration starts and no further
     candidate is tried: a bumped iterate (node 1 moved) that both reach the constraints from comes
     back unprojected, so the time after IPOPT is bounded; a deadline still ahead changes nothing."""
-    import time
-
     from gait_envs.optimizers import SolveResult, project_result
     from gait_envs.optimizers.feasibility import project, restore
 

@@ -458,8 +458,7 @@ def settings_from(args: argparse.Namespace) -> WalkingSettings:
     base = QUICK if args.quick else WalkingSettings()
     given = {name: getattr(args, name) for name in ("nodes", "iterations", "continuation_steps",
                                                     "restoration_iterations", "max_wall_time", "projection_time",
-                                                    "timestep",
-                                                    "verify_timestep") if getattr(args, name) is not None}
+                                                    "timestep", "verify_timestep") if getattr(args, name) is not None}
     return replace(base, **given)
 
 
