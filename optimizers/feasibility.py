@@ -49,13 +49,17 @@ class Projection:
 
 def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 30,
             verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-            contraction: float | None = None, min_iterations: int = 0, deadline: float | None = None) -> Projection:
+            contraction: float | None = None, min_iterations: int = 0, deadline: float | None = None,
+            chord: sp.spmatrix | None = None) -> Projection:
     """Newton iterations on the defects and node constraints with t_f fixed, until the
     largest violation is below ``tolerance`` (physical units) or ``max_iterations``; ``bounds``
     (scaled lower, upper) as ``restore``'s.  With ``contraction``, also once an iteration past
     ``min_iterations`` cut the largest violation by less than that factor: Newton has left its
     quadratic convergence, and more steps of it are spent in vain.  No iteration starts after
-    ``deadline`` (a ``time.perf_counter()`` value; ``past``)."""
+    ``deadline`` (a ``time.perf_counter()`` value; ``past``).  ``chord``: a defect Jacobian taken
+    near ``w`` (``shooting.jacobian_matrix``) used for every step instead of a fresh one (the chord
+    method: each step costs one rollout of the intervals instead of 1 + nx + nu; it converges
+    linearly, as fast as that Jacobian is close to the one at the iterates)."""
     if contraction is not None and not 0.0 < contraction < 1.0:
         raise ValueError(f"contraction={contraction!r} must lie in (0, 1)")
     _check_tolerance(tolerance)
@@ -89,7 +93,8 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
                                            and worst > contraction * before) or past(deadline, verbose, "projection"):
             break
         rows = np.flatnonzero((lower == upper) | (r_node != 0))
-        jac = sp.vstack([shooting.jacobian_matrix(w), sp.csc_matrix(je.sparse())[rows]]).tocsc()
+        defect_jacobian = shooting.jacobian_matrix(w) if chord is None else chord
+        jac = sp.vstack([defect_jacobian, sp.csc_matrix(je.sparse())[rows]]).tocsc()
         residual = np.concatenate([d, r_node[rows]])
         free = movable & ~(((w <= lo) | (w >= hi)))
         step = np.zeros_like(w)

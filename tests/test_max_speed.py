@@ -947,3 +947,34 @@ def test_flight_stage_from_a_run_cut_at_its_swing_landing(tmp_path):
     with pytest.raises(ValueError, match="started from the run cut at node 43, this chain cuts it at node 49"):
         max_speed._check_flight_cut(tmp_path, model, run, replace(settings, flight_heel_strike=False), True)
     max_speed._check_flight_cut(tmp_path, model, run, settings, True)  # the same cut: read back
+
+
+def test_fslp_raises_the_speed_of_an_ipopt_end_through_feasible_iterates(model, tmp_path):
+    """The sprint stage's IPOPT end of results/max-speed-jog-s27-stall (IPOPT stopped where it crept at a
+    violation of 1e-3, then projected) is not first-order optimal: the sprint stage with feasible SLP takes
+    one LP step from it that, projected back onto the constraints, is faster by about the LP's predicted
+    0.010 m/s, and the end meets the constraints and bounds with nothing left to project."""
+    sol = read_solution("results/max-speed-jog-s27-stall/solution.npz")
+    from gait_envs.optimizers import solution_substeps
+
+    step_length = float(sol["qpos"][-1, 0] - sol["qpos"][0, 0])
+    shooting = MultipleShooting(max_speed.sprint_problem(model, n_nodes=len(sol["t"]), substeps=solution_substeps(sol),
+                                                         step_length=step_length,
+                                                         final_time_bounds=(0.1, float(sol["t"][-1]))),
+                                threads=2)
+    start = solution_guess(sol)
+    w0 = shooting.check_guess(start)
+    speed0 = -max_speed._objective(shooting, w0)
+    end, info = max_speed.optimise_stage(shooting, start, settings=max_speed.ChainSettings(), iterations=1,
+                                         folder=tmp_path, label="t", optimiser="fslp")
+    shooting.close()
+    assert info["end"] == "fslp" and info["feasible"] and info["fslp"]["steps"] == 1
+    assert info["restoration"]["iterations"] == 0  # the start was feasible already
+    assert info["max_defect"] <= max_speed.PROJECTION_TOLERANCE and info["max_violation"] <= max_speed.PROJECTION_TOLERANCE
+    gain = info["objective"] * -1 - speed0
+    assert 0.008 < gain < 0.012, gain
+    assert -info["fslp"]["predicted"] == pytest.approx(gain, rel=0.1)
+    assert end["t"][-1] < sol["t"][-1]  # the LP shortened the step too
+    with pytest.raises(ValueError, match="optimiser must be one of"):
+        max_speed.optimise_stage(shooting, start, settings=max_speed.ChainSettings(), iterations=1, folder=tmp_path,
+                                 label="t", optimiser="snopt")

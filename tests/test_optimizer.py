@@ -477,3 +477,77 @@ def test_a_stalled_solve_stops_where_its_objective_stops_moving():
     assert solve(shooting, line_guess(p, distance, 3.0), replace(base, stall_iterations=k, stall_change=1e-14)).success
     with pytest.raises(ValueError, match="stall_change"):
         SolverOptions(stall_change=0.0)
+
+
+def half_force_start(problem: ShootingProblem, distance: float) -> Guess:
+    """The rest-to-rest motion under half the force bound, bang-bang switched at the middle node:
+    feasible (RK4 integrates the constant accelerations exactly) and slower than the optimum by sqrt(2)."""
+    n = problem.n_nodes
+    half = 0.5 * FORCE
+    tf = 2.0 * np.sqrt(distance * MASS / half)
+    t = np.linspace(0.0, tf, n)
+    a = half / MASS
+    first = t <= 0.5 * tf
+    x = np.where(first, 0.5 * a * t ** 2, distance - 0.5 * a * (tf - t) ** 2)
+    v = np.where(first, a * t, a * (tf - t))
+    controls = np.where(np.arange(n - 1) < (n - 1) // 2, half, -half)[:, None]
+    return Guess(tf, np.column_stack([x, v]), controls)
+
+
+def test_fslp_reaches_the_bang_bang_optimum_through_feasible_iterates(tmp_path):
+    """From a feasible but slow rest-to-rest motion, feasible SLP reaches t* = 2 sqrt(d m / F_max):
+    every iterate meets the constraints, no step raises t_f, and at the end the LP predicts no
+    further fall (first-order optimal).  Interrupted and resumed from its checkpoint, it ends at
+    the same point."""
+    from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT, FSLPOptions, fslp
+
+    distance = 1.5
+    p = point_mass_problem(distance)
+    shooting = MultipleShooting(p)
+    w0 = shooting.check_guess(half_force_start(p, distance))
+    assert np.max(np.abs(shooting.defects(w0))) < 1e-12
+    options = FSLPOptions(radius=0.05, max_radius=0.5, tolerance=1e-10, progress=False, max_iterations=100)
+    result = fslp(shooting, w0, options)
+    t_star = 2.0 * np.sqrt(distance * MASS / FORCE)
+    assert result.converged, result.status
+    assert result.objective == pytest.approx(t_star, rel=1e-6)
+    assert result.max_defect <= 1e-10
+    objectives = [h["objective"] for h in result.history]
+    assert all(b <= a + 1e-15 for a, b in zip(objectives, objectives[1:]))
+    assert objectives[0] < 2.0 * np.sqrt(distance * MASS / (0.5 * FORCE))
+
+    stopped = fslp(shooting, w0, replace(options, max_iterations=3), out_dir=tmp_path)
+    assert stopped.status == "iteration limit" and (tmp_path / FSLP_CHECKPOINT).is_file()
+    resumed = fslp(shooting, w0, options, out_dir=tmp_path, resume=True)
+    assert resumed.iterations == result.iterations
+    assert resumed.objective == pytest.approx(result.objective, rel=1e-9)
+
+
+def test_fslp_refuses_a_start_it_cannot_project_and_bad_options():
+    from gait_envs.optimizers.fslp import FSLPOptions, fslp
+
+    p = point_mass_problem(1.5)
+    shooting = MultipleShooting(p)
+    far = shooting.check_guess(line_guess(p, 1.5, 3.0))  # moves with no force: off the dynamics
+    with pytest.raises(ValueError, match=r"not feasible \(max violation 5\.000e-01"):
+        fslp(shooting, far, FSLPOptions(newton_iterations=0, progress=False))  # no Newton step allowed
+    with pytest.raises(ValueError, match="FSLPOptions.radius"):
+        FSLPOptions(radius=float("nan"))
+    with pytest.raises(ValueError, match="min_radius <= radius <= max_radius"):
+        FSLPOptions(radius=1.0, max_radius=0.5)
+
+
+def test_chord_projection_reuses_one_jacobian(slip_model, monkeypatch):
+    """``project(chord=J)`` steps on the given Jacobian (here the one at the feasible point the noise
+    left): it reaches the tolerance without taking one of its own, where plain Newton takes one per step."""
+    from gait_envs.optimizers.feasibility import project
+
+    shooting, w, noisy = perturbed_stance(slip_model)
+    jac = shooting.jacobian_matrix(w)  # at the feasible point, as FSLP takes it
+    calls = []
+    original = shooting.jacobian_matrix
+    monkeypatch.setattr(shooting, "jacobian_matrix", lambda v: calls.append(1) or original(v))
+    chord = project(shooting, noisy, tolerance=1e-9, verbose=False, chord=jac, max_iterations=30)
+    assert chord.converged and not calls
+    newton = project(shooting, noisy, tolerance=1e-9, verbose=False)
+    assert newton.converged and len(calls) == newton.iterations

@@ -253,9 +253,23 @@ def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     tabulated = json.loads((out / "summary.json").read_text())
     assert "stage read from" not in capsys.readouterr().out and tabulated["tabulated"] is True
     assert tabulated["runs"] == summary["runs"] and row["max_wall_time"] == walking.QUICK.max_wall_time
-    assert row["projection_time"] == walking.QUICK.projection_time
+    assert row["projection_time"] == walking.QUICK.projection_time and row["optimiser"] == "ipopt"
     with pytest.raises(ValueError, match="no record of \\['metabolic_111'\\]"):
         walking.recorded_cases(out, walking.chosen_cases("activation_101,metabolic_111"))
+
+
+def walking_start_transcription(*, threads: int):
+    """(start, guess, shooting): the feasible 50-node start of ``results/walking`` and the activation-effort
+    (1,0,0) problem transcribed at the start's own RK4 steps."""
+    from gait_envs.optimizers import solution_guess, solution_substeps
+
+    start = read_solution("results/walking/start/solution.npz")
+    guess = solution_guess(start)
+    shooting = MultipleShooting(walking._factory(
+        walking.walking_model(), effort="activation", weights=(1.0, 0.0, 0.0),
+        step_length=float(start["qpos"][-1, 0] - start["qpos"][0, 0]), n_nodes=len(guess.states),
+        substeps=solution_substeps(start), final_time_max=walking.STEP_TIME[1]), threads=threads)
+    return start, guess, shooting
 
 
 def test_the_projection_after_ipopt_keeps_its_deadline(tmp_path, monkeypatch):
@@ -265,15 +279,10 @@ def test_the_projection_after_ipopt_keeps_its_deadline(tmp_path, monkeypatch):
     bounded."""
     from dataclasses import replace
 
-    from gait_envs.optimizers import SolveResult, solution_guess, solution_substeps
+    from gait_envs.optimizers import SolveResult
     from gait_envs.studies import max_speed
 
-    start = read_solution("results/walking/start/solution.npz")
-    model = walking.walking_model()
-    guess = solution_guess(start)
-    shooting = MultipleShooting(walking._factory(
-        model, effort="activation", weights=(1.0, 0.0, 0.0), step_length=float(start["qpos"][-1, 0] - start["qpos"][0, 0]),
-        n_nodes=len(guess.states), substeps=solution_substeps(start), final_time_max=walking.STEP_TIME[1]), threads=1)
+    start, guess, shooting = walking_start_transcription(threads=1)
     z = shooting.unscale(shooting.check_guess(guess))
     z[1 + 3 * shooting.nx:1 + 3 * shooting.nx + 2] += 1e-3  # node 3's x and y
     last = shooting.scale(z)
@@ -299,3 +308,36 @@ def test_the_projection_after_ipopt_keeps_its_deadline(tmp_path, monkeypatch):
     assert np.allclose(sol["qpos"], start["qpos"], rtol=0, atol=1e-12) and info["max_defect"] <= max_speed.PROJECTION_TOLERANCE
     with pytest.raises(ValueError, match="projection_time"):
         replace(walking.QUICK, projection_time=0.0)
+
+
+def test_feasible_slp_lowers_the_effort_of_the_start_and_stays_on_the_constraints(tmp_path):
+    """``optimiser="fslp"`` on the real 50-node start of ``results/walking`` (activation effort, eq. 4.4): one
+    LP step, projected, lowers the objective by most of what the LP predicted, and the end meets the continuity,
+    speed and periodicity constraints to the projection tolerance with nothing projected after it.  A bad
+    optimiser is refused by name, in the settings and on the command line."""
+    from dataclasses import replace
+
+    from gait_envs.studies import max_speed
+
+    start, guess, shooting = walking_start_transcription(threads=2)
+    before = max_speed._objective(shooting, shooting.check_guess(guess))
+    settings = replace(walking.WalkingSettings(), optimiser="fslp")
+    sol, info = max_speed.optimise_stage(shooting, guess, settings=settings.chain(), iterations=1, folder=tmp_path,
+                                         label="t", solver=walking.SOLVER, optimiser=settings.optimiser,
+                                         ascent=walking.FSLP)
+    shooting.close()
+    assert info["end"] == "fslp" and info["feasible"] and info["fslp"]["steps"] == 1
+    assert info["max_defect"] <= max_speed.PROJECTION_TOLERANCE and info["max_violation"] <= max_speed.PROJECTION_TOLERANCE
+    fall = before - info["objective"]
+    assert fall > 0 and fall >= 0.5 * -info["fslp"]["predicted"], (fall, info["fslp"])
+    assert (sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1] == pytest.approx(walking.SPEED, abs=1e-6)
+    with pytest.raises(ValueError, match="WalkingSettings.optimiser"):
+        replace(walking.QUICK, optimiser="snopt")
+
+
+def test_an_unknown_optimiser_is_refused_on_the_command_line(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["walking", "--quick", "--effort", "activation", "--weights", "1,0,0", "--optimiser", "snopt",
+              "--out", str(tmp_path / "w")])
+    assert "invalid choice: 'snopt'" in capsys.readouterr().err
+    assert not (tmp_path / "w").exists()

@@ -55,6 +55,7 @@ from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleSho
                                   solution_arrays, solution_guess, solution_substeps, solve, substeps_for)
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.optimizers.feasibility import Projection, past, project, reseat, restore, restore_then_project
+from gait_envs.optimizers.fslp import FSLPOptions, fslp
 from gait_envs.optimizers.ipopt import default_threads
 from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies.musculo_step import (ContactPointHeights, EccentricLimit, FlightClearance, loophole_audit,
@@ -120,7 +121,8 @@ class ChainSettings:
     continuation_steps: int = 12
     restoration_iterations: int = RESTORATION_ITERATIONS  # per continuation step
     run_iterations: int = 300  # IPOPT, the 3.15 m/s run
-    sprint_iterations: int = 300  # IPOPT, the sprint
+    sprint_iterations: int = 300  # IPOPT, the sprint (or LPs, with sprint_optimiser "fslp")
+    sprint_optimiser: str = "fslp"  # what optimises the sprint from its feasible start (OPTIMISERS)
     max_wall_time: float = 1800.0  # s of IPOPT per optimisation stage
     # s after IPOPT for projecting (and restoring) its iterates; None: no deadline. Past it the stage ends at its
     # feasible start if nothing projected (optimise_stage)
@@ -166,6 +168,9 @@ class ChainSettings:
         if not (np.isfinite(self.backoff) and 0 <= self.backoff < RUN_SPEED):
             raise ValueError(f"ChainSettings.backoff must be a speed step in [0, {RUN_SPEED:g}) m/s, "
                              f"got {self.backoff!r}")
+        if self.sprint_optimiser not in OPTIMISERS:
+            raise ValueError(f"ChainSettings.sprint_optimiser must be one of {OPTIMISERS}, "
+                             f"got {self.sprint_optimiser!r}")
         if self.step_schedule not in STEP_SCHEDULES:
             raise ValueError(f"ChainSettings.step_schedule must be one of {STEP_SCHEDULES}, got {self.step_schedule!r}")
         if self.run_liftoff is not None and not (np.isfinite(self.run_liftoff) and 0 < self.run_liftoff <= 1):
@@ -176,6 +181,11 @@ class ChainSettings:
 # From an infeasible start (a restoration that did not converge): IPOPT's own barrier start and bound push,
 # so that variables on their bounds (activations and excitations at 0.01, the knee at 0) move freely.
 INFEASIBLE_SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6)
+# What optimises a stage from its feasible point: IPOPT (SOLVER, then the projection of its iterates) or feasible
+# SLP (optimizers.fslp: every iterate projected; on the sprint it gains where IPOPT's iterates creep at a
+# violation of 1e-3, docs/model-notes.md "Session 28").  Its iterates meet the stage's projection tolerance.
+OPTIMISERS = ("ipopt", "fslp")
+FSLP = FSLPOptions(tolerance=PROJECTION_TOLERANCE)
 # A pipeline check, not a solve: one IPOPT iteration per stage and no Levenberg-Marquardt steps (each
 # costs a Jacobian, 1 + nx + nu rollouts of the whole step: 15 s at 12 nodes and 0.1 ms on 2 cores).
 QUICK = ChainSettings(nodes=12, continuation_steps=1, restoration_iterations=0, run_iterations=1, sprint_iterations=1,
@@ -955,6 +965,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"IPOPT iterations of the 3.15 m/s run ({d.run_iterations}; --quick: {QUICK.run_iterations})")
     parser.add_argument("--sprint-iterations", type=int, default=None,
                         help=f"IPOPT iterations of the sprint ({d.sprint_iterations}; --quick: {QUICK.sprint_iterations})")
+    parser.add_argument("--sprint-optimiser", choices=OPTIMISERS, default=None,
+                        help=f"what optimises the sprint from its feasible start: IPOPT and the projection of its "
+                             f"iterates (ipopt), or feasible SLP, every iterate projected (fslp; {d.sprint_optimiser})")
     parser.add_argument("--max-wall-time", type=positive_float, default=None,
                         help=f"seconds of IPOPT per optimisation stage ({d.max_wall_time:g})")
     parser.add_argument("--verify-timestep", type=float, default=None,
@@ -1038,7 +1051,7 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
                                                     "flight_liftoffs", "run_liftoff", "flight_clearance_steps",
                                                     "step_schedule", "run_source", "jog_mapping", "backoff",
-                                                    "backoff_steps", "flight_heel_strike")
+                                                    "backoff_steps", "flight_heel_strike", "sprint_optimiser")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
@@ -1135,7 +1148,8 @@ def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-spee
 
 
 def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettings, iterations: int, folder: Path,
-                   label: str, wall_time: float | None = None, solver: SolverOptions = SOLVER) -> tuple[dict, dict]:
+                   label: str, wall_time: float | None = None, solver: SolverOptions = SOLVER,
+                   optimiser: str = "ipopt", ascent: FSLPOptions = FSLP, resume: bool = False) -> tuple[dict, dict]:
     """IPOPT towards the optimum within ``iterations`` and ``wall_time`` s (default
     ``settings.max_wall_time``; a stage that spent part of its budget before passes the rest).  First a
     Levenberg-Marquardt restoration (``settings.restoration_iterations``; none if the guess meets
@@ -1149,7 +1163,11 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     ``settings.restoration_iterations``).  If nothing projects, the most feasible iterate's
     restoration is the end (then not feasible).  The projection after IPOPT, and that last restoration,
     start no iteration past ``settings.projection_time``; the restoration before IPOPT has no deadline (a
-    stage whose continuation spent the budget still re-seats its start)."""
+    stage whose continuation spent the budget still re-seats its start).  ``optimiser="fslp"``: from the feasible
+    point, feasible SLP (``optimizers.fslp`` with ``ascent``'s radii, checkpointed in ``folder``, ``resume`` goes on
+    from there) in place of IPOPT and its projection; every iterate is feasible, so its last one is the end."""
+    if optimiser not in OPTIMISERS:
+        raise ValueError(f"optimise_stage: optimiser must be one of {OPTIMISERS}, got {optimiser!r}")
     start = time.perf_counter()
     done, bursts, feasible, end, method, restoration, restored = 0, [], None, None, "ipopt", None, None
     cut = False  # the projection after IPOPT ran out of settings.projection_time
@@ -1188,8 +1206,16 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
         if feasible is not None:
             w_guess, method = Guess(*shooting.unpack(shooting.unscale(feasible.w))), "bursts"
     else:
-        print(f"{label}: the restoration reached the constraints; IPOPT from there", flush=True)
-    if feasible is not None and iterations > done:
+        print(f"{label}: the restoration reached the constraints; {optimiser.upper()} from there", flush=True)
+    result_fslp = None
+    if feasible is not None and iterations > done and optimiser == "fslp":
+        result_fslp = fslp(shooting, feasible.w, replace(ascent, max_iterations=iterations - done,
+                                                         max_wall_time=max(remaining(), 1.0)),
+                           out_dir=folder, resume=resume, label=label)
+        done += result_fslp.iterations
+        end, method = Projection(result_fslp.w, result_fslp.max_defect, result_fslp.max_violation,
+                                 result_fslp.iterations, True), "fslp"
+    elif feasible is not None and iterations > done:
         options = replace(solver, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
         done += result.iterations
@@ -1209,14 +1235,19 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
                                    iterations=settings.restoration_iterations, deadline=deadline)
         method, cut = "restoration", not end.converged and past(deadline)
     converged = result is not None and result.success and method == "ipopt"
-    info = {"iterations": done, "status": result.status if result else "no iterations", "ipopt_converged": converged,
+    status = result_fslp.status if result_fslp is not None else result.status if result else "no iterations"
+    info = {"iterations": done, "status": status, "ipopt_converged": converged,
+            "fslp": None if result_fslp is None else {
+                "status": result_fslp.status, "iterations": result_fslp.iterations, "steps": result_fslp.steps,
+                "first_order_optimal": result_fslp.converged, "predicted": result_fslp.predicted,
+                "radius": result_fslp.radius, "wall_time": result_fslp.wall_time},
             "ipopt_objective": result.objective if result else None, "objective": _objective(shooting, end.w),
             "feasible": bool(end.converged), "end": method,
             "max_defect": end.max_defect, "max_violation": end.max_violation, "restoration": restoration,
             "bursts": bursts, "projection_deadline_passed": bool(cut),
             **step_record(shooting, Guess(*shooting.unpack(shooting.unscale(end.w)))),
             "wall_time": time.perf_counter() - start}
-    print(f"{label}: {info['status']} after {done} iterations; end {method}, "
+    print(f"{label}: {status} after {done} iterations; end {method}, "
           f"{'feasible' if end.converged else 'not feasible'} (max defect {end.max_defect:.1e})", flush=True)
     return solution_arrays(shooting, end.w), info
 
@@ -1321,7 +1352,8 @@ def run(args: argparse.Namespace) -> dict:
         # one budget for the stage: IPOPT gets what the continuation left
         sol, info = optimise_stage(shooting, interior(shooting.problem, guess), settings=settings,
                                    iterations=settings.sprint_iterations, folder=folder, label="sprint",
-                                   wall_time=max(settings.max_wall_time - (time.perf_counter() - begun), 1.0))
+                                   wall_time=max(settings.max_wall_time - (time.perf_counter() - begun), 1.0),
+                                   optimiser=settings.sprint_optimiser, resume=args.resume)
         shooting.close()
         return sol, info | {"speed_continuation": log, "guess": source}
 

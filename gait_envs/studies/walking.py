@@ -59,6 +59,10 @@ STEP_TIME = (0.3, 1.0)  # s, bounds of t_f (the thesis prints none): stride freq
 # constraints (benchmarks/walking_solver.py; docs/model-notes.md, "Walking objective").  No stall stop: every
 # walking run's IPOPT was still lowering its objective at the budget.
 SOLVER = replace(max_speed.SOLVER, hessian="limited-memory", infeasibility_limit=0.1, stall_iterations=0)
+# Feasible SLP (``--optimiser fslp``) starts at half the sprint's trust radius: from the walking start a step of
+# 1e-3 (scaled) did not project back, one of 5e-4 did, keeping the whole predicted fall (docs/model-notes.md,
+# "Session 28").
+FSLP = replace(max_speed.FSLP, radius=5e-4)
 FIGURES = {"activation": ("fig4-2", "fig4-3"), "mechanical": ("fig4-4", "fig4-5"), "metabolic": ("fig4-6", "fig4-7")}
 THESIS = {  # §4.3: ranges over the four weight sets of each effort
     "stride_length": {"activation": [1.15, 1.26], "mechanical (1,1,0), (1,1,1)": 1.35},
@@ -100,11 +104,14 @@ class WalkingSettings:
     burst: int = 10  # IPOPT iterations per restart while infeasible
     timestep: float | None = None  # s: RK4 step (None: from the guess' stiffest mode, max_speed.stable_substeps)
     verify_timestep: float | None = None  # s (None: the run's step / VERIFY_REFINEMENT; 0: no verification)
+    optimiser: str = "ipopt"  # from the feasible start: IPOPT and its projection, or feasible SLP (max_speed.OPTIMISERS)
 
     def __post_init__(self):
         self.chain()  # the shared checks
         if self.iterations < 0 or not float(self.iterations).is_integer():
             raise ValueError(f"WalkingSettings needs iterations >= 0, got {self!r}")
+        if self.optimiser not in max_speed.OPTIMISERS:
+            raise ValueError(f"WalkingSettings.optimiser must be one of {max_speed.OPTIMISERS}, got {self.optimiser!r}")
 
     def chain(self) -> max_speed.ChainSettings:
         """The max-speed chain's settings of the shared pieces (``periodic_run`` without IPOPT,
@@ -203,7 +210,8 @@ def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings
         try:
             return max_speed.optimise_stage(shooting, max_speed.interior(shooting.problem, first),
                                             settings=settings.chain(), iterations=settings.iterations, folder=folder,
-                                            label=name, solver=SOLVER)
+                                            label=name, solver=SOLVER, optimiser=settings.optimiser,
+                                            ascent=FSLP, resume=resume)
         finally:
             shooting.close()
 
@@ -358,7 +366,8 @@ def run_all(args: argparse.Namespace, settings: WalkingSettings) -> dict:
         rows.append({"name": record["name"], "status": record["status"], "error": record.get("error"),
                      **{k: result.get(k) for k in ROW if k != "status"}, "ipopt_status": result.get("status"),
                      "max_wall_time": record["params"]["settings"]["max_wall_time"],
-                     "projection_time": record["params"]["settings"].get("projection_time")})
+                     "projection_time": record["params"]["settings"].get("projection_time"),
+                     "optimiser": record["params"]["settings"].get("optimiser", "ipopt")})
     summary = {"study": "walking", "quick": bool(args.quick), "speed": SPEED, "runs": rows,
                "experiment": EXPERIMENT, "thesis": THESIS, "units": UNITS, "wall_time": time.perf_counter() - clock,
                "settings": None if args.tabulate else asdict(settings), "tabulated": bool(args.tabulate)}
@@ -442,6 +451,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--projection-time", type=float, default=None,
                         help=f"seconds after IPOPT for projecting its iterates onto the constraints "
                              f"({d.projection_time:g})")
+    parser.add_argument("--optimiser", choices=max_speed.OPTIMISERS, default=None,
+                        help=f"what optimises each run from its feasible start: IPOPT and the projection of its "
+                             f"iterates (ipopt), or feasible SLP, every iterate projected (fslp; {d.optimiser})")
     parser.add_argument("--timestep", type=float, default=None,
                         help=f"RK4 step [s] (default: from the guess' stiffest mode, at most {max_speed.MAX_TIMESTEP:g})")
     parser.add_argument("--verify-timestep", type=float, default=None,
@@ -458,7 +470,8 @@ def settings_from(args: argparse.Namespace) -> WalkingSettings:
     base = QUICK if args.quick else WalkingSettings()
     given = {name: getattr(args, name) for name in ("nodes", "iterations", "continuation_steps",
                                                     "restoration_iterations", "max_wall_time", "projection_time",
-                                                    "timestep", "verify_timestep") if getattr(args, name) is not None}
+                                                    "timestep", "verify_timestep", "optimiser")
+             if getattr(args, name) is not None}
     return replace(base, **given)
 
 
