@@ -21,15 +21,17 @@ step time (the run's, or slower where the stance soleus could not carry the run 
 off, ``--backoff``).
 
 From an infeasible start each optimisation stage restores feasibility first (Levenberg-Marquardt,
-then restarted IPOPT bursts if that stops short), then runs IPOPT from the first feasible point;
-each stage ends with a Newton projection of its last (or best near-feasible) iterate; the optimum
+then restarted IPOPT bursts if that stops short), then runs IPOPT from the first feasible point and
+ends with a Newton projection of its last (or best near-feasible) iterate.  The sprint stage runs
+feasible SLP there instead (``--sprint-optimiser``, ``optimizers.fslp``: every iterate on the
+constraints; IPOPT's iterates crept at violations of 1e-3 on this problem, "Session 28"); the optimum
 is verified by projecting it, t_f held, onto RK4 at half its step.  Each stage integrates RK4 at
 the step that keeps its guess' stiffest mode within ``STABILITY_SAFETY`` of RK4's stability limit
 (at most ``MAX_TIMESTEP`` = 0.1 ms, never the MJCF's 0.25 ms): the contact damping stiffens with
 the load, and past the limit RK4 amplifies perturbations in stance by up to 6e7, so the
 finite-difference Jacobians are noise (docs/model-notes.md, "Maximum-speed sprint").  Writes
-``walk/``, ``contact/``, ``run/`` and ``sprint/`` (each stage's solution.npz, stage.json and IPOPT
-checkpoints; ``--resume`` reads finished stages back and continues one that ended infeasible from
+``walk/``, ``contact/``, ``run/`` and ``sprint/`` (each stage's solution.npz, stage.json and IPOPT or
+FSLP checkpoints; ``--resume`` reads finished stages back and continues one that ended infeasible from
 its end), summary.json, solution.npz (the sprint step) and figures.
 """
 from __future__ import annotations
