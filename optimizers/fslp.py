@@ -150,18 +150,16 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
             w, radius, done, taken = z["w"].copy(), float(z["radius"]), int(z["iteration"]), int(z["steps"])
         print(f"{label}: resuming from {path} (iteration {done}, radius {radius:.2e})", flush=True)
 
-    def violation(v):
-        e = lin(v)[2]
-        return float(np.max(np.abs(shooting.defects(v)))), float(np.max(np.maximum(lin.lower - e, e - lin.upper),
-                                                                        initial=0.0))
-
-    first = max(violation(w))
-    if first > options.tolerance:
-        p = project(shooting, w, tolerance=options.tolerance, max_iterations=options.newton_iterations, verbose=False)
-        if not p.converged:
+    current = project(shooting, w, tolerance=options.tolerance, max_iterations=0, verbose=False)  # its violations
+    if not current.converged:
+        first = max(current.max_defect, current.max_violation)
+        current = project(shooting, w, tolerance=options.tolerance, max_iterations=options.newton_iterations,
+                          verbose=False)
+        if not current.converged:
             raise ValueError(f"{label}: the start is not feasible (max violation {first:.3e}) and Newton's projection "
-                             f"stopped at {max(p.max_defect, p.max_violation):.3e}; FSLP needs a feasible start")
-        w = p.w
+                             f"stopped at {max(current.max_defect, current.max_violation):.3e}; FSLP needs a "
+                             f"feasible start")
+    w = current.w
     history, status, predicted = [], "iteration limit", None
     while done < options.max_iterations:
         if time.perf_counter() - start > options.max_wall_time:
@@ -200,7 +198,7 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         ratio = actual / predicted if trial.converged else -np.inf
         step_taken = trial.converged and actual < 0
         if step_taken:
-            w, taken = trial.w, taken + 1
+            current, w, taken = trial, trial.w, taken + 1
         if ratio > GOOD_RATIO and chord_only:
             radius = min(2.0 * radius, options.max_radius)
         elif ratio < POOR_RATIO:
@@ -217,7 +215,7 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         if radius < options.min_radius:
             status = "radius below min_radius"
             break
-    defect, node = violation(w)
     return FSLPResult(w=w, objective=lin.objective(w), iterations=done, steps=taken, status=status,
-                      converged=status == "first-order optimal", max_defect=defect, max_violation=node,
+                      converged=status == "first-order optimal", max_defect=current.max_defect,
+                      max_violation=current.max_violation,
                       predicted=predicted, radius=radius, wall_time=time.perf_counter() - start, history=history)

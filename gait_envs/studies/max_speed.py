@@ -1216,7 +1216,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
                            out_dir=folder, resume=resume, label=label)
         done += result_fslp.iterations
         end, method = Projection(result_fslp.w, result_fslp.max_defect, result_fslp.max_violation,
-                                 result_fslp.iterations, True), "fslp"
+                                 result_fslp.iterations,
+                                 max(result_fslp.max_defect, result_fslp.max_violation) <= ascent.tolerance), "fslp"
     elif feasible is not None and iterations > done:
         options = replace(solver, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
