@@ -24,6 +24,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -78,7 +79,7 @@ class FSLPResult:
     objective: float
     iterations: int  # LPs solved, over all resumed runs
     steps: int  # of which taken
-    status: str  # "first-order optimal", "radius below min_radius", "iteration limit", "wall time", "deadline"
+    status: str  # "first-order optimal", "radius below min_radius", "iteration limit", "wall time", "deadline", or stop's
     converged: bool  # first-order optimal
     max_defect: float  # [physical units]
     max_violation: float  # node constraints
@@ -132,10 +133,12 @@ def step_lp(gradient: np.ndarray, defects: np.ndarray, defect_jacobian: sp.spmat
 
 def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPOptions(), *,
          out_dir: Path | None = None, resume: bool = False, deadline: float | None = None,
-         label: str = "fslp") -> FSLPResult:
+         label: str = "fslp", stop: Callable[[np.ndarray], str | None] | None = None) -> FSLPResult:
     """Feasible SLP from ``w`` (scaled; first projected if it is not feasible to ``options.tolerance``:
     ValueError if that fails).  With ``out_dir`` every taken step is checkpointed atomically
-    (``CHECKPOINT``), and ``resume`` goes on from it.  No iteration starts after ``deadline``."""
+    (``CHECKPOINT``), and ``resume`` goes on from it.  No iteration starts after ``deadline``.
+    ``stop(w)``, asked after each taken step, ends the ascent there with the status it returns
+    (None: go on), e.g. where the problem's discretisation no longer suits the iterate."""
     start = time.perf_counter()
     lin = _Linearisation(shooting)
     lower, upper = shooting.scaled_lower, shooting.scaled_upper
@@ -160,7 +163,7 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
                              f"stopped at {max(current.max_defect, current.max_violation):.3e}; FSLP needs a "
                              f"feasible start")
     w = current.w
-    history, status, predicted = [], "iteration limit", None
+    history, status, predicted, linear = [], "iteration limit", None, None
     while done < options.max_iterations:
         if time.perf_counter() - start > options.max_wall_time:
             status = "wall time"
@@ -168,9 +171,9 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         if past(deadline):
             status = "deadline"
             break
-        f, g, e, je = lin(w)
-        d0 = shooting.defects(w)
-        jac = shooting.jacobian_matrix(w)
+        if linear is None:  # a refused step leaves w, and so its linearisation, as it was
+            linear = (*lin(w), shooting.defects(w), shooting.jacobian_matrix(w))
+        f, g, e, je, d0, jac = linear
         d = step_lp(g, d0, jac, e, je, lin.lower, lin.upper, lower - w, upper - w, movable, radius)
         done += 1
         if d is None:  # HiGHS found no step (numerical trouble at tiny falls): a smaller box is a new LP
@@ -198,7 +201,7 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         ratio = actual / predicted if trial.converged else -np.inf
         step_taken = trial.converged and actual < 0
         if step_taken:
-            current, w, taken = trial, trial.w, taken + 1
+            current, w, taken, linear = trial, trial.w, taken + 1, None
         if ratio > GOOD_RATIO and chord_only:
             radius = min(2.0 * radius, options.max_radius)
         elif ratio < POOR_RATIO:
@@ -212,6 +215,12 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
                   f"{time.perf_counter() - start:7.1f} s", flush=True, file=sys.stdout)
         if path is not None and step_taken:
             write_npz(path, w=w, radius=np.array(radius), iteration=np.array(done), steps=np.array(taken))
+        reason = stop(w) if stop is not None and step_taken else None
+        if reason is not None:
+            status = reason
+            if options.progress:
+                print(f"{label}: stopped, {reason}", flush=True)
+            break
         if radius < options.min_radius:
             status = "radius below min_radius"
             break

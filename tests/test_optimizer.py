@@ -523,6 +523,47 @@ def test_fslp_reaches_the_bang_bang_optimum_through_feasible_iterates(tmp_path):
     assert resumed.objective == pytest.approx(result.objective, rel=1e-9)
 
 
+def test_fslp_linearises_once_per_iterate(monkeypatch):
+    """A refused step leaves the iterate where it was, so the next (smaller) LP reuses its
+    linearisation: with no projection steps allowed every step is refused (t_f enters the defects
+    bilinearly, so a linearised step is never feasible to 1e-10) and one Jacobian serves them all."""
+    from gait_envs.optimizers.fslp import FSLPOptions, fslp
+
+    distance = 1.5
+    p = point_mass_problem(distance)
+    shooting = MultipleShooting(p)
+    w0 = shooting.check_guess(half_force_start(p, distance))
+    calls = []
+    original = shooting.jacobian_matrix
+    monkeypatch.setattr(shooting, "jacobian_matrix", lambda v: calls.append(1) or original(v))
+    result = fslp(shooting, w0, FSLPOptions(radius=0.05, max_radius=0.5, min_radius=0.01, tolerance=1e-10,
+                                            chord_iterations=0, newton_iterations=0, progress=False))
+    assert result.status == "radius below min_radius" and result.steps == 0 and result.iterations == 3
+    assert [h["taken"] for h in result.history] == [False] * 3
+    assert len(calls) == 1
+    np.testing.assert_array_equal(result.w, w0)
+
+
+def test_fslp_stops_where_its_stop_says_so():
+    """``stop(w)`` is asked after each taken step; the first reason it returns ends the ascent there,
+    with that status, at a feasible iterate."""
+    from gait_envs.optimizers.fslp import FSLPOptions, fslp
+
+    p = point_mass_problem(1.5)
+    shooting = MultipleShooting(p)
+    w0 = shooting.check_guess(half_force_start(p, 1.5))
+    asked = []
+
+    def stop(w):
+        asked.append(shooting.unscale(w)[0])
+        return "steps too coarse" if len(asked) == 2 else None
+
+    result = fslp(shooting, w0, FSLPOptions(radius=0.05, max_radius=0.5, tolerance=1e-10, progress=False), stop=stop)
+    assert result.status == "steps too coarse" and not result.converged and result.steps == 2
+    assert asked[1] == pytest.approx(shooting.unscale(result.w)[0]) and asked[1] < asked[0]
+    assert result.max_defect <= 1e-10
+
+
 def test_fslp_refuses_a_start_it_cannot_project_and_bad_options():
     from gait_envs.optimizers.fslp import FSLPOptions, fslp
 
