@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from functools import partial
+from pathlib import Path
 
 import casadi as ca
 import mujoco
 import numpy as np
 import pytest
 
-from gait_envs.io import read_solution, write_json
+from gait_envs.io import read_solution, write_json, write_solution
 from gait_envs.models import body_weight, load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, set_contact_points, standing_state
-from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral, solution_guess
+from gait_envs.optimizers import Guess, MultipleShooting, SquaredStateIntegral, solution_arrays, solution_guess
 from gait_envs.optimizers.examples import POINT_MASS, line_guess, point_mass_problem
 from gait_envs.optimizers.feasibility import restore
 from gait_envs.optimizers.objectives import Variables
@@ -978,3 +980,103 @@ def test_fslp_raises_the_speed_of_an_ipopt_end_through_feasible_iterates(model, 
     with pytest.raises(ValueError, match="optimiser must be one of"):
         max_speed.optimise_stage(shooting, start, settings=max_speed.ChainSettings(), iterations=1, folder=tmp_path,
                                  label="t", optimiser="snopt")
+
+
+def test_sprint_start_names_a_file_it_cannot_start_from(model, tmp_path):
+    """--sprint-start takes a musculo_biped solution with the chain's node count; anything else is
+    refused before a stage runs, naming the file and what is wrong with it."""
+    good = "results/max-speed-jog-s28-fslp-resumed2/solution.npz"
+    assert len(max_speed.starting_solution(Path(good), model, 50)["t"]) == 50
+    with pytest.raises(ValueError, match="has 50 nodes, this chain has 12"):
+        max_speed.starting_solution(Path(good), model, 12)
+    with pytest.raises(ValueError, match="no such file"):
+        max_speed.starting_solution(tmp_path / "none.npz", model, 50)
+    write_solution(tmp_path / "slip.npz", model="slip_biped.xml", t=np.arange(50.0), qpos=np.zeros((50, 7)),
+                   qvel=np.zeros((50, 7)), ctrl=np.zeros((49, 4)), timestep=np.full(49, 1e-4))
+    with pytest.raises(ValueError, match="slip.npz is not a musculo_biped.xml solution"):
+        max_speed.starting_solution(tmp_path / "slip.npz", model, 50)
+    with pytest.raises(ValueError, match="sprint_rounds >= 1"):
+        max_speed.ChainSettings(sprint_rounds=0)
+
+
+def test_steps_rederived_from_an_end_keep_rk4_stable_where_the_starts_drifted(model):
+    """results/max-speed-jog-s28-fslp-resumed2's end was solved on RK4 steps derived from the run
+    (2.85 m/s) it started from: the solve shortened the step and moved the load, so those steps are
+    finer than needed (6837 in all) and yet within 0.93 of RK4's limit where the heel strike went,
+    past ``RESTEP_RATIO``: a round's ``restep_stop`` ends there.  ``stable_substeps`` of the end itself,
+    what each sprint round re-derives, keep every interval within ``STABILITY_SAFETY`` (up to the
+    sampling of the stiffness) with about a third fewer steps, and the stop lets it go on."""
+    sol = read_solution("results/max-speed-jog-s28-fslp-resumed2/solution.npz")
+    from gait_envs.optimizers import solution_substeps
+
+    guess = solution_guess(sol)
+    build = partial(max_speed._sprint_factory, model, n_nodes=50, final_time_max=float(sol["t"][-1]),
+                    step_length=float(sol["qpos"][-1, 0] - sol["qpos"][0, 0]))
+    found = {}
+    for name, substeps in (("solved", solution_substeps(sol)), ("rederived", max_speed.stable_substeps(model, guess, 50))):
+        shooting = MultipleShooting(build(substeps=substeps), threads=1)
+        w = shooting.check_guess(guess)
+        found[name] = (max_speed.stability_ratio(shooting, w), int(substeps.sum()), max_speed.restep_stop(shooting)(w))
+        shooting.close()
+    assert found["solved"][0] > 0.9 and found["rederived"][0] < max_speed.STABILITY_SAFETY * 1.1, found
+    assert found["rederived"][1] < 0.75 * found["solved"][1], found
+    assert found["solved"][2] == f"RK4 steps near their stability limit (ratio {found['solved'][0]:.2f})"
+    assert found["rederived"][2] is None
+
+
+def test_sprint_rounds_go_on_from_each_end_on_its_own_steps(model, tmp_path, monkeypatch):
+    """Each round starts from the last one's end on ``stable_substeps`` of that end and writes it in
+    round<k>/; a resume reads the feasible rounds back and goes on; a first-order optimal end stops
+    the rounds.  The optimiser is replaced by one that shortens the step by 1 % (the bookkeeping is
+    tested here, the ascent in test_fslp_raises_the_speed_of_an_ipopt_end_through_feasible_iterates)."""
+    sol0 = read_solution("results/max-speed-jog-s28-fslp-resumed2/solution.npz")
+    step_length = float(sol0["qpos"][-1, 0] - sol0["qpos"][0, 0])
+    build = partial(max_speed._sprint_factory, model, step_length=step_length)
+    seen = []
+
+    def optimiser(shooting, guess, *, folder, label, wall_time, resume, ascent, optimal_after=99, **_):
+        seen.append((label, folder.name, shooting.problem.interval_substeps.copy(), guess.final_time, wall_time,
+                     ascent.radius))
+        shorter = Guess(0.99 * guess.final_time, guess.states, guess.controls)
+        info = {"objective": -1.0 - len(seen), "status": "wall time", "iterations": 2, "feasible": True,
+                "ipopt_converged": False, "fslp": {"first_order_optimal": len(seen) >= optimal_after,
+                                                   "radius": 0.004 if len(seen) > 1 else 1e-7},
+                **max_speed.step_record(shooting, shorter), "wall_time": 10.0}
+        return solution_arrays(shooting, shooting.scale(shooting.pack(shorter.final_time, shorter.states,
+                                                                       shorter.controls))), info
+
+    monkeypatch.setattr(max_speed, "optimise_stage", optimiser)
+    settings = max_speed.ChainSettings(sprint_rounds=2, max_wall_time=300.0)
+    guess = solution_guess(sol0)
+    kwargs = dict(settings=settings, folder=tmp_path, threads=1, final_time_max=float(sol0["t"][-1]),
+                  first_wall_time=250.0)
+    sol, info = max_speed.sprint_rounds(model, guess, build, **kwargs)
+    assert [s[:2] for s in seen] == [("sprint round 1", "round1"), ("sprint round 2", "round2")]
+    assert [s[4] for s in seen] == [250.0, 300.0]
+    # round 2's first LP at round 1's last radius, here below FSLP's first (every projection failed): FSLP's first
+    assert [s[5] for s in seen] == [max_speed.FSLP.radius, max_speed.FSLP.radius]
+    assert seen[1][3] == pytest.approx(0.99 * guess.final_time)  # round 2 starts at round 1's end ...
+    np.testing.assert_array_equal(seen[1][2], max_speed.stable_substeps(model, solution_guess(
+        read_solution(tmp_path / "round1" / "solution.npz")), 50))  # ... on steps derived from it
+    assert not np.array_equal(seen[0][2], seen[1][2])  # (the 1 % shorter step takes fewer)
+    assert info["iterations"] == 4 and [r["round"] for r in info["rounds"]] == [1, 2]
+    assert info["rounds"][1]["substeps"] == int(seen[1][2].sum())
+    assert sol["t"][-1] == pytest.approx(0.99 ** 2 * guess.final_time)
+
+    seen.clear()  # three rounds asked on resume: two are read back, the third runs from the second's end
+    sol3, info3 = max_speed.sprint_rounds(model, guess, build, resume=True,
+                                          **kwargs | {"settings": replace(settings, sprint_rounds=3)})
+    assert [s[1] for s in seen] == ["round3"] and seen[0][3] == pytest.approx(sol["t"][-1])
+    assert seen[0][5] == 0.004  # the radius read back from round 2's record
+    assert len(info3["rounds"]) == 3
+    seen.clear()  # all three read back: the stage writes their end as it writes a computed one
+    sol3_again, _ = max_speed.sprint_rounds(model, guess, build, resume=True,
+                                            **kwargs | {"settings": replace(settings, sprint_rounds=3)})
+    assert not seen and set(sol3_again) == set(sol3)
+    np.testing.assert_array_equal(sol3_again["qpos"], sol3["qpos"])
+    write_solution(tmp_path / "stage.npz", model=MUSCULO_BIPED, **sol3_again)
+
+    seen.clear()  # an end that is first-order optimal ends the rounds
+    monkeypatch.setattr(max_speed, "optimise_stage", partial(optimiser, optimal_after=1))
+    _, info1 = max_speed.sprint_rounds(model, guess, build, **kwargs | {"folder": tmp_path / "again"})
+    assert len(seen) == 1 and len(info1["rounds"]) == 1

@@ -29,7 +29,9 @@ is verified by projecting it, t_f held, onto RK4 at half its step.  Each stage i
 the step that keeps its guess' stiffest mode within ``STABILITY_SAFETY`` of RK4's stability limit
 (at most ``MAX_TIMESTEP`` = 0.1 ms, never the MJCF's 0.25 ms): the contact damping stiffens with
 the load, and past the limit RK4 amplifies perturbations in stance by up to 6e7, so the
-finite-difference Jacobians are noise (docs/model-notes.md, "Maximum-speed sprint").  Writes
+finite-difference Jacobians are noise (docs/model-notes.md, "Maximum-speed sprint").  A long sprint
+solve moves the load and shortens the step, so ``--sprint-rounds`` re-derives the sprint's steps from
+each round's end (``sprint_rounds``, "Session 29").  Writes
 ``walk/``, ``contact/``, ``run/`` and ``sprint/`` (each stage's solution.npz, stage.json and IPOPT or
 FSLP checkpoints; ``--resume`` reads finished stages back and continues one that ended infeasible from
 its end), summary.json, solution.npz (the sprint step) and figures.
@@ -72,6 +74,10 @@ WALK_SETTLE = 4.0  # s of reflex walking before the step that seeds the chain
 SPRINT_FINAL_TIME = (0.1, 0.6)  # s, bounds of one sprint step's t_f (never active: thesis 0.228 s)
 MAX_TIMESTEP = 1e-4  # s: the optimiser's largest RK4 step (at the MJCF's 0.25 ms RK4 is unstable in stance, model-notes)
 STABILITY_SAFETY = 0.7  # each stage's RK4 step: this share of the stability limit at its guess' stiffest point
+# A sprint round (one of several) ends once its iterate's RK4 steps come within this share of the stability limit: in
+# results/max-speed-jog-s29-rounds round 2 went from 0.70 to 1.05, and there every projection failed down to a trust
+# radius of 1e-6; the next round, on steps re-derived from that end, gained again (docs/model-notes.md, "Session 29")
+RESTEP_RATIO = 0.9
 STIFFNESS_SAMPLES = 8  # points per interval at which the stiffest mode is also evaluated
 STIFFNESS_SPREAD = 1  # intervals on each side of a stiff one that take its RK4 step too
 RESTORATION_ITERATIONS = 20  # Levenberg-Marquardt iterations per continuation step (default)
@@ -125,6 +131,10 @@ class ChainSettings:
     run_iterations: int = 300  # IPOPT, the 3.15 m/s run
     sprint_iterations: int = 300  # IPOPT, the sprint (or LPs, with sprint_optimiser "fslp")
     sprint_optimiser: str = "fslp"  # what optimises the sprint from its feasible start (OPTIMISERS)
+    # optimiser runs of the sprint, each (max_wall_time) from the last one's end on RK4 steps re-derived from that end:
+    # a solve shortens the step and moves the heel strike, so steps derived at its start get finer than needed and
+    # drift toward RK4's limit where the load moved (ratio 0.93 at results/max-speed-jog-s28-fslp-resumed2's end)
+    sprint_rounds: int = 1
     max_wall_time: float = 1800.0  # s of IPOPT per optimisation stage
     # s after IPOPT for projecting (and restoring) its iterates; None: no deadline. Past it the stage ends at its
     # feasible start if nothing projected (optimise_stage)
@@ -147,10 +157,10 @@ class ChainSettings:
     def __post_init__(self):
         counts = (self.nodes - 2, self.continuation_steps - 1, self.restoration_iterations, self.run_iterations,
                   self.sprint_iterations, self.burst - 1, self.speed_steps, self.flight_clearance_steps,
-                  self.backoff_steps)
+                  self.backoff_steps, self.sprint_rounds - 1)
         if min(counts) < 0 or not all(float(c).is_integer() for c in counts):
-            raise ValueError(f"ChainSettings needs nodes >= 2, continuation_steps >= 1 and iteration counts >= 0, "
-                             f"got {self!r}")
+            raise ValueError(f"ChainSettings needs nodes >= 2, continuation_steps >= 1, sprint_rounds >= 1 and "
+                             f"iteration counts >= 0, got {self!r}")
         verify = 0.0 if self.verify_timestep is None else self.verify_timestep
         if not (self.max_wall_time > 0 and np.isfinite(verify) and verify >= 0 and np.isfinite(self.speed_increment)
                 and self.speed_increment >= 0 and (self.timestep is None or 0 < self.timestep <= MAX_TIMESTEP)):
@@ -441,6 +451,24 @@ def _on_grid(rates: np.ndarray, intervals: int) -> np.ndarray:
     first = np.floor(j * old / intervals + 1e-9).astype(int)
     last = np.maximum(first, np.ceil((j + 1) * old / intervals - 1e-9).astype(int) - 1)
     return np.array([rates[a:b + 1].max() for a, b in zip(first, last)])
+
+
+def stability_ratio(shooting: MultipleShooting, w: np.ndarray) -> float:
+    """``step_record``'s ``rk4_stability_ratio`` at the scaled point ``w``: the largest product of
+    an interval's RK4 step and its stiffest rate (nodes and samples between them) over RK4's limit."""
+    guess = Guess(*shooting.unpack(shooting.unscale(w)))
+    steps = shooting.interval_timesteps(guess.final_time)
+    return float(np.max(steps * interval_rates(shooting.problem.model, guess, steps))) / RK4_LIMIT
+
+
+def restep_stop(shooting: MultipleShooting, limit: float = RESTEP_RATIO):
+    """An ``fslp`` stop: the iterate's ``stability_ratio`` above ``limit`` (its RK4 steps, derived at
+    the round's start, near their stability limit where the load moved), so that the next round
+    re-derives them."""
+    def stop(w: np.ndarray) -> str | None:
+        ratio = stability_ratio(shooting, w)
+        return f"RK4 steps near their stability limit (ratio {ratio:.2f})" if ratio > limit else None
+    return stop
 
 
 def step_record(shooting: MultipleShooting, guess: Guess) -> dict:
@@ -970,6 +998,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sprint-optimiser", choices=OPTIMISERS, default=None,
                         help=f"what optimises the sprint from its feasible start: IPOPT and the projection of its "
                              f"iterates (ipopt), or feasible SLP, every iterate projected (fslp; {d.sprint_optimiser})")
+    parser.add_argument("--sprint-rounds", type=int, default=None,
+                        help=f"optimiser runs of the sprint, each of --max-wall-time from the last one's end on RK4 "
+                             f"steps re-derived from that end, in OUT/sprint/round<k> ({d.sprint_rounds}: one, in "
+                             f"OUT/sprint); they stop at a first-order optimal end")
+    parser.add_argument("--sprint-start", type=Path, default=None,
+                        help="start the sprint stage from this solution.npz (e.g. an earlier sprint's end, to go on "
+                             "from it) instead of the run or flight stage, which still set its bounds (t_f, x)")
     parser.add_argument("--max-wall-time", type=positive_float, default=None,
                         help=f"seconds of IPOPT per optimisation stage ({d.max_wall_time:g})")
     parser.add_argument("--verify-timestep", type=float, default=None,
@@ -1053,7 +1088,8 @@ def settings_from(args: argparse.Namespace) -> ChainSettings:
                                                     "verify_timestep", "burst", "speed_increment", "timestep",
                                                     "flight_liftoffs", "run_liftoff", "flight_clearance_steps",
                                                     "step_schedule", "run_source", "jog_mapping", "backoff",
-                                                    "backoff_steps", "flight_heel_strike", "sprint_optimiser")
+                                                    "backoff_steps", "flight_heel_strike", "sprint_optimiser",
+                                                    "sprint_rounds")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
@@ -1130,6 +1166,75 @@ def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_len
     return guess, log
 
 
+def starting_solution(path: Path, model, n_nodes: int) -> dict:
+    """The ``--sprint-start`` solution at ``path``: a ValueError naming it where it is missing, is not
+    a solution of the musculoskeletal ``model`` (its states and controls), or has another number of
+    nodes than the chain's."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"--sprint-start {path}: no such file")
+    sol = read_solution(path)
+    shapes = [sol[k].shape[1:] if k in sol else None for k in ("qpos", "qvel", "act", "ctrl")]
+    if str(sol.get("model", "")) != MUSCULO_BIPED or shapes != [(model.nq,), (model.nv,), (model.na,), (model.nu,)]:
+        raise ValueError(f"--sprint-start {path} is not a {MUSCULO_BIPED} solution (model {sol.get('model')!r})")
+    if len(sol["t"]) != n_nodes:
+        raise ValueError(f"--sprint-start {path} has {len(sol['t'])} nodes, this chain has {n_nodes} (--nodes)")
+    return sol
+
+
+def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder: Path, threads: int,
+                  final_time_max: float, first_wall_time: float, resume: bool = False) -> tuple[dict, dict]:
+    """``settings.sprint_rounds`` runs of ``optimise_stage`` on the sprint that ``build`` declares, each
+    from the last one's end (the first from ``guess``) on ``stable_substeps`` re-derived from that end
+    (FSLP from the trust radius it ended with, or ``FSLP.radius`` if that is larger: a round whose
+    projections all failed ends below ``min_radius``), the first with ``first_wall_time`` s and the others with ``settings.max_wall_time``.  One round
+    works in ``folder``; several in folder/round<k>, each writing its solution.npz and round.json,
+    which ``resume`` reads back where it ended feasible (an unfinished round goes on from its FSLP
+    checkpoint: its steps are derived from the same end).  With several rounds, FSLP ends a round early
+    where its iterate's RK4 steps come within ``RESTEP_RATIO`` of their stability limit
+    (``restep_stop``).  They stop after an end that is not feasible, or first-order optimal (FSLP), or
+    converged (IPOPT).  The info is the last round's, with ``iterations`` and ``wall_time``
+    summed over the rounds and ``rounds``, a record of each."""
+    n_nodes, many = settings.nodes, settings.sprint_rounds > 1
+    records, sol, info, ascent = [], None, None, FSLP
+    for k in range(settings.sprint_rounds):
+        where = folder / f"round{k + 1}" if many else folder
+        done = where / "round.json"
+        if resume and many and (where / "solution.npz").is_file() and done.is_file() and read_json(done)["feasible"]:
+            sol, info = read_solution(where / "solution.npz"), read_json(done)
+            sol.pop("model", None)  # as solution_arrays gives it: the stage writes the model's name
+            print(f"sprint: round {k + 1} read from {where}", flush=True)
+        else:
+            where.mkdir(parents=True, exist_ok=True)
+            shooting = MultipleShooting(build(n_nodes=n_nodes,
+                                              substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
+                                              final_time_max=final_time_max), threads=threads)
+            try:
+                sol, info = optimise_stage(shooting, interior(shooting.problem, guess), settings=settings,
+                                           iterations=settings.sprint_iterations, folder=where,
+                                           label=f"sprint round {k + 1}" if many else "sprint",
+                                           wall_time=first_wall_time if k == 0 else settings.max_wall_time,
+                                           optimiser=settings.sprint_optimiser, resume=resume, ascent=ascent,
+                                           stop=restep_stop(shooting) if many else None)
+            finally:
+                shooting.close()
+            if many:
+                write_solution(where / "solution.npz", model=MUSCULO_BIPED, **sol)
+                write_json(where / "round.json", info)
+        records.append({"round": k + 1, "speed": -info["objective"], "status": info["status"],
+                        "iterations": info["iterations"], "feasible": info["feasible"],
+                        "substeps": int(np.sum(solution_substeps(sol))), "timestep": info["timestep"],
+                        "timestep_max": info["timestep_max"], "rk4_stability_ratio": info["rk4_stability_ratio"],
+                        "wall_time": info["wall_time"]})
+        guess = solution_guess(sol)
+        if info.get("fslp"):  # the next round's first LP at the radius this one ended with, at least FSLP's first
+            ascent = replace(FSLP, radius=float(np.clip(info["fslp"]["radius"], FSLP.radius, FSLP.max_radius)))
+        if not info["feasible"] or info["ipopt_converged"] or (info["fslp"] or {}).get("first_order_optimal"):
+            break
+    return sol, info | {"iterations": sum(r["iterations"] for r in records),
+                        "wall_time": sum(r["wall_time"] for r in records), "rounds": records}
+
+
 def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-speed") -> tuple[dict, dict]:
     """A chain stage: ``compute(folder, start)`` -> (solution arrays, info), written to OUT/name/,
     or read back with ``resume``; a stage that ended infeasible (``info["feasible"]`` false) is
@@ -1151,7 +1256,8 @@ def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-spee
 
 def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettings, iterations: int, folder: Path,
                    label: str, wall_time: float | None = None, solver: SolverOptions = SOLVER,
-                   optimiser: str = "ipopt", ascent: FSLPOptions = FSLP, resume: bool = False) -> tuple[dict, dict]:
+                   optimiser: str = "ipopt", ascent: FSLPOptions = FSLP, resume: bool = False,
+                   stop=None) -> tuple[dict, dict]:
     """IPOPT towards the optimum within ``iterations`` and ``wall_time`` s (default
     ``settings.max_wall_time``; a stage that spent part of its budget before passes the rest).  First a
     Levenberg-Marquardt restoration (``settings.restoration_iterations``; none if the guess meets
@@ -1166,8 +1272,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     restoration is the end (then not feasible).  The projection after IPOPT, and that last restoration,
     start no iteration past ``settings.projection_time``; the restoration before IPOPT has no deadline (a
     stage whose continuation spent the budget still re-seats its start).  ``optimiser="fslp"``: from the feasible
-    point, feasible SLP (``optimizers.fslp`` with ``ascent``'s radii, checkpointed in ``folder``, ``resume`` goes on
-    from there) in place of IPOPT and its projection; every iterate is feasible, so its last one is the end."""
+    point, feasible SLP (``optimizers.fslp`` with ``ascent``'s radii and ``stop``, checkpointed in ``folder``,
+    ``resume`` goes on from there) in place of IPOPT and its projection; every iterate is feasible, so its last one is the end."""
     if optimiser not in OPTIMISERS:
         raise ValueError(f"optimise_stage: optimiser must be one of {OPTIMISERS}, got {optimiser!r}")
     start = time.perf_counter()
@@ -1213,7 +1319,7 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     if feasible is not None and iterations > done and optimiser == "fslp":
         result_fslp = fslp(shooting, feasible.w, replace(ascent, max_iterations=iterations - done,
                                                          max_wall_time=max(remaining(), 1.0)),
-                           out_dir=folder, resume=resume, label=label)
+                           out_dir=folder, resume=resume, label=label, stop=stop)
         done += result_fslp.iterations
         end, method = Projection(result_fslp.w, result_fslp.max_defect, result_fslp.max_violation,
                                  result_fslp.iterations,
@@ -1278,6 +1384,8 @@ def run(args: argparse.Namespace) -> dict:
         raise ValueError(f"--stop-after jog needs --run-source jog (this chain's run source is "
                          f"{settings.run_source!r}: it has no jog stage)")
     _check_sprint_source(out / "sprint", "flight" if settings.flight_liftoffs else "run", args.resume)
+    sprint_start_path = getattr(args, "sprint_start", None)
+    sprint_start = None if sprint_start_path is None else starting_solution(sprint_start_path, model, n_nodes)
     _check_run_stage(out / "run", settings, args.resume)
 
     if settings.run_source == "jog":
@@ -1342,23 +1450,20 @@ def run(args: argparse.Namespace) -> dict:
     build = partial(_sprint_factory, model, step_length=run_step_length)
 
     def sprint_stage(folder, start):
-        guess = solution_guess(guess_sol if start is None else start)
+        begin = start if start is not None else sprint_start if sprint_start is not None else guess_sol
+        guess = solution_guess(begin)
         final_time_max = float(guess_sol["t"][-1])  # t_f <= the run's
         log, begun = [], time.perf_counter()
         if settings.speed_increment > 0:
             guess, log = speed_continuation(model, guess, settings=settings, step_length=run_step_length,
                                             final_time_max=final_time_max, threads=threads, folder=folder,
                                             resume=args.resume)
-        shooting = MultipleShooting(build(n_nodes=n_nodes,
-                                          substeps=stable_substeps(model, guess, n_nodes, settings.timestep),
-                                          final_time_max=final_time_max), threads=threads)
-        # one budget for the stage: IPOPT gets what the continuation left
-        sol, info = optimise_stage(shooting, interior(shooting.problem, guess), settings=settings,
-                                   iterations=settings.sprint_iterations, folder=folder, label="sprint",
-                                   wall_time=max(settings.max_wall_time - (time.perf_counter() - begun), 1.0),
-                                   optimiser=settings.sprint_optimiser, resume=args.resume)
-        shooting.close()
-        return sol, info | {"speed_continuation": log, "guess": source}
+        # the first round's budget is what the continuation left
+        sol, info = sprint_rounds(model, guess, build, settings=settings, folder=folder, threads=threads,
+                                  final_time_max=final_time_max, resume=args.resume,
+                                  first_wall_time=max(settings.max_wall_time - (time.perf_counter() - begun), 1.0))
+        return sol, info | {"speed_continuation": log, "guess": source,
+                            "start": None if sprint_start_path is None else str(sprint_start_path)}
 
     sol, sprint_info = stage("sprint", out, args.resume, sprint_stage)
     stages["sprint"] = sprint_info
