@@ -79,7 +79,8 @@ class FSLPResult:
     objective: float
     iterations: int  # LPs solved, over all resumed runs
     steps: int  # of which taken
-    status: str  # "first-order optimal", "radius below min_radius", "iteration limit", "wall time", "deadline", or stop's
+    # "first-order optimal", "radius below min_radius", "iteration limit", "wall time", "deadline", or stop's reason
+    status: str
     converged: bool  # first-order optimal
     max_defect: float  # [physical units]
     max_violation: float  # node constraints

@@ -1013,7 +1013,8 @@ def test_steps_rederived_from_an_end_keep_rk4_stable_where_the_starts_drifted(mo
     build = partial(max_speed._sprint_factory, model, n_nodes=50, final_time_max=float(sol["t"][-1]),
                     step_length=float(sol["qpos"][-1, 0] - sol["qpos"][0, 0]))
     found = {}
-    for name, substeps in (("solved", solution_substeps(sol)), ("rederived", max_speed.stable_substeps(model, guess, 50))):
+    cases = (("solved", solution_substeps(sol)), ("rederived", max_speed.stable_substeps(model, guess, 50)))
+    for name, substeps in cases:
         shooting = MultipleShooting(build(substeps=substeps), threads=1)
         w = shooting.check_guess(guess)
         found[name] = (max_speed.stability_ratio(shooting, w), int(substeps.sum()), max_speed.restep_stop(shooting)(w))

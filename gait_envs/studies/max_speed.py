@@ -1187,14 +1187,15 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
     """``settings.sprint_rounds`` runs of ``optimise_stage`` on the sprint that ``build`` declares, each
     from the last one's end (the first from ``guess``) on ``stable_substeps`` re-derived from that end
     (FSLP from the trust radius it ended with, or ``FSLP.radius`` if that is larger: a round whose
-    projections all failed ends below ``min_radius``), the first with ``first_wall_time`` s and the others with ``settings.max_wall_time``.  One round
-    works in ``folder``; several in folder/round<k>, each writing its solution.npz and round.json,
-    which ``resume`` reads back where it ended feasible (an unfinished round goes on from its FSLP
-    checkpoint: its steps are derived from the same end).  With several rounds, FSLP ends a round early
-    where its iterate's RK4 steps come within ``RESTEP_RATIO`` of their stability limit
-    (``restep_stop``).  They stop after an end that is not feasible, or first-order optimal (FSLP), or
-    converged (IPOPT).  The info is the last round's, with ``iterations`` and ``wall_time``
-    summed over the rounds and ``rounds``, a record of each."""
+    projections all failed ends below ``min_radius``), the first with ``first_wall_time`` s and the
+    others with ``settings.max_wall_time``.  One round works in ``folder``; several in
+    folder/round<k>, each writing its solution.npz and round.json, which ``resume`` reads back where
+    it ended feasible (an unfinished round goes on from its FSLP checkpoint: its steps are derived
+    from the same end).  With several rounds, FSLP ends a round early where its iterate's RK4 steps
+    come within ``RESTEP_RATIO`` of their stability limit (``restep_stop``).  They stop after an end
+    that is not feasible, or first-order optimal (FSLP), or converged (IPOPT).  The info is the last
+    round's, with ``iterations`` and ``wall_time`` summed over the rounds and ``rounds``, a record of
+    each."""
     n_nodes, many = settings.nodes, settings.sprint_rounds > 1
     records, sol, info, ascent = [], None, None, FSLP
     for k in range(settings.sprint_rounds):
@@ -1273,7 +1274,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     start no iteration past ``settings.projection_time``; the restoration before IPOPT has no deadline (a
     stage whose continuation spent the budget still re-seats its start).  ``optimiser="fslp"``: from the feasible
     point, feasible SLP (``optimizers.fslp`` with ``ascent``'s radii and ``stop``, checkpointed in ``folder``,
-    ``resume`` goes on from there) in place of IPOPT and its projection; every iterate is feasible, so its last one is the end."""
+    ``resume`` goes on from there) in place of IPOPT and its projection; every iterate is feasible, so
+    its last one is the end."""
     if optimiser not in OPTIMISERS:
         raise ValueError(f"optimise_stage: optimiser must be one of {OPTIMISERS}, got {optimiser!r}")
     start = time.perf_counter()
