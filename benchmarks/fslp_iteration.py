@@ -22,7 +22,6 @@ from gait_envs.io import read_solution
 from gait_envs.optimizers import MultipleShooting, solution_guess, solution_substeps
 from gait_envs.optimizers.feasibility import project
 from gait_envs.optimizers.fslp import CONTRACTION, FSLPOptions, _Linearisation, step_lp
-from gait_envs.optimizers.stability import RK4_LIMIT
 from gait_envs.studies import max_speed
 
 
@@ -52,11 +51,10 @@ def main() -> None:
     problem = max_speed.sprint_problem(model, n_nodes=n_nodes, substeps=substeps,
                                        step_length=float(bounds["qpos"][-1, 0] - bounds["qpos"][0, 0]),
                                        final_time_bounds=(max_speed.SPRINT_FINAL_TIME[0], float(bounds["t"][-1])))
-    steps = guess.final_time / (n_nodes - 1) / substeps
-    ratio = float(max(steps * max_speed.interval_rates(model, guess, steps))) / RK4_LIMIT
     shooting = MultipleShooting(problem, threads=args.threads)
     options = FSLPOptions(tolerance=max_speed.PROJECTION_TOLERANCE)
     try:
+        ratio = max_speed.stability_ratio(shooting, shooting.check_guess(guess))
         start = project(shooting, shooting.check_guess(max_speed.interior(problem, guess)),
                         tolerance=options.tolerance, max_iterations=6, verbose=False)
         if not start.converged:
