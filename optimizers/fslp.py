@@ -17,6 +17,12 @@ algorithm with application to time-optimal path planning problems", IEEE CDC), w
 integrations' finite-difference Jacobian of ``MultipleShooting``.  On the muscle sprint IPOPT's
 iterates creep at a violation of about 1e-3 while this ascent gains in every step
 (docs/model-notes.md, "Session 28").
+
+``FSLPOptions.second_order`` turns the LP's step into an SLQP step (``eqp_step``): the LP only
+picks the active set, and an equality-constrained QP on it, with the block-BFGS Hessian of the
+Lagrangian (``optimizers.hessian``, scaled along the steps by ``_secant_scale``), gives the step.
+On smooth problems with interior optima, where LP steps end at the trust box's vertices and creep,
+it converges like SQP (tests/test_optimizer.py); on the muscle sprint see "Session 30".
 """
 from __future__ import annotations
 
@@ -29,15 +35,21 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from scipy.optimize import linprog
 
 from gait_envs.io import write_npz
 from gait_envs.optimizers.feasibility import past, project
+from gait_envs.optimizers.hessian import BlockBFGS
 from gait_envs.optimizers.shooting import MultipleShooting
 
 CHECKPOINT = "fslp_checkpoint.npz"
 GOOD_RATIO = 0.75  # actual / predicted fall above which the radius doubles
 POOR_RATIO = 0.25  # ... below which it halves
+# linprog's status where HiGHS' dual simplex stopped on numerical difficulties: at the walking start re-seated on
+# its re-derived RK4 steps it does so at radii below 5e-3, where the interior-point method solves the LP ("Session 30")
+NUMERICAL_DIFFICULTIES = 4
+SCALE_MIN, SCALE_MAX = 1e-8, 1e8  # of the quasi-Newton Hessian (_secant_scale)
 CONTRACTION = 0.5  # a projection stops once a step cuts the largest violation by less than this factor
 # The radius grows only after a step whose chord steps alone projected it: where Newton's were needed the
 # linearisation is near its reach (on the sprint, projections from twice such a radius failed; "Session 28").
@@ -58,13 +70,18 @@ class FSLPOptions:
     # first-order optimal: the LP's predicted fall per unit radius below this x max(1, |f|) (it vanishes at a KKT point)
     stationarity: float = 1e-6
     progress: bool = True  # one line per iteration
+    # SLQP: the LP picks the active set, then an equality-constrained QP on it with the block-BFGS Hessian of the
+    # Lagrangian (optimizers.hessian) gives the step (``eqp_step``); False: the LP's own step (plain FSLP)
+    second_order: bool = False
+    initial_curvature: float = 1e-3  # x identity: each Hessian block until its first BFGS update (scaled units)
 
     def __post_init__(self):
         for name in ("max_iterations", "chord_iterations", "newton_iterations"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 0:
                 raise ValueError(f"FSLPOptions.{name} must be a non-negative integer, got {value!r}")
-        for name in ("max_wall_time", "radius", "max_radius", "min_radius", "tolerance", "stationarity"):
+        for name in ("max_wall_time", "radius", "max_radius", "min_radius", "tolerance", "stationarity",
+                     "initial_curvature"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"FSLPOptions.{name} must be a positive number, got {value!r}")
@@ -93,12 +110,16 @@ class FSLPResult:
 class _Linearisation:
     """The objective's gradient and the node constraints (with their Jacobian) as CasADi functions."""
 
-    def __init__(self, shooting: MultipleShooting):
+    def __init__(self, shooting: MultipleShooting, initial_curvature: float | None = None):
         sym = ca.MX.sym("w", shooting.n_var)
         expr, self.lower, self.upper, _ = shooting.constraints(sym)
         f = shooting.objective(sym)
         self._fun = ca.Function("fslp", [sym], [f, ca.gradient(f, sym), expr, ca.jacobian(expr, sym)])
         self._objective = ca.Function("objective", [sym], [f])
+        # The Lagrangian's quasi-Newton Hessian, for second-order steps (None: plain FSLP)
+        self.hessian = None if initial_curvature is None else BlockBFGS(
+            shooting, sym, f, expr, n_con=shooting.n_defect + expr.numel(), initial_curvature=initial_curvature,
+            rayleigh_start=True)
 
     def objective(self, w: np.ndarray) -> float:
         return float(self._objective(w))
@@ -115,8 +136,7 @@ def step_lp(gradient: np.ndarray, defects: np.ndarray, defect_jacobian: sp.spmat
     defects + J d = 0, node_lower <= node_values + J_e d <= node_upper, lower <= d <= upper, |d| <= radius
     (``movable`` false: d = 0).  Linear in d throughout, so the step ends on the trust box's or a
     constraint's face: a vertex."""
-    lo = np.where(movable, np.maximum(lower, -radius), 0.0)
-    hi = np.where(movable, np.minimum(upper, radius), 0.0)
+    lo, hi = _box(lower, upper, movable, radius)
     eq = node_lower == node_upper
     a_eq = sp.vstack([defect_jacobian, node_jacobian[eq]]).tocsr()
     b_eq = np.concatenate([-defects, node_lower[eq] - node_values[eq]])
@@ -127,9 +147,117 @@ def step_lp(gradient: np.ndarray, defects: np.ndarray, defect_jacobian: sp.spmat
         keep_hi, keep_lo = np.isfinite(node_upper[ineq]), np.isfinite(node_lower[ineq])
         a_ub = sp.vstack([rows[keep_hi], -rows[keep_lo]]).tocsr()
         b_ub = np.concatenate([(node_upper - node_values)[ineq][keep_hi], (node_values - node_lower)[ineq][keep_lo]])
-    res = linprog(gradient, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=np.column_stack([lo, hi]),
-                  method="highs")
+    problem = dict(A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=np.column_stack([lo, hi]))
+    res = linprog(gradient, method="highs", **problem)
+    if res.status == NUMERICAL_DIFFICULTIES:  # HiGHS' simplex gave up: its interior-point method (with crossover)
+        res = linprog(gradient, method="highs-ipm", **problem)
     return res.x if res.status == 0 else None
+
+
+def _box(lower: np.ndarray, upper: np.ndarray, movable: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The step's bounds: the variable bounds within the trust box, 0 for fixed variables."""
+    return (np.where(movable, np.maximum(lower, -radius), 0.0), np.where(movable, np.minimum(upper, radius), 0.0))
+
+
+def _largest_fraction(start: np.ndarray, direction: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """The largest t in [0, 1] with lower <= start + t direction <= upper (start within them)."""
+    t = 1.0
+    up, down = direction > 0, direction < 0
+    if up.any():
+        t = min(t, float(np.min(np.maximum(upper[up] - start[up], 0.0) / direction[up])))
+    if down.any():
+        t = min(t, float(np.min(np.minimum(lower[down] - start[down], 0.0) / direction[down])))
+    return max(t, 0.0)
+
+
+def eqp_step(gradient: np.ndarray, hessian: sp.spmatrix, lp_step: np.ndarray, defects: np.ndarray,
+             defect_jacobian: sp.spmatrix, node_values: np.ndarray, node_jacobian: sp.spmatrix,
+             node_lower: np.ndarray, node_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+             movable: np.ndarray, radius: float) -> tuple[np.ndarray, float, np.ndarray | None]:
+    """SLQP's step (Byrd, Gould, Nocedal and Waltz 2003, "An algorithm for nonlinear optimization
+    using linear programming and equality constrained subproblems", Math. Program. B 100):
+    (step, the quadratic model's predicted change, multipliers or None).
+
+    The variable bounds and node inequalities that the LP's step ``lp_step`` holds on their bounds
+    (not the trust box's faces) are the working set.  The equality-constrained QP
+    min g.d + d.H.d / 2 on the linearised defects, node equalities and the working set is one
+    sparse KKT solve; its multipliers (defects, then node constraints; 0 off the working set)
+    update the Hessian.  The step is the Cauchy point (the model's minimum along the LP step) plus
+    the model's minimum along the segment towards the QP's point, as far as the trust box and
+    the linearised inequalities allow.  Where the KKT matrix is singular it is the Cauchy point."""
+    lo, hi = _box(lower, upper, movable, radius)
+
+    def model(d):
+        return float(gradient @ d + 0.5 * d @ (hessian @ d))
+
+    curvature = float(lp_step @ (hessian @ lp_step))
+    slope = float(gradient @ lp_step)
+    cauchy = lp_step * (1.0 if curvature <= 0 else min(1.0, -slope / curvature))
+    slack = 1e-9 * max(1.0, radius)
+    at_lower = movable & (np.abs(lp_step - lower) <= slack)
+    at_upper = movable & (np.abs(lp_step - upper) <= slack) & ~at_lower
+    fixed_value = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
+    free = movable & ~at_lower & ~at_upper
+    linear = node_values + node_jacobian @ lp_step
+    eq = node_lower == node_upper
+    on_upper = ~eq & np.isfinite(node_upper) & (np.abs(linear - node_upper) <= slack * (1.0 + np.abs(node_upper)))
+    on_lower = ~eq & ~on_upper & np.isfinite(node_lower) & (
+        np.abs(linear - node_lower) <= slack * (1.0 + np.abs(node_lower)))
+    rows = eq | on_upper | on_lower
+    target = np.where(on_upper, node_upper, node_lower)
+    a = sp.vstack([defect_jacobian, node_jacobian[rows]]).tocsr()
+    b = np.concatenate([-defects, target[rows] - node_values[rows]]) - a @ fixed_value
+    a_free = a[:, free]
+    keep = np.diff(a_free.tocsr().indptr) > 0  # a row on fixed variables alone has nothing to solve
+    a_free = a_free[keep]
+    h = sp.csc_matrix(hessian)
+    h_free = h[free][:, free]
+    rhs_top = -(gradient[free] + (h @ fixed_value)[free])
+    n_free, n_rows = int(free.sum()), a_free.shape[0]
+    diag_scale = max(1.0, float(np.max(np.abs(h_free.diagonal()), initial=0.0)))
+    kkt = sp.bmat([[h_free + 1e-10 * diag_scale * sp.identity(n_free), a_free.T],
+                   [a_free, -1e-12 * sp.identity(n_rows)]], format="csc")
+    try:
+        solution = spla.splu(kkt).solve(np.concatenate([rhs_top, b[keep]]))
+    except RuntimeError:  # singular: no QP point
+        return cauchy, model(cauchy), None
+    if not np.all(np.isfinite(solution)):
+        return cauchy, model(cauchy), None
+    qp_point = fixed_value.copy()
+    qp_point[free] = solution[:n_free]
+    all_rows = np.zeros(a.shape[0])
+    all_rows[np.flatnonzero(keep)] = solution[n_free:]
+    multipliers = np.concatenate([all_rows[:defects.size], np.zeros(node_values.size)])
+    multipliers[defects.size + np.flatnonzero(rows)] = all_rows[defects.size:]
+    towards = qp_point - cauchy
+    reach = _largest_fraction(cauchy, towards, lo, hi)
+    ineq = ~eq
+    if ineq.any():  # the linearised node inequalities along the segment
+        start = (node_values + node_jacobian @ cauchy)[ineq]
+        change = (node_jacobian @ towards)[ineq]
+        lower_i = np.where(np.isfinite(node_lower[ineq]), node_lower[ineq], -np.inf)
+        upper_i = np.where(np.isfinite(node_upper[ineq]), node_upper[ineq], np.inf)
+        reach = min(reach, _largest_fraction(np.clip(start, lower_i, upper_i), change, lower_i, upper_i))
+    bend = float(towards @ (h @ towards))
+    rate = float((gradient + h @ cauchy) @ towards)
+    fraction = reach if bend <= 0 else float(np.clip(-rate / bend, 0.0, reach))
+    if rate >= 0:
+        fraction = 0.0
+    step = cauchy + fraction * towards
+    return step, model(step), multipliers
+
+
+def _secant_scale(scale: float, linear: float, predicted: float, actual: float) -> float:
+    """The Hessian's scale after a taken step d: times the ratio of the objective's second-order change
+    along the projected step (actual - g.d) to the model's (predicted - g.d), within [1/10, 10] per step and
+    [SCALE_MIN, SCALE_MAX] in all.  Damped BFGS keeps every block positive definite, so where the
+    Lagrangian's curvature is indefinite or noisy (stiff contact, finite differences) it overstates
+    the curvature along the steps; on the muscle sprint the QP's interior steps then gained about
+    twice what the model predicted, every step ("Session 30")."""
+    model = predicted - linear
+    if not model > 0:
+        return scale
+    return float(np.clip(scale * np.clip((actual - linear) / model, 0.1, 10.0), SCALE_MIN, SCALE_MAX))
 
 
 def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPOptions(), *,
@@ -141,7 +269,7 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
     ``stop(w)``, asked after each taken step, ends the ascent there with the status it returns
     (None: go on), e.g. where the problem's discretisation no longer suits the iterate."""
     start = time.perf_counter()
-    lin = _Linearisation(shooting)
+    lin = _Linearisation(shooting, options.initial_curvature if options.second_order else None)
     lower, upper = shooting.scaled_lower, shooting.scaled_upper
     movable = upper > lower
     radius, done, taken = options.radius, 0, 0
@@ -165,6 +293,9 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
                              f"feasible start")
     w = current.w
     history, status, predicted, linear = [], "iteration limit", None, None
+    n_con = shooting.n_defect + lin.lower.size
+    multipliers, step_multipliers = np.zeros(n_con), np.zeros(n_con)  # at the iterate; of the last QP
+    scale = 1.0  # of the quasi-Newton Hessian in the QP (_secant_scale)
     while done < options.max_iterations:
         if time.perf_counter() - start > options.max_wall_time:
             status = "wall time"
@@ -174,6 +305,8 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
             break
         if linear is None:  # a refused step leaves w, and so its linearisation, as it was
             linear = (*lin(w), shooting.defects(w), shooting.jacobian_matrix(w))
+            if lin.hessian is not None:  # the blocks' BFGS update from the step that reached w
+                lin.hessian.update(w, multipliers)
         f, g, e, je, d0, jac = linear
         d = step_lp(g, d0, jac, e, je, lin.lower, lin.upper, lower - w, upper - w, movable, radius)
         done += 1
@@ -191,6 +324,13 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
             history.append({"iteration": done, "objective": f, "predicted": predicted, "actual": 0.0,
                             "radius": radius, "taken": False, "wall_time": time.perf_counter() - start})
             break
+        if lin.hessian is not None:
+            step, model_change, qp_multipliers = eqp_step(g, scale * lin.hessian.matrix(w, 1.0, multipliers), d, d0,
+                                                          jac, e, je, lin.lower, lin.upper, lower - w, upper - w,
+                                                          movable, radius)
+            step_multipliers = multipliers if qp_multipliers is None else qp_multipliers
+            if model_change < 0:  # else (rounding at a tiny step) the LP's own
+                d, predicted = step, model_change
         trial = project(shooting, w + d, tolerance=options.tolerance, max_iterations=options.chord_iterations,
                         verbose=False, chord=jac, contraction=CONTRACTION)
         chord_only, projections = trial.converged, trial.iterations
@@ -201,8 +341,10 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         actual = lin.objective(trial.w) - f if trial.converged else np.inf
         ratio = actual / predicted if trial.converged else -np.inf
         step_taken = trial.converged and actual < 0
+        if step_taken and lin.hessian is not None:
+            scale = _secant_scale(scale, float(g @ d), predicted, actual)
         if step_taken:
-            current, w, taken, linear = trial, trial.w, taken + 1, None
+            current, w, taken, linear, multipliers = trial, trial.w, taken + 1, None, step_multipliers
         if ratio > GOOD_RATIO and chord_only:
             radius = min(2.0 * radius, options.max_radius)
         elif ratio < POOR_RATIO:
@@ -213,6 +355,8 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         if options.progress:
             print(f"{label} {done:4d}  objective {history[-1]['objective']:.6g}  predicted {predicted:+.3e}  "
                   f"actual {actual:+.3e}  {'taken' if step_taken else 'refused'}  radius {radius:.2e}  "
+                  + (f"curvature {np.max(np.abs(lin.hessian.blocks)):.1e} x {scale:.1e}  "
+                     if lin.hessian is not None else "") +
                   f"{time.perf_counter() - start:7.1f} s", flush=True, file=sys.stdout)
         if path is not None and step_taken:
             write_npz(path, w=w, radius=np.array(radius), iteration=np.array(done), steps=np.array(taken))

@@ -26,7 +26,7 @@ class BlockBFGS(ca.Callback):
     """IPOPT's ``hess_lag`` (x, p, lam_f, lam_g) -> upper triangle of the Hessian."""
 
     def __init__(self, shooting: MultipleShooting, w: ca.MX, objective: ca.MX, extra: ca.MX, n_con: int,
-                 initial_curvature: float = 0.0):
+                 initial_curvature: float = 0.0, rayleigh_start: bool = False):
         ca.Callback.__init__(self)
         self.shooting = sh = shooting
         m, nx, nu = sh.m, sh.nx, sh.nu
@@ -40,6 +40,7 @@ class BlockBFGS(ca.Callback):
         # problem within reach of its linearisation.
         self.blocks = np.tile(initial_curvature * np.eye(self.g), (m, 1, 1))
         self._fresh = np.ones(m, dtype=bool)
+        self._rayleigh = bool(rayleigh_start)
         # Variables fixed by their bounds never move: their rows of y would only add spurious curvature.
         self._movable = (sh.scaled_upper > sh.scaled_lower)[self.index]
         self.n_con = n_con
@@ -123,7 +124,8 @@ class BlockBFGS(ca.Callback):
         # the identity (Shanno-Phua) before its first BFGS update.
         init = self._fresh & active & (sy > 0)
         yy = np.einsum("jc,jc->j", y, y)
-        self.blocks[init] = (yy[init] / sy[init])[:, None, None] * np.eye(self.g)
+        start = sy / np.where(ss > 0, ss, 1.0) if self._rayleigh else yy / np.where(sy > 0, sy, 1.0)
+        self.blocks[init] = start[init][:, None, None] * np.eye(self.g)
         self._fresh &= ~init
         active &= ~self._fresh
         hs = np.einsum("jab,jb->ja", self.blocks, s)
@@ -137,14 +139,26 @@ class BlockBFGS(ca.Callback):
         self.blocks[ok] += upd[ok]
         self.updates += 1
 
-    def eval(self, arg):
-        w = np.asarray(arg[0]).ravel()
-        lam_f = float(arg[2])
-        lam = np.asarray(arg[3]).ravel()
-        self.update(w, lam)
+    def _values(self, w: np.ndarray, lam_f: float, lam: np.ndarray) -> np.ndarray:
+        """The upper triangle's nonzeros in ``sparsity``'s order: the blocks as they are, plus the
+        objective's and node constraints' exact Hessian at ``w``."""
         iu, ju = self._triu
         values = np.zeros(self._nnz)
         np.add.at(values, self._slot[:self._n_block_triplets], self.blocks[:, iu, ju].ravel())
         exact = self._exact(w, lam_f, lam[self.shooting.n_defect:])
         np.add.at(values, self._slot[self._n_block_triplets:], np.asarray(exact.nonzeros()))
-        return [ca.DM(self.sparsity, values)]
+        return values
+
+    def matrix(self, w: np.ndarray, lam_f: float, lam: np.ndarray) -> sp.csc_matrix:
+        """The whole (symmetric) Hessian approximation at ``w`` without updating it, for a QP outside IPOPT."""
+        colind, row = self.sparsity.get_ccs()
+        upper = sp.csc_matrix((self._values(np.asarray(w, float), float(lam_f), np.asarray(lam, float)), row, colind),
+                              shape=(self.shooting.n_var, self.shooting.n_var))
+        return (upper + sp.triu(upper, k=1).T).tocsc()
+
+    def eval(self, arg):
+        w = np.asarray(arg[0]).ravel()
+        lam_f = float(arg[2])
+        lam = np.asarray(arg[3]).ravel()
+        self.update(w, lam)
+        return [ca.DM(self.sparsity, self._values(w, lam_f, lam))]

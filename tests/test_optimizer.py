@@ -592,3 +592,176 @@ def test_chord_projection_reuses_one_jacobian(slip_model, monkeypatch):
     assert chord.converged and not calls
     newton = project(shooting, noisy, tolerance=1e-9, verbose=False)
     assert newton.converged and len(calls) == newton.iterations
+
+
+PENDULUM = """
+<mujoco><option timestep="0.01" integrator="RK4"/>
+  <worldbody><body><joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 1"/>
+    <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/></body></worldbody>
+  <actuator><motor name="tau" joint="hinge" ctrlrange="-4 4"/></actuator>
+</mujoco>"""
+
+
+def pendulum_swing(n_nodes: int = 21, final_time: float = 2.0) -> tuple[MultipleShooting, np.ndarray]:
+    """A pendulum (1 m, 1 kg, gravity) swung up from rest at the bottom for a fixed ``final_time``:
+    maximise its mean angular speed at the nodes less twice the control effort.  Its dynamics are
+    nonlinear (sin of the angle), its optimum smooth (interior controls).  Returns the NLP and a
+    feasible start: the rollout under a constant 1 N m."""
+    p = ShootingProblem(mujoco.MjModel.from_xml_string(PENDULUM), n_nodes=n_nodes, substeps=5,
+                        final_time_bounds=(final_time, final_time))
+    p.bound_state("qpos.hinge", -3.0, 3.0)
+    p.bound_state("qvel.hinge", -10.0, 10.0)
+    p.fix_state("qpos.hinge", 0.0, nodes=0)
+    p.fix_state("qvel.hinge", 0.0, nodes=0)
+    p.add_objective(AverageSpeed("qvel.hinge"))
+    p.add_objective(ControlEffort(), 2.0)
+    shooting = MultipleShooting(p)
+    controls = np.ones((n_nodes - 1, 1))
+    states = np.zeros((n_nodes, 2))
+    for j in range(n_nodes - 1):
+        states[j + 1] = shooting.integrate(final_time, states[j:j + 1], controls[j:j + 1], np.array([j]))[0]
+    return shooting, shooting.check_guess(Guess(final_time, states, controls))
+
+
+def test_second_order_fslp_reaches_a_smooth_optimum_where_linear_steps_creep():
+    """On the pendulum swing (nonlinear dynamics, an interior optimum) FSLP's LP steps end at vertices
+    of the trust box, so near the optimum they overshoot and the radius shrinks: within 25 LPs they
+    are not first-order optimal.  The SLQP steps (``second_order``: the LP's active set, then the
+    equality-constrained QP on the block-BFGS Hessian) are, at IPOPT's optimum, through feasible
+    iterates whose objective never rises."""
+    from gait_envs.optimizers.fslp import FSLPOptions, fslp
+
+    shooting, w0 = pendulum_swing()
+    assert np.max(np.abs(shooting.defects(w0))) < 1e-12
+    reference = solve(shooting, Guess(*shooting.unpack(shooting.unscale(w0))), QUIET)
+    assert reference.success
+    options = FSLPOptions(radius=0.05, max_radius=0.5, tolerance=1e-10, progress=False, max_iterations=25)
+    linear = fslp(shooting, w0, options)
+    second = fslp(shooting, w0, replace(options, second_order=True))
+    assert not linear.converged
+    assert second.converged, second.status
+    assert second.objective == pytest.approx(reference.objective, abs=1e-9)
+    assert second.objective < linear.objective
+    assert second.max_defect <= 1e-10
+    objectives = [h["objective"] for h in second.history]
+    assert all(b <= a + 1e-15 for a, b in zip(objectives, objectives[1:]))
+
+
+def test_second_order_fslp_finds_the_discrete_minimum_effort_rest_to_rest_motion():
+    """Linear dynamics, fixed t_f, min sum dt (u / F_max)^2: a QP whose minimum is a linear least-squares
+    solution (``discrete_rest_to_rest_effort``, here for a 2 kg mass).  The SLQP steps reach it from a
+    bang-bang start; its constraints have no curvature, so no Hessian block is ever updated."""
+    from gait_envs.optimizers.fslp import FSLPOptions, fslp
+
+    distance, final_time, n = 1.0, 3.0, 21
+    model = mujoco.MjModel.from_xml_string(POINT_MASS)
+    p = ShootingProblem(model, n_nodes=n, substeps=4, final_time_bounds=(final_time, final_time))
+    p.bound_state("qpos.x", -1.0, distance + 1.5)
+    p.bound_state("qvel.x", -5.0, 5.0)
+    for node, x in ((0, 0.0), (-1, distance)):
+        p.fix_state("qpos.x", x, nodes=node)
+        p.fix_state("qvel.x", 0.0, nodes=node)
+    p.add_objective(ControlEffort())
+    a = 4.0 * distance / final_time ** 2  # bang-bang, switched at the middle: feasible
+    t = np.linspace(0.0, final_time, n)
+    first = t <= 0.5 * final_time
+    x = np.where(first, 0.5 * a * t ** 2, distance - 0.5 * a * (final_time - t) ** 2)
+    v = np.where(first, a * t, a * (final_time - t))
+    u = MASS * np.where(np.arange(n - 1) < (n - 1) // 2, a, -a)[:, None]
+    shooting = MultipleShooting(p)
+    w0 = shooting.check_guess(Guess(final_time, np.column_stack([x, v]), u))
+    result = fslp(shooting, w0, FSLPOptions(radius=0.05, max_radius=0.5, tolerance=1e-10, progress=False,
+                                            max_iterations=30, second_order=True))
+    # the unit-mass least squares with distance scaled by the mass: u = MASS * u_unit
+    expected = discrete_rest_to_rest_effort(distance * MASS, final_time, n - 1, FORCE)
+    assert result.converged, result.status
+    assert result.objective == pytest.approx(expected, rel=1e-8)
+
+
+def test_eqp_step_solves_the_qp_on_the_lp_active_set():
+    """min g.d + d.H.d/2 s.t. d1 + d2 = 0 (one 'defect'), d3 >= -0.1 (a variable bound the LP holds),
+    |d| <= radius: with a wide box the step is the QP's point on d3 = -0.1 and its multiplier solves
+    the KKT equations; with a narrow one it stays in the box and falls at least as far as the Cauchy point."""
+    import scipy.sparse as sp
+    from gait_envs.optimizers.fslp import eqp_step, step_lp
+
+    g = np.array([1.0, -1.0, 1.0])
+    h = sp.diags([1.0, 2.0, 1.0]).tocsc()
+    jac = sp.csc_matrix(np.array([[1.0, 1.0, 0.0]]))
+    no_rows = sp.csr_matrix((0, 3))
+    lower, upper, movable = np.array([-5.0, -5.0, -0.1]), np.full(3, 5.0), np.ones(3, bool)
+    args = (np.zeros(1), jac, np.zeros(0), no_rows, np.zeros(0), np.zeros(0), lower, upper, movable)
+    d_lp = step_lp(g, np.zeros(1), jac, np.zeros(0), no_rows, np.zeros(0), np.zeros(0), lower, upper, movable, 1.0)
+    step, change, multipliers = eqp_step(g, h, d_lp, *args, 1.0)
+    # on d3 = -0.1 and d1 = -d2: minimise (d1 - d2) + (d1^2 + 2 d2^2)/2 over d1 = -d2 -> d1 = -2/3
+    np.testing.assert_allclose(step, [-2.0 / 3.0, 2.0 / 3.0, -0.1], atol=1e-9)
+    assert change == pytest.approx(g @ step + 0.5 * step @ (h @ step))
+    assert g[0] + h[0, 0] * step[0] + multipliers[0] == pytest.approx(0.0, abs=1e-9)  # stationarity in d1
+    d_small = step_lp(g, np.zeros(1), jac, np.zeros(0), no_rows, np.zeros(0), np.zeros(0), lower, upper, movable, 0.05)
+    small, small_change, _ = eqp_step(g, h, d_small, *args, 0.05)
+    assert np.max(np.abs(small)) <= 0.05 + 1e-12 and small[0] + small[1] == pytest.approx(0.0, abs=1e-12)
+    alpha = min(1.0, -(g @ d_small) / (d_small @ (h @ d_small)))
+    cauchy = alpha * d_small
+    assert small_change <= g @ cauchy + 0.5 * cauchy @ (h @ cauchy) + 1e-15
+
+
+def test_step_lp_retries_with_interior_point_where_the_simplex_meets_numerical_difficulties(monkeypatch):
+    """Where HiGHS' dual simplex stops on numerical difficulties (linprog status 4; it did so on the
+    walking start at radii below 5e-3), the step comes from its interior-point method instead of none."""
+    import scipy.sparse as sp
+    from gait_envs.optimizers import fslp as fslp_module
+
+    calls = []
+    original = fslp_module.linprog
+
+    def flaky(c, method, **kwargs):
+        calls.append(method)
+        if method == "highs":
+            return type("Result", (), {"status": fslp_module.NUMERICAL_DIFFICULTIES, "x": None})()
+        return original(c, method=method, **kwargs)
+
+    monkeypatch.setattr(fslp_module, "linprog", flaky)
+    jac = sp.csc_matrix(np.array([[1.0, 1.0]]))
+    d = fslp_module.step_lp(np.array([1.0, 0.5]), np.array([0.1]), jac, np.zeros(0), sp.csr_matrix((0, 2)),
+                            np.zeros(0), np.zeros(0), np.full(2, -1.0), np.full(2, 1.0), np.ones(2, bool), 0.5)
+    assert calls == ["highs", "highs-ipm"]
+    np.testing.assert_allclose(d, [-0.5, 0.4], atol=1e-8)  # d1 + d2 = -0.1, d1 at the box (cheaper to lower)
+
+
+def test_secant_scale_follows_the_curvature_met_along_the_step():
+    """The QP's Hessian scale times (actual - g.d) / (predicted - g.d): a step whose objective bent a quarter
+    as much as the model said quarters it; the factor is held within [1/10, 10] per step; a model without
+    positive curvature leaves it."""
+    from gait_envs.optimizers.fslp import _secant_scale
+
+    linear = -1.0
+    assert _secant_scale(1.0, linear, predicted=-0.6, actual=-0.9) == pytest.approx(0.25)
+    assert _secant_scale(1.0, linear, predicted=-0.6, actual=-1.2) == pytest.approx(0.1)  # bent the other way
+    assert _secant_scale(0.5, linear, predicted=-0.99, actual=0.0) == pytest.approx(5.0)  # 100 x, held to 10 x
+    assert _secant_scale(0.5, linear, predicted=-1.0, actual=-0.5) == 0.5
+
+
+def test_block_bfgs_matrix_is_the_symmetric_hessian_ipopt_gets(slip_model):
+    """``BlockBFGS.matrix`` is the whole symmetric matrix whose upper triangle IPOPT's callback returns, without
+    an update; with ``rayleigh_start`` a block's first update starts from s.y / s.s (not |y|^2 / s.y) and still
+    meets the secant equation."""
+    from gait_envs.optimizers.hessian import BlockBFGS
+
+    p, guess = slip_stance_problem(slip_model, n_nodes=4)
+    shooting = MultipleShooting(p)
+    w_sym = ca.MX.sym("w", shooting.n_var)
+    hess = BlockBFGS(shooting, w_sym, shooting.objective(w_sym), ca.MX(0, 1), n_con=shooting.n_defect,
+                     initial_curvature=1.0, rayleigh_start=True)
+    rng = np.random.default_rng(1)
+    s = rng.standard_normal((shooting.m, hess.g))
+    y = 3.0 * s + 0.1 * rng.standard_normal(s.shape)
+    hess._bfgs(s, y)
+    np.testing.assert_allclose(np.einsum("jab,jb->ja", hess.blocks, s), y, rtol=1e-9, atol=1e-9)
+    w = shooting.check_guess(guess)
+    lam = np.zeros(shooting.n_defect)
+    full = hess.matrix(w, 1.0, lam).toarray()
+    np.testing.assert_array_equal(full, full.T)
+    upper = np.array(hess.eval([ca.DM(w), ca.DM(), ca.DM(1.0), ca.DM(lam)])[0].full())
+    np.testing.assert_allclose(np.triu(full), upper, atol=1e-12)
+    block = hess.blocks[0]
+    np.testing.assert_allclose(full[np.ix_(hess.index[0][1:], hess.index[0][1:])], block[1:, 1:])
