@@ -951,11 +951,13 @@ def test_flight_stage_from_a_run_cut_at_its_swing_landing(tmp_path):
     max_speed._check_flight_cut(tmp_path, model, run, settings, True)  # the same cut: read back
 
 
-def test_fslp_raises_the_speed_of_an_ipopt_end_through_feasible_iterates(model, tmp_path):
+@pytest.mark.parametrize("optimiser", ["fslp", "fsqp"])
+def test_fslp_raises_the_speed_of_an_ipopt_end_through_feasible_iterates(model, tmp_path, optimiser):
     """The sprint stage's IPOPT end of results/max-speed-jog-s27-stall (IPOPT stopped where it crept at a
     violation of 1e-3, then projected) is not first-order optimal: the sprint stage with feasible SLP takes
     one LP step from it that, projected back onto the constraints, is faster by about the LP's predicted
-    0.010 m/s, and the end meets the constraints and bounds with nothing left to project."""
+    0.010 m/s, and the end meets the constraints and bounds with nothing left to project.  Its first SLQP
+    step (fsqp; no BFGS update yet, the Hessian 1e-3 x identity) is almost that LP step, and gains as much."""
     sol = read_solution("results/max-speed-jog-s27-stall/solution.npz")
     from gait_envs.optimizers import solution_substeps
 
@@ -968,9 +970,9 @@ def test_fslp_raises_the_speed_of_an_ipopt_end_through_feasible_iterates(model, 
     w0 = shooting.check_guess(start)
     speed0 = -max_speed._objective(shooting, w0)
     end, info = max_speed.optimise_stage(shooting, start, settings=max_speed.ChainSettings(), iterations=1,
-                                         folder=tmp_path, label="t", optimiser="fslp")
+                                         folder=tmp_path, label="t", optimiser=optimiser)
     shooting.close()
-    assert info["end"] == "fslp" and info["feasible"] and info["fslp"]["steps"] == 1
+    assert info["end"] == optimiser and info["feasible"] and info["fslp"]["steps"] == 1
     assert info["restoration"]["iterations"] == 0  # the start was feasible already
     assert info["max_defect"] <= max_speed.PROJECTION_TOLERANCE and info["max_violation"] <= max_speed.PROJECTION_TOLERANCE
     gain = info["objective"] * -1 - speed0

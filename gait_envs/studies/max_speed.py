@@ -196,7 +196,7 @@ INFEASIBLE_SOLVER = SolverOptions(tolerance=1e-5, constraint_tolerance=1e-6)
 # What optimises a stage from its feasible point: IPOPT (SOLVER, then the projection of its iterates) or feasible
 # SLP (optimizers.fslp: every iterate projected; on the sprint it gains where IPOPT's iterates creep at a
 # violation of 1e-3, docs/model-notes.md "Session 28").  Its iterates meet the stage's projection tolerance.
-OPTIMISERS = ("ipopt", "fslp")
+OPTIMISERS = ("ipopt", "fslp", "fsqp")  # fsqp: FSLP with second-order (SLQP) steps (FSLPOptions.second_order)
 FSLP = FSLPOptions(tolerance=PROJECTION_TOLERANCE)
 # A pipeline check, not a solve: one IPOPT iteration per stage and no Levenberg-Marquardt steps (each
 # costs a Jacobian, 1 + nx + nu rollouts of the whole step: 15 s at 12 nodes and 0.1 ms on 2 cores).
@@ -997,7 +997,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"IPOPT iterations of the sprint ({d.sprint_iterations}; --quick: {QUICK.sprint_iterations})")
     parser.add_argument("--sprint-optimiser", choices=OPTIMISERS, default=None,
                         help=f"what optimises the sprint from its feasible start: IPOPT and the projection of its "
-                             f"iterates (ipopt), or feasible SLP, every iterate projected (fslp; {d.sprint_optimiser})")
+                             f"iterates (ipopt), feasible SLP, every iterate projected (fslp), or feasible SLP with "
+                             f"second-order (SLQP) steps (fsqp) ({d.sprint_optimiser})")
     parser.add_argument("--sprint-rounds", type=int, default=None,
                         help=f"optimiser runs of the sprint, each of --max-wall-time from the last one's end on RK4 "
                              f"steps re-derived from that end, in OUT/sprint/round<k> ({d.sprint_rounds}: one, in "
@@ -1318,14 +1319,15 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     else:
         print(f"{label}: the restoration reached the constraints; {optimiser.upper()} from there", flush=True)
     result_fslp = None
-    if feasible is not None and iterations > done and optimiser == "fslp":
+    if feasible is not None and iterations > done and optimiser in ("fslp", "fsqp"):
         result_fslp = fslp(shooting, feasible.w, replace(ascent, max_iterations=iterations - done,
-                                                         max_wall_time=max(remaining(), 1.0)),
+                                                         max_wall_time=max(remaining(), 1.0),
+                                                         second_order=optimiser == "fsqp"),
                            out_dir=folder, resume=resume, label=label, stop=stop)
         done += result_fslp.iterations
         end, method = Projection(result_fslp.w, result_fslp.max_defect, result_fslp.max_violation,
                                  result_fslp.iterations,
-                                 max(result_fslp.max_defect, result_fslp.max_violation) <= ascent.tolerance), "fslp"
+                                 max(result_fslp.max_defect, result_fslp.max_violation) <= ascent.tolerance), optimiser
     elif feasible is not None and iterations > done:
         options = replace(solver, max_iterations=iterations - done, max_wall_time=max(remaining(), 1.0))
         result = solve(shooting, w_guess, options, out_dir=folder)
