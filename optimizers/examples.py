@@ -20,15 +20,17 @@ POINT_MASS = """
 </mujoco>"""
 
 
-def point_mass_problem(model: mujoco.MjModel, distance: float, n_nodes: int) -> ShootingProblem:
-    """Rest at x = 0 to rest at x = ``distance`` in minimum time."""
-    problem = ShootingProblem(model, n_nodes=n_nodes, substeps=4, final_time_bounds=(0.1, 10.0))
+def point_mass_problem(model: mujoco.MjModel, distance: float, n_nodes: int, *,
+                       final_time_bounds: tuple[float, float] = (0.1, 10.0), objective=None) -> ShootingProblem:
+    """Rest at x = 0 to rest at x = ``distance`` in minimum time (or with another ``objective`` term,
+    e.g. ``ControlEffort()`` over a fixed t_f)."""
+    problem = ShootingProblem(model, n_nodes=n_nodes, substeps=4, final_time_bounds=final_time_bounds)
     problem.bound_state("qpos.x", -1.0, distance + 1.5)
     problem.bound_state("qvel.x", -5.0, 5.0)
     for node, x in ((0, 0.0), (-1, distance)):
         problem.fix_state("qpos.x", x, nodes=node)
         problem.fix_state("qvel.x", 0.0, nodes=node)
-    problem.add_objective(FinalTime())
+    problem.add_objective(FinalTime() if objective is None else objective)
     return problem
 
 

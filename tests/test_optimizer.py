@@ -479,19 +479,22 @@ def test_a_stalled_solve_stops_where_its_objective_stops_moving():
         SolverOptions(stall_change=0.0)
 
 
-def half_force_start(problem: ShootingProblem, distance: float) -> Guess:
-    """The rest-to-rest motion under half the force bound, bang-bang switched at the middle node:
-    feasible (RK4 integrates the constant accelerations exactly) and slower than the optimum by sqrt(2)."""
+def bang_bang_start(problem: ShootingProblem, distance: float, final_time: float) -> Guess:
+    """The rest-to-rest motion over ``distance`` in ``final_time`` under a constant force, reversed at the
+    middle node: feasible (RK4 integrates the constant accelerations exactly)."""
     n = problem.n_nodes
-    half = 0.5 * FORCE
-    tf = 2.0 * np.sqrt(distance * MASS / half)
-    t = np.linspace(0.0, tf, n)
-    a = half / MASS
-    first = t <= 0.5 * tf
-    x = np.where(first, 0.5 * a * t ** 2, distance - 0.5 * a * (tf - t) ** 2)
-    v = np.where(first, a * t, a * (tf - t))
-    controls = np.where(np.arange(n - 1) < (n - 1) // 2, half, -half)[:, None]
-    return Guess(tf, np.column_stack([x, v]), controls)
+    a = 4.0 * distance / final_time ** 2
+    t = np.linspace(0.0, final_time, n)
+    first = t <= 0.5 * final_time
+    x = np.where(first, 0.5 * a * t ** 2, distance - 0.5 * a * (final_time - t) ** 2)
+    v = np.where(first, a * t, a * (final_time - t))
+    controls = MASS * np.where(np.arange(n - 1) < (n - 1) // 2, a, -a)[:, None]
+    return Guess(final_time, np.column_stack([x, v]), controls)
+
+
+def half_force_start(problem: ShootingProblem, distance: float) -> Guess:
+    """The bang-bang motion under half the force bound: slower than the optimum by sqrt(2)."""
+    return bang_bang_start(problem, distance, 2.0 * np.sqrt(distance * MASS / (0.5 * FORCE)))
 
 
 def test_fslp_reaches_the_bang_bang_optimum_through_feasible_iterates(tmp_path):
@@ -654,22 +657,10 @@ def test_second_order_fslp_finds_the_discrete_minimum_effort_rest_to_rest_motion
     from gait_envs.optimizers.fslp import FSLPOptions, fslp
 
     distance, final_time, n = 1.0, 3.0, 21
-    model = mujoco.MjModel.from_xml_string(POINT_MASS)
-    p = ShootingProblem(model, n_nodes=n, substeps=4, final_time_bounds=(final_time, final_time))
-    p.bound_state("qpos.x", -1.0, distance + 1.5)
-    p.bound_state("qvel.x", -5.0, 5.0)
-    for node, x in ((0, 0.0), (-1, distance)):
-        p.fix_state("qpos.x", x, nodes=node)
-        p.fix_state("qvel.x", 0.0, nodes=node)
-    p.add_objective(ControlEffort())
-    a = 4.0 * distance / final_time ** 2  # bang-bang, switched at the middle: feasible
-    t = np.linspace(0.0, final_time, n)
-    first = t <= 0.5 * final_time
-    x = np.where(first, 0.5 * a * t ** 2, distance - 0.5 * a * (final_time - t) ** 2)
-    v = np.where(first, a * t, a * (final_time - t))
-    u = MASS * np.where(np.arange(n - 1) < (n - 1) // 2, a, -a)[:, None]
+    p = examples.point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), distance, n,
+                                    final_time_bounds=(final_time, final_time), objective=ControlEffort())
     shooting = MultipleShooting(p)
-    w0 = shooting.check_guess(Guess(final_time, np.column_stack([x, v]), u))
+    w0 = shooting.check_guess(bang_bang_start(p, distance, final_time))  # 0.44 of the force bound
     result = fslp(shooting, w0, FSLPOptions(radius=0.05, max_radius=0.5, tolerance=1e-10, progress=False,
                                             max_iterations=30, second_order=True))
     # the unit-mass least squares with distance scaled by the mass: u = MASS * u_unit

@@ -453,7 +453,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"({d.projection_time:g})")
     parser.add_argument("--optimiser", choices=max_speed.OPTIMISERS, default=None,
                         help=f"what optimises each run from its feasible start: IPOPT and the projection of its "
-                             f"iterates (ipopt), or feasible SLP, every iterate projected (fslp; {d.optimiser})")
+                             f"iterates (ipopt), feasible SLP, every iterate projected (fslp), or feasible SLP with "
+                             f"second-order (SLQP) steps (fsqp) ({d.optimiser})")
     parser.add_argument("--timestep", type=float, default=None,
                         help=f"RK4 step [s] (default: from the guess' stiffest mode, at most {max_speed.MAX_TIMESTEP:g})")
     parser.add_argument("--verify-timestep", type=float, default=None,
