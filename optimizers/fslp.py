@@ -71,7 +71,8 @@ class FSLPOptions:
     stationarity: float = 1e-6
     progress: bool = True  # one line per iteration
     # SLQP: the LP picks the active set, then an equality-constrained QP on it with the block-BFGS Hessian of the
-    # Lagrangian (optimizers.hessian) gives the step (``eqp_step``); False: the LP's own step (plain FSLP)
+    # Lagrangian (optimizers.hessian) gives the step (``eqp_step``); False: the LP's own step (plain FSLP).  The
+    # Hessian is not checkpointed: a resumed run starts it afresh
     second_order: bool = False
     initial_curvature: float = 1e-3  # x identity: each Hessian block until its first BFGS update (scaled units)
 
