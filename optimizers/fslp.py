@@ -306,8 +306,9 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
             break
         if linear is None:  # a refused step leaves w, and so its linearisation, as it was
             linear = (*lin(w), shooting.defects(w), shooting.jacobian_matrix(w))
-            if lin.hessian is not None:  # the blocks' BFGS update from the step that reached w
+            if lin.hessian is not None:  # the blocks' BFGS update from the step that reached w, and the matrix
                 lin.hessian.update(w, multipliers)
+                hessian = lin.hessian.matrix(w, 1.0, multipliers)
         f, g, e, je, d0, jac = linear
         d = step_lp(g, d0, jac, e, je, lin.lower, lin.upper, lower - w, upper - w, movable, radius)
         done += 1
@@ -326,9 +327,8 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
                             "radius": radius, "taken": False, "wall_time": time.perf_counter() - start})
             break
         if lin.hessian is not None:
-            step, model_change, qp_multipliers = eqp_step(g, scale * lin.hessian.matrix(w, 1.0, multipliers), d, d0,
-                                                          jac, e, je, lin.lower, lin.upper, lower - w, upper - w,
-                                                          movable, radius)
+            step, model_change, qp_multipliers = eqp_step(g, scale * hessian, d, d0, jac, e, je, lin.lower,
+                                                          lin.upper, lower - w, upper - w, movable, radius)
             step_multipliers = multipliers if qp_multipliers is None else qp_multipliers
             if model_change < 0:  # else (rounding at a tiny step) the LP's own
                 d, predicted = step, model_change

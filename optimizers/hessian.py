@@ -121,7 +121,8 @@ class BlockBFGS(ca.Callback):
             return
         sy = np.einsum("jc,jc->j", s, y)
         # At its first step with positive curvature a block is rescaled to |y|^2 / s^T y times
-        # the identity (Shanno-Phua) before its first BFGS update.
+        # the identity (Shanno-Phua), or with rayleigh_start to s^T y / s^T s (smaller: it does not
+        # blow up where s^T y is small), before its first BFGS update.
         init = self._fresh & active & (sy > 0)
         yy = np.einsum("jc,jc->j", y, y)
         start = sy / np.where(ss > 0, ss, 1.0) if self._rayleigh else yy / np.where(sy > 0, sy, 1.0)
