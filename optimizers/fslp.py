@@ -72,7 +72,7 @@ class FSLPOptions:
     progress: bool = True  # one line per iteration
     # SLQP: the LP picks the active set, then an equality-constrained QP on it with the block-BFGS Hessian of the
     # Lagrangian (optimizers.hessian) gives the step (``eqp_step``); False: the LP's own step (plain FSLP).  The
-    # Hessian is not checkpointed: a resumed run starts it afresh
+    # Hessian, its scale and the multipliers are checkpointed with the iterate (``read_hessian``)
     second_order: bool = False
     initial_curvature: float = 1e-3  # x identity: each Hessian block until its first BFGS update (scaled units)
 
@@ -106,6 +106,8 @@ class FSLPResult:
     radius: float
     wall_time: float  # s, this run
     history: list = field(default_factory=list)  # dicts per iteration
+    # second_order: the quasi-Newton state at the end (``read_hessian``'s form), for a next run's ``hessian_start``
+    hessian: dict | None = None
 
 
 class _Linearisation:
@@ -248,6 +250,35 @@ def eqp_step(gradient: np.ndarray, hessian: sp.spmatrix, lp_step: np.ndarray, de
     return step, model(step), multipliers
 
 
+def _hessian_state(hessian: BlockBFGS, scale: float, multipliers: np.ndarray) -> dict[str, np.ndarray]:
+    """The SLQP's quasi-Newton state as checkpoint arrays: the BFGS blocks (``BlockBFGS.state``), the
+    scale ``_secant_scale`` set and the multipliers of the next update."""
+    return ({f"hessian_{k}": v for k, v in hessian.state().items()}
+            | {"hessian_scale": np.array(scale), "hessian_multipliers": np.asarray(multipliers, dtype=float).copy()})
+
+
+def read_hessian(path: Path, same_discretisation: bool = True) -> dict[str, np.ndarray] | None:
+    """The quasi-Newton state in an FSLP checkpoint (None: it holds none, a plain FSLP run's).  With
+    ``same_discretisation`` False (the next round of a sprint, on RK4 steps re-derived from this end) it
+    leaves out the previous iterate's block Jacobians, which belong to the old steps: the next run's first
+    update then only records, and the blocks, scale and multipliers carry over."""
+    with np.load(path, allow_pickle=False) as z:
+        state = {k: z[k].copy() for k in z.files if k.startswith("hessian_")}
+    if not same_discretisation:
+        state = {k: v for k, v in state.items() if not k.startswith("hessian_previous_")}
+    return state or None
+
+
+def _start_hessian(lin: "_Linearisation", state: dict[str, np.ndarray], n_con: int) -> tuple[float, np.ndarray]:
+    """Set ``lin.hessian`` from ``state`` (``read_hessian``'s form); returns its scale and multipliers."""
+    multipliers = np.asarray(state["hessian_multipliers"], dtype=float)
+    if multipliers.shape != (n_con,):
+        raise ValueError(f"the Hessian state holds {multipliers.size} multipliers; this problem has {n_con} "
+                         f"constraints")
+    lin.hessian.set_state({k[len("hessian_"):]: v for k, v in state.items()})
+    return float(state["hessian_scale"]), multipliers.copy()
+
+
 def _secant_scale(scale: float, linear: float, predicted: float, actual: float) -> float:
     """The Hessian's scale after a taken step d: times the ratio of the objective's second-order change
     along the projected step (actual - g.d) to the model's (predicted - g.d), within [1/10, 10] per step and
@@ -263,10 +294,14 @@ def _secant_scale(scale: float, linear: float, predicted: float, actual: float) 
 
 def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPOptions(), *,
          out_dir: Path | None = None, resume: bool = False, deadline: float | None = None,
-         label: str = "fslp", stop: Callable[[np.ndarray], str | None] | None = None) -> FSLPResult:
+         label: str = "fslp", stop: Callable[[np.ndarray], str | None] | None = None,
+         hessian_start: dict[str, np.ndarray] | None = None) -> FSLPResult:
     """Feasible SLP from ``w`` (scaled; first projected if it is not feasible to ``options.tolerance``:
-    ValueError if that fails).  With ``out_dir`` every taken step is checkpointed atomically
-    (``CHECKPOINT``), and ``resume`` goes on from it.  No iteration starts after ``deadline``.
+    ValueError if that fails).  With ``out_dir`` every taken step, and the end, is checkpointed atomically
+    (``CHECKPOINT``), and ``resume`` goes on from it (with second_order, from its quasi-Newton state too, so
+    that it takes the steps the uninterrupted run takes).  ``hessian_start`` (``read_hessian``; second_order
+    only) starts the quasi-Newton Hessian from another run's end instead of ``options.initial_curvature``;
+    a checkpoint that is resumed takes precedence.  No iteration starts after ``deadline``.
     ``stop(w)``, asked after each taken step, ends the ascent there with the status it returns
     (None: go on), e.g. where the problem's discretisation no longer suits the iterate."""
     start = time.perf_counter()
@@ -276,12 +311,21 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
     radius, done, taken = options.radius, 0, 0
     w = np.clip(np.asarray(w, dtype=float).copy(), lower, upper)
     path = None if out_dir is None else Path(out_dir) / CHECKPOINT
+    n_con = shooting.n_defect + lin.lower.size
+    multipliers, step_multipliers = np.zeros(n_con), np.zeros(n_con)  # at the iterate; of the last QP
+    scale = 1.0  # of the quasi-Newton Hessian in the QP (_secant_scale)
+    if hessian_start is not None and lin.hessian is None:
+        raise ValueError(f"{label}: hessian_start needs FSLPOptions(second_order=True)")
     if resume and path is not None and path.is_file():
         with np.load(path, allow_pickle=False) as z:
             if z["w"].shape != w.shape:
                 raise ValueError(f"{path} holds {z['w'].shape[0]} variables; this problem has {w.shape[0]}")
             w, radius, done, taken = z["w"].copy(), float(z["radius"]), int(z["iteration"]), int(z["steps"])
+        saved = read_hessian(path)
+        hessian_start = saved if saved is not None and lin.hessian is not None else hessian_start
         print(f"{label}: resuming from {path} (iteration {done}, radius {radius:.2e})", flush=True)
+    if hessian_start is not None:
+        scale, multipliers = _start_hessian(lin, hessian_start, n_con)
 
     current = project(shooting, w, tolerance=options.tolerance, max_iterations=0, verbose=False)  # its violations
     if not current.converged:
@@ -294,9 +338,11 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
                              f"feasible start")
     w = current.w
     history, status, predicted, linear = [], "iteration limit", None, None
-    n_con = shooting.n_defect + lin.lower.size
-    multipliers, step_multipliers = np.zeros(n_con), np.zeros(n_con)  # at the iterate; of the last QP
-    scale = 1.0  # of the quasi-Newton Hessian in the QP (_secant_scale)
+
+    def checkpoint() -> None:
+        state = {} if lin.hessian is None else _hessian_state(lin.hessian, scale, multipliers)
+        write_npz(path, w=w, radius=np.array(radius), iteration=np.array(done), steps=np.array(taken), **state)
+
     while done < options.max_iterations:
         if time.perf_counter() - start > options.max_wall_time:
             status = "wall time"
@@ -310,6 +356,7 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
                 lin.hessian.update(w, multipliers)
                 hessian = lin.hessian.matrix(w, 1.0, multipliers)
         f, g, e, je, d0, jac = linear
+        box_radius = radius  # this LP's trust box
         d = step_lp(g, d0, jac, e, je, lin.lower, lin.upper, lower - w, upper - w, movable, radius)
         done += 1
         if d is None:  # HiGHS found no step (numerical trouble at tiny falls): a smaller box is a new LP
@@ -350,17 +397,20 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
             radius = min(2.0 * radius, options.max_radius)
         elif ratio < POOR_RATIO:
             radius *= 0.5
+        step_size = float(np.max(np.abs(d), initial=0.0))  # |d|_inf: below the box's radius, the QP's own minimum
         history.append({"iteration": done, "objective": f + (actual if step_taken else 0.0), "predicted": predicted,
-                        "actual": actual if trial.converged else None, "radius": radius, "taken": bool(step_taken),
+                        "actual": actual if trial.converged else None, "step": step_size, "box": box_radius,
+                        "radius": radius, "taken": bool(step_taken),
                         "projection_steps": projections, "wall_time": time.perf_counter() - start})
         if options.progress:
             print(f"{label} {done:4d}  objective {history[-1]['objective']:.6g}  predicted {predicted:+.3e}  "
-                  f"actual {actual:+.3e}  {'taken' if step_taken else 'refused'}  radius {radius:.2e}  "
+                  f"actual {actual:+.3e}  {'taken' if step_taken else 'refused'}  step {step_size:.2e} of "
+                  f"{box_radius:.2e}  radius {radius:.2e}  "
                   + (f"curvature {np.max(np.abs(lin.hessian.blocks)):.1e} x {scale:.1e}  "
                      if lin.hessian is not None else "") +
                   f"{time.perf_counter() - start:7.1f} s", flush=True, file=sys.stdout)
         if path is not None and step_taken:
-            write_npz(path, w=w, radius=np.array(radius), iteration=np.array(done), steps=np.array(taken))
+            checkpoint()
         reason = stop(w) if stop is not None and step_taken else None
         if reason is not None:
             status = reason
@@ -370,7 +420,10 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         if radius < options.min_radius:
             status = "radius below min_radius"
             break
+    if path is not None:
+        checkpoint()
     return FSLPResult(w=w, objective=lin.objective(w), iterations=done, steps=taken, status=status,
                       converged=status == "first-order optimal", max_defect=current.max_defect,
                       max_violation=current.max_violation,
-                      predicted=predicted, radius=radius, wall_time=time.perf_counter() - start, history=history)
+                      predicted=predicted, radius=radius, wall_time=time.perf_counter() - start, history=history,
+                      hessian=None if lin.hessian is None else _hessian_state(lin.hessian, scale, multipliers))

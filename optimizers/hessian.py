@@ -140,6 +140,26 @@ class BlockBFGS(ca.Callback):
         self.blocks[ok] += upd[ok]
         self.updates += 1
 
+    def state(self) -> dict[str, np.ndarray]:
+        """What the updates have learnt, as plain arrays: the blocks, which are still at their first
+        curvature, and the previous iterate with its block Jacobians (the next update's start)."""
+        state = {"blocks": self.blocks.copy(), "fresh": self._fresh.copy()}
+        if self._previous is not None:
+            state |= {"previous_w": self._previous[1].copy(), "previous_jacobian": self._previous[2].copy()}
+        return state
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Go on from ``state()``.  Without its previous iterate (a problem whose discretisation changed,
+        where the block Jacobians at the old iterate are another function's) the next update only records."""
+        blocks, fresh = np.asarray(state["blocks"], dtype=float), np.asarray(state["fresh"], dtype=bool)
+        if blocks.shape != self.blocks.shape or fresh.shape != self._fresh.shape:
+            raise ValueError(f"BlockBFGS.set_state: blocks {blocks.shape} and fresh {fresh.shape} do not fit this "
+                             f"problem's {self.blocks.shape} and {self._fresh.shape}")
+        self.blocks, self._fresh, self._previous = blocks.copy(), fresh.copy(), None
+        if "previous_w" in state:
+            w = np.asarray(state["previous_w"], dtype=float)
+            self._previous = (w.tobytes(), w.copy(), np.asarray(state["previous_jacobian"], dtype=float).copy())
+
     def _values(self, w: np.ndarray, lam_f: float, lam: np.ndarray) -> np.ndarray:
         """The upper triangle's nonzeros in ``sparsity``'s order: the blocks as they are, plus the
         objective's and node constraints' exact Hessian at ``w``."""

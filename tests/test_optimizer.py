@@ -648,6 +648,48 @@ def test_second_order_fslp_reaches_a_smooth_optimum_where_linear_steps_creep():
     assert second.max_defect <= 1e-10
     objectives = [h["objective"] for h in second.history]
     assert all(b <= a + 1e-15 for a, b in zip(objectives, objectives[1:]))
+    # the LP's steps end on the trust box; near the optimum the QP's lie inside it
+    steps = [(h["step"], h["box"]) for h in linear.history if "step" in h]
+    assert all(step == pytest.approx(box, rel=1e-9) for step, box in steps)
+    steps = [(h["step"], h["box"]) for h in second.history if "step" in h]
+    assert all(step <= box * (1 + 1e-12) for step, box in steps) and steps[-2][0] < 0.5 * steps[-2][1]
+
+
+def test_second_order_fslp_resumes_with_its_hessian_and_starts_from_anothers(tmp_path):
+    """The SLQP's quasi-Newton state (BFGS blocks, scale, multipliers) is checkpointed with the iterate:
+    stopped after 4 LPs and resumed, the pendulum swing takes exactly the uninterrupted run's steps, and so
+    does a run started from the stopped one's end with its state and radius (``hessian_start``).  Without
+    the previous iterate's Jacobians (the next sprint round's steps are another discretisation) the blocks
+    carry over unchanged into the first LP."""
+    from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT, FSLPOptions, fslp, read_hessian
+
+    shooting, w0 = pendulum_swing()
+    options = FSLPOptions(radius=0.05, max_radius=0.5, tolerance=1e-10, progress=False, max_iterations=25,
+                          second_order=True)
+    whole = fslp(shooting, w0, options)
+    fslp(shooting, w0, replace(options, max_iterations=4), out_dir=tmp_path)
+    state = read_hessian(tmp_path / FSLP_CHECKPOINT)
+    assert {"hessian_blocks", "hessian_previous_jacobian", "hessian_scale", "hessian_multipliers"} <= set(state)
+    resumed = fslp(shooting, w0, options, out_dir=tmp_path, resume=True)
+    assert resumed.iterations == whole.iterations and resumed.steps == whole.steps
+    np.testing.assert_allclose(resumed.w, whole.w, rtol=0, atol=1e-12)
+    assert [h["objective"] for h in resumed.history] == [h["objective"] for h in whole.history][4:]
+
+    partial = fslp(shooting, w0, replace(options, max_iterations=4))
+    assert not partial.converged
+    carried = fslp(shooting, partial.w, replace(options, radius=partial.radius), hessian_start=partial.hessian)
+    assert carried.iterations == whole.iterations - 4
+    np.testing.assert_allclose(carried.w, whole.w, rtol=0, atol=1e-12)
+    # on another discretisation only the blocks, scale and multipliers carry: the first update only records
+    blocks_only = {k: v for k, v in partial.hessian.items() if not k.startswith("hessian_previous_")}
+    one = fslp(shooting, partial.w, replace(options, max_iterations=1), hessian_start=blocks_only)
+    assert one.steps == 1
+    np.testing.assert_array_equal(one.hessian["hessian_blocks"], partial.hessian["hessian_blocks"])
+    assert not partial.hessian["hessian_fresh"].all()  # blocks that have learnt their curvature
+    with pytest.raises(ValueError, match="hessian_start needs FSLPOptions"):
+        fslp(shooting, w0, replace(options, second_order=False), hessian_start=state)
+    with pytest.raises(ValueError, match="multipliers; this problem has"):
+        fslp(shooting, w0, options, hessian_start=state | {"hessian_multipliers": np.zeros(3)})
 
 
 def test_second_order_fslp_finds_the_discrete_minimum_effort_rest_to_rest_motion():
