@@ -894,6 +894,32 @@ def test_resume_continues_an_infeasible_stage_from_its_end(model, tmp_path):
     np.testing.assert_array_equal(seen[1]["qpos"], sol["qpos"])
 
 
+def test_resume_goes_on_with_a_sprint_stage_that_has_rounds_to_do(model, tmp_path):
+    """A feasible sprint stage read back with more ``--sprint-rounds`` asked than it holds is computed again
+    from its own start (its rounds read back there), not from its end; one that holds them all, or whose last
+    round ended first-order optimal, converged or infeasible, is read back."""
+    sol = simulated(model, n_nodes=3)
+    seen = []
+
+    def compute(info):
+        def run(folder, start):
+            seen.append(start)
+            return sol, info
+        return run
+
+    two = {"feasible": True, "ipopt_converged": False, "fslp": {"first_order_optimal": False},
+           "rounds": [{"round": 1}, {"round": 2}]}
+    finished = partial(max_speed.rounds_finished, rounds=3)
+    max_speed.stage("sprint", tmp_path, True, compute(two), finished=finished)
+    max_speed.stage("sprint", tmp_path, True, compute(two), finished=finished)  # 2 of 3: again, from its start
+    assert seen == [None, None]
+    for done in (two | {"rounds": [{}, {}, {}]}, two | {"fslp": {"first_order_optimal": True}},
+                 two | {"ipopt_converged": True}, {"feasible": True, "ipopt_converged": False, "fslp": None}):
+        assert max_speed.rounds_finished(done, 1 if "rounds" not in done else 3)
+    assert not max_speed.rounds_finished({"feasible": True, "ipopt_converged": False, "fslp": None}, 2)
+    assert max_speed.rounds_finished(two | {"feasible": False}, 3)
+
+
 def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp_path):
     """gait-reproduce sensitivity --quick on the quick max-speed output: two plantarflexor cases
     (F_max at -2 and +2 SD) re-optimised on edited models, each row what its own solution says."""
@@ -1083,3 +1109,33 @@ def test_sprint_rounds_go_on_from_each_end_on_its_own_steps(model, tmp_path, mon
     monkeypatch.setattr(max_speed, "optimise_stage", partial(optimiser, optimal_after=1))
     _, info1 = max_speed.sprint_rounds(model, guess, build, **kwargs | {"folder": tmp_path / "again"})
     assert len(seen) == 1 and len(info1["rounds"]) == 1
+
+
+def test_fsqp_sprint_rounds_carry_the_quasi_newton_hessian(model, tmp_path, monkeypatch):
+    """With fsqp each round's Hessian starts from the last round's FSLP checkpoint: its blocks, scale and
+    multipliers, not the previous iterate's Jacobians (the next round's RK4 steps are re-derived).  The
+    first round starts afresh.  The optimiser is replaced by one that writes such a checkpoint."""
+    from gait_envs.io import write_npz
+    from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT
+
+    sol0 = read_solution("results/max-speed-jog-s28-fslp-resumed2/solution.npz")
+    build = partial(max_speed._sprint_factory, model, step_length=float(sol0["qpos"][-1, 0] - sol0["qpos"][0, 0]))
+    received = []
+
+    def optimiser(shooting, guess, *, folder, hessian_start=None, **_):
+        received.append(hessian_start)
+        write_npz(folder / FSLP_CHECKPOINT, w=np.zeros(1), hessian_blocks=np.full((2, 3, 3), len(received)),
+                  hessian_scale=np.array(0.5), hessian_multipliers=np.ones(4), hessian_previous_w=np.zeros(1))
+        info = {"objective": -1.0, "status": "wall time", "iterations": 1, "feasible": True, "ipopt_converged": False,
+                "fslp": {"first_order_optimal": False, "radius": 0.004}, **max_speed.step_record(shooting, guess),
+                "wall_time": 1.0}
+        return solution_arrays(shooting, shooting.scale(shooting.pack(guess.final_time, guess.states,
+                                                                       guess.controls))), info
+
+    monkeypatch.setattr(max_speed, "optimise_stage", optimiser)
+    settings = max_speed.ChainSettings(sprint_rounds=3, sprint_optimiser="fsqp")
+    max_speed.sprint_rounds(model, solution_guess(sol0), build, settings=settings, folder=tmp_path, threads=1,
+                            final_time_max=float(sol0["t"][-1]), first_wall_time=10.0)
+    assert received[0] is None
+    assert [float(h["hessian_blocks"].flat[0]) for h in received[1:]] == [1.0, 2.0]  # the last round's
+    assert all(set(h) == {"hessian_blocks", "hessian_scale", "hessian_multipliers"} for h in received[1:])

@@ -59,7 +59,7 @@ from gait_envs.optimizers import (AverageSpeed, Guess, MeanVelocity, MultipleSho
                                   solution_arrays, solution_guess, solution_substeps, solve, substeps_for)
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.optimizers.feasibility import Projection, past, project, reseat, restore, restore_then_project
-from gait_envs.optimizers.fslp import FSLPOptions, fslp
+from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT, FSLPOptions, fslp, read_hessian
 from gait_envs.optimizers.ipopt import default_threads
 from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies.musculo_step import (ContactPointHeights, EccentricLimit, FlightClearance, loophole_audit,
@@ -1002,7 +1002,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sprint-rounds", type=int, default=None,
                         help=f"optimiser runs of the sprint, each of --max-wall-time from the last one's end on RK4 "
                              f"steps re-derived from that end, in OUT/sprint/round<k> ({d.sprint_rounds}: one, in "
-                             f"OUT/sprint); they stop at a first-order optimal end")
+                             f"OUT/sprint); they stop at a first-order optimal end. With --resume, more rounds than "
+                             f"a finished sprint stage holds go on from its last (fsqp: with its Hessian)")
     parser.add_argument("--sprint-start", type=Path, default=None,
                         help="start the sprint stage from this solution.npz (e.g. an earlier sprint's end, to go on "
                              "from it) instead of the run or flight stage, which still set its bounds (t_f, x)")
@@ -1193,12 +1194,14 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
     folder/round<k>, each writing its solution.npz and round.json, which ``resume`` reads back where
     it ended feasible (an unfinished round goes on from its FSLP checkpoint: its steps are derived
     from the same end).  With several rounds, FSLP ends a round early where its iterate's RK4 steps
-    come within ``RESTEP_RATIO`` of their stability limit (``restep_stop``).  They stop after an end
+    come within ``RESTEP_RATIO`` of their stability limit (``restep_stop``).  With fsqp each round's
+    quasi-Newton Hessian starts from the last round's (its BFGS blocks, scale and multipliers, from that
+    round's FSLP checkpoint; ``fslp.read_hessian``), not afresh.  They stop after an end
     that is not feasible, or first-order optimal (FSLP), or converged (IPOPT).  The info is the last
     round's, with ``iterations`` and ``wall_time`` summed over the rounds and ``rounds``, a record of
     each."""
     n_nodes, many = settings.nodes, settings.sprint_rounds > 1
-    records, sol, info, ascent = [], None, None, FSLP
+    records, sol, info, ascent, hessian = [], None, None, FSLP, None
     for k in range(settings.sprint_rounds):
         where = folder / f"round{k + 1}" if many else folder
         done = where / "round.json"
@@ -1217,7 +1220,7 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
                                            label=f"sprint round {k + 1}" if many else "sprint",
                                            wall_time=first_wall_time if k == 0 else settings.max_wall_time,
                                            optimiser=settings.sprint_optimiser, resume=resume, ascent=ascent,
-                                           stop=restep_stop(shooting) if many else None)
+                                           stop=restep_stop(shooting) if many else None, hessian_start=hessian)
             finally:
                 shooting.close()
             if many:
@@ -1229,6 +1232,9 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
                         "timestep_max": info["timestep_max"], "rk4_stability_ratio": info["rk4_stability_ratio"],
                         "wall_time": info["wall_time"]})
         guess = solution_guess(sol)
+        checkpoint = where / FSLP_CHECKPOINT
+        if settings.sprint_optimiser == "fsqp" and checkpoint.is_file():  # the next round's steps are re-derived
+            hessian = read_hessian(checkpoint, same_discretisation=False)
         if info.get("fslp"):  # the next round's first LP at the radius this one ended with, at least FSLP's first
             ascent = replace(FSLP, radius=float(np.clip(info["fslp"]["radius"], FSLP.radius, FSLP.max_radius)))
         if not info["feasible"] or info["ipopt_converged"] or (info["fslp"] or {}).get("first_order_optimal"):
@@ -1237,18 +1243,31 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
                         "wall_time": sum(r["wall_time"] for r in records), "rounds": records}
 
 
-def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-speed") -> tuple[dict, dict]:
+def rounds_finished(info: dict, rounds: int) -> bool:
+    """Whether a sprint stage read back needs no more ``rounds``: it holds that many (one, for a stage
+    written before rounds were recorded), or its last ended where another would not go on (not
+    feasible, first-order optimal, IPOPT converged; as ``sprint_rounds`` stops)."""
+    return (len(info.get("rounds") or [None]) >= rounds or not info["feasible"] or info["ipopt_converged"]
+            or bool((info.get("fslp") or {}).get("first_order_optimal")))
+
+
+def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-speed",
+          finished=lambda info: True) -> tuple[dict, dict]:
     """A chain stage: ``compute(folder, start)`` -> (solution arrays, info), written to OUT/name/,
     or read back with ``resume``; a stage that ended infeasible (``info["feasible"]`` false) is
-    computed again from its end (``start``; else None)."""
+    computed again from its end (``start``; else None), and so is a feasible one that ``finished(info)``
+    says has more to do (from its own start: e.g. more sprint rounds, the done ones read back)."""
     folder = out / name
     start = None
     if resume and (folder / "solution.npz").is_file() and (folder / "stage.json").is_file():
         sol, info = read_solution(folder / "solution.npz"), read_json(folder / "stage.json")
-        if info.get("feasible", True):
+        if info.get("feasible", True) and finished(info):
             print(f"{study}: {name} stage read from {folder}", flush=True)
             return sol, info
-        start = sol
+        if info.get("feasible", True):
+            print(f"{study}: {name} stage in {folder} has more to do; going on from it", flush=True)
+        else:
+            start = sol
     folder.mkdir(parents=True, exist_ok=True)
     sol, info = compute(folder, start)
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
@@ -1259,7 +1278,7 @@ def stage(name: str, out: Path, resume: bool, compute, *, study: str = "max-spee
 def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainSettings, iterations: int, folder: Path,
                    label: str, wall_time: float | None = None, solver: SolverOptions = SOLVER,
                    optimiser: str = "ipopt", ascent: FSLPOptions = FSLP, resume: bool = False,
-                   stop=None) -> tuple[dict, dict]:
+                   stop=None, hessian_start: dict | None = None) -> tuple[dict, dict]:
     """IPOPT towards the optimum within ``iterations`` and ``wall_time`` s (default
     ``settings.max_wall_time``; a stage that spent part of its budget before passes the rest).  First a
     Levenberg-Marquardt restoration (``settings.restoration_iterations``; none if the guess meets
@@ -1276,7 +1295,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     stage whose continuation spent the budget still re-seats its start).  ``optimiser="fslp"``: from the feasible
     point, feasible SLP (``optimizers.fslp`` with ``ascent``'s radii and ``stop``, checkpointed in ``folder``,
     ``resume`` goes on from there) in place of IPOPT and its projection; every iterate is feasible, so
-    its last one is the end."""
+    its last one is the end.  ``optimiser="fsqp"``: the same with second-order steps, its quasi-Newton
+    Hessian from ``hessian_start`` (``fslp.read_hessian``) where given."""
     if optimiser not in OPTIMISERS:
         raise ValueError(f"optimise_stage: optimiser must be one of {OPTIMISERS}, got {optimiser!r}")
     start = time.perf_counter()
@@ -1323,7 +1343,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
         result_fslp = fslp(shooting, feasible.w, replace(ascent, max_iterations=iterations - done,
                                                          max_wall_time=max(remaining(), 1.0),
                                                          second_order=optimiser == "fsqp"),
-                           out_dir=folder, resume=resume, label=label, stop=stop)
+                           out_dir=folder, resume=resume, label=label, stop=stop,
+                           hessian_start=hessian_start if optimiser == "fsqp" else None)
         done += result_fslp.iterations
         end, method = Projection(result_fslp.w, result_fslp.max_defect, result_fslp.max_violation,
                                  result_fslp.iterations,
@@ -1469,7 +1490,8 @@ def run(args: argparse.Namespace) -> dict:
         return sol, info | {"speed_continuation": log, "guess": source,
                             "start": None if sprint_start_path is None else str(sprint_start_path)}
 
-    sol, sprint_info = stage("sprint", out, args.resume, sprint_stage)
+    sol, sprint_info = stage("sprint", out, args.resume, sprint_stage,
+                             finished=partial(rounds_finished, rounds=settings.sprint_rounds))
     stages["sprint"] = sprint_info
     verification = None
     if settings.verify_timestep != 0 and sprint_info["feasible"]:
