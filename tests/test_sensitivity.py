@@ -116,3 +116,55 @@ def test_bad_edits_and_covs_name_the_value():
         sensitivity._parse_cov(["f_max=0.7"])
     with pytest.raises(ValueError, match="study"):
         sensitivity.cases("hamstrings")
+
+
+def test_control_case_is_the_unedited_model_and_each_change_is_also_given_against_it():
+    """``--control`` adds the unedited model (an F_max edit by 1, a no-op) first; the summary keeps it out of the
+    cases and gives each case's speed change against it, or None where it failed."""
+    todo = sensitivity.cases("plantarflexor", quick=True, control=True)
+    assert [c.name for c in todo] == [sensitivity.CONTROL, "f_max_-2sd", "f_max_+2sd"]
+    model = load_model(MUSCULO_BIPED)
+    before = model.actuator_gainprm.copy()
+    apply_edit(model, Edit(**{k: tuple(v) if k == "muscles" else v for k, v in todo[0].params["edit"].items()}))
+    np.testing.assert_array_equal(model.actuator_gainprm, before)
+
+    measures = ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time", "effective_impulse",
+                "propulsive_work", "peak_ankle_power", "peak_grf_bw", "feasible", "converged", "iterations",
+                "periodicity_violation", "max_defect")
+
+    def record(case, speed, status="ok"):
+        result = {k: 1.0 for k in measures} | {"speed": speed, "feasible": True, "audit": {}}
+        return {"name": case.name, "params": case.params, "status": status, "wall_time": 1.0,
+                "result": result if status == "ok" else None, "error": None if status == "ok" else "ValueError: x"}
+
+    nominal = {"speed": 4.0, "feasible": True}
+    kwargs = dict(cov={}, quick=True, wall_time=3.0, backend="local", workers=1)
+    summary = sensitivity._summary("plantarflexor", nominal, [record(todo[0], 5.0), record(todo[1], 4.5),
+                                                              record(todo[2], 5.5)], **kwargs)
+    assert summary["control_speed"] == 5.0 and summary["control"]["name"] == sensitivity.CONTROL
+    assert [r["name"] for r in summary["cases"]] == ["f_max_-2sd", "f_max_+2sd"]
+    assert [r["change_percent_vs_control"] for r in summary["cases"]] == pytest.approx([-10.0, 10.0])
+    assert [r["change_percent"] for r in summary["cases"]] == pytest.approx([12.5, 37.5])  # against the nominal
+    failed = sensitivity._summary("plantarflexor", nominal, [record(todo[0], 5.0, "failed"), record(todo[1], 4.5)],
+                                  **kwargs)
+    assert failed["control_speed"] is None and failed["cases"][0]["change_percent_vs_control"] is None
+
+
+def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_path):
+    """A case goes on from the checkpoints in its folder, so a sweep without --resume refuses a folder that holds
+    one (naming it) before any case runs."""
+    import argparse
+
+    from gait_envs.io import write_json
+
+    nominal = tmp_path / "nominal"
+    nominal.mkdir()
+    (nominal / "solution.npz").write_bytes(b"")
+    write_json(nominal / "summary.json", {"speed": 6.0, "feasible": True, "step_length": 1.3})
+    (tmp_path / "out" / "cases" / "f_max_-2sd").mkdir(parents=True)
+    parser = argparse.ArgumentParser()
+    sensitivity.add_arguments(parser)
+    args = parser.parse_args(["--study", "plantarflexor", "--nominal", str(nominal)])
+    args.out, args.quick = tmp_path / "out", True
+    with pytest.raises(ValueError, match=r"f_max_-2sd exists: pass --resume"):
+        sensitivity.run(args)

@@ -1185,7 +1185,8 @@ def starting_solution(path: Path, model, n_nodes: int) -> dict:
 
 
 def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder: Path, threads: int,
-                  final_time_max: float, first_wall_time: float, resume: bool = False) -> tuple[dict, dict]:
+                  final_time_max: float, first_wall_time: float, resume: bool = False,
+                  label: str = "sprint") -> tuple[dict, dict]:
     """``settings.sprint_rounds`` runs of ``optimise_stage`` on the sprint that ``build`` declares, each
     from the last one's end (the first from ``guess``) on ``stable_substeps`` re-derived from that end
     (FSLP from the trust radius it ended with, or ``FSLP.radius`` if that is larger: a round whose
@@ -1208,7 +1209,7 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
         if resume and many and (where / "solution.npz").is_file() and done.is_file() and read_json(done)["feasible"]:
             sol, info = read_solution(where / "solution.npz"), read_json(done)
             sol.pop("model", None)  # as solution_arrays gives it: the stage writes the model's name
-            print(f"sprint: round {k + 1} read from {where}", flush=True)
+            print(f"{label}: round {k + 1} read from {where}", flush=True)
         else:
             where.mkdir(parents=True, exist_ok=True)
             shooting = MultipleShooting(build(n_nodes=n_nodes,
@@ -1217,7 +1218,7 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
             try:
                 sol, info = optimise_stage(shooting, interior(shooting.problem, guess), settings=settings,
                                            iterations=settings.sprint_iterations, folder=where,
-                                           label=f"sprint round {k + 1}" if many else "sprint",
+                                           label=f"{label} round {k + 1}" if many else label,
                                            wall_time=first_wall_time if k == 0 else settings.max_wall_time,
                                            optimiser=settings.sprint_optimiser, resume=resume, ascent=ascent,
                                            stop=restep_stop(shooting) if many else None, hessian_start=hessian)

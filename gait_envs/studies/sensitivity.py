@@ -17,7 +17,8 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import mujoco
@@ -57,11 +58,15 @@ THESIS = {  # percent change of maximum speed
     "fmax": {"+20 % range": (0.35, 3.73), "-20 % range": (-3.92, -0.43), "largest": ("SOL", "HFL"),
              "smallest": ("RF", "VAS", "TA")},
 }
-UNITS = {"speed": "m/s", "change_percent": "% of baseline_speed", "stride_length": "m", "stride_frequency": "Hz",
+UNITS = {"speed": "m/s", "change_percent": "% of baseline_speed", "change_percent_vs_control": "% of control_speed", "stride_length": "m", "stride_frequency": "Hz",
          "contact_time": "s of one foot's stance per stride", "swing_time": "s", "effective_impulse": "N s per stance",
          "propulsive_work": "J per stance", "peak_ankle_power": "W/kg", "peak_grf_bw": "body weights",
          "wall_time": "s", "perturbation": "fraction of the nominal value (plantarflexor: i CoV)"}
 TASK = "gait_envs.studies.sensitivity:sensitivity_case"
+# The unedited model, re-optimised from the nominal with the cases' settings: where the nominal is not an optimum,
+# a case's speed holds what its own re-optimisation gains on top of the edit's effect, and this case measures that
+# gain alone (``change_percent_vs_control``)
+CONTROL = "control"
 
 
 @dataclass(frozen=True)
@@ -131,11 +136,14 @@ def _scale_ankle_arm(model: mujoco.MjModel, muscle: str, side: str, factor: floa
     model.actuator_biasprm[a, 3] += model.actuator_biasprm[a, 2] * (before - after)
 
 
-def cases(study: str, *, quick: bool = False, cov: dict[str, float] | None = None) -> list[sweep.Case]:
+def cases(study: str, *, quick: bool = False, cov: dict[str, float] | None = None,
+          control: bool = False) -> list[sweep.Case]:
     """The study's cases (plain data for the sweep runner).  ``quick``: the two extreme cases of
-    the first parameter (plantarflexor F_max at +-2 SD; SOL's F_max at +-20 %)."""
+    the first parameter (plantarflexor F_max at +-2 SD; SOL's F_max at +-20 %).  ``control``: first, the
+    unedited model re-optimised like every case (``CONTROL``)."""
     cov = {name: value for name, (value, _) in COV.items()} | (cov or {})
-    out = []
+    out = [sweep.Case(CONTROL, {"edit": Edit("f_max", PLANTARFLEXORS, 1.0).as_dict(), "perturbation": 0.0,
+                                "sd": 0})] if control else []
     if study == "plantarflexor":
         for parameter in PARAMETERS[:1] if quick else PARAMETERS:
             for i in (SD_STEPS[0], SD_STEPS[-1]) if quick else SD_STEPS:
@@ -154,8 +162,11 @@ def cases(study: str, *, quick: bool = False, cov: dict[str, float] | None = Non
 
 
 def sensitivity_case(params: dict) -> dict:
-    """Sweep task: the nominal optimum re-optimised on the edited model (restoration, then IPOPT
-    maximising eq. 5.14), replayed, measured and audited; writes ``folder/solution.npz``."""
+    """Sweep task: the nominal optimum re-optimised on the edited model as the nominal sprint is
+    (``max_speed.sprint_rounds``: a restoration, then the settings' optimiser maximising eq. 5.14 for
+    their rounds, each on RK4 steps re-derived from the last end; an unfinished case goes on from its
+    checkpoints in ``folder``, which ``run`` refuses to reuse without --resume), replayed, measured and
+    audited; writes ``folder/solution.npz``."""
     start = time.perf_counter()
     edit = Edit(params["edit"]["parameter"], tuple(params["edit"]["muscles"]), float(params["edit"]["factor"]))
     settings = max_speed.ChainSettings(**params["settings"])
@@ -164,16 +175,19 @@ def sensitivity_case(params: dict) -> dict:
     nominal = read_solution(Path(params["nominal"]))
     model = max_speed.sprint_model()
     apply_edit(model, edit)
-    guess = solution_guess(nominal)
     n_nodes = len(nominal["t"])
-    problem = max_speed.sprint_problem(model, n_nodes=n_nodes,
-                                       substeps=max_speed.stable_substeps(model, guess, n_nodes, settings.timestep),
-                                       step_length=float(params["step_length"]),
-                                       final_time_bounds=(max_speed.SPRINT_FINAL_TIME[0], float(params["final_time_max"])))
-    shooting = MultipleShooting(problem, threads=int(params["threads"]))
-    sol, info = max_speed.optimise_stage(shooting, max_speed.interior(problem, guess), settings=settings,
-                                         iterations=settings.sprint_iterations, folder=folder, label=str(params["name"]))
-    tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(solution_guess(sol), tolerance=1e-6)))
+    settings = replace(settings, nodes=n_nodes)  # the nominal's node count
+    final_time_max = float(params["final_time_max"])
+    build = partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
+    sol, info = max_speed.sprint_rounds(model, solution_guess(nominal), build, settings=settings, folder=folder,
+                                        threads=int(params["threads"]), final_time_max=final_time_max,
+                                        first_wall_time=settings.max_wall_time, resume=True,
+                                        label=str(params["name"]))
+    end = solution_guess(sol)
+    problem = build(n_nodes=n_nodes, substeps=max_speed.stable_substeps(model, end, n_nodes, settings.timestep),
+                    final_time_max=final_time_max)
+    shooting = MultipleShooting(problem)
+    tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(end, tolerance=1e-6)))
     shooting.close()
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
     fine = replay(model, sol, max_speed.REPLAY_SUBSTEPS)
@@ -194,13 +208,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "F_max at +-20 %%)")
     parser.add_argument("--nominal", type=Path, default=Path("results") / "max-speed",
                         help="a gait-reproduce max-speed output folder (its solution.npz and summary.json)")
+    d = max_speed.ChainSettings()
     parser.add_argument("--iterations", type=int, default=None,
-                        help=f"IPOPT iterations per case ({max_speed.ChainSettings().sprint_iterations}; --quick: 1)")
+                        help=f"optimiser iterations (IPOPT's, or LPs) per case ({d.sprint_iterations}; --quick: 1)")
     parser.add_argument("--max-wall-time", type=float, default=None,
-                        help=f"seconds of IPOPT per case ({max_speed.ChainSettings().max_wall_time:g})")
+                        help=f"seconds of the optimiser per case and round ({d.max_wall_time:g})")
+    parser.add_argument("--optimiser", choices=max_speed.OPTIMISERS, default=None,
+                        help=f"what re-optimises each case, as max-speed's --sprint-optimiser ({d.sprint_optimiser})")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help=f"optimiser runs per case, as max-speed's --sprint-rounds ({d.sprint_rounds})")
     parser.add_argument("--cov", action="append", default=[], metavar="PARAMETER=VALUE",
                         help=f"replace a coefficient of variation (plantarflexor study), e.g. f_max=0.33; "
                              f"defaults {', '.join(f'{k}={v[0]}' for k, v in COV.items())}")
+    parser.add_argument("--control", action="store_true",
+                        help="also re-optimise the unedited model with the same settings (case 'control'), and give "
+                             "each case's change against it: for a nominal that is not an optimum")
     sweep.add_arguments(parser)
 
 
@@ -230,22 +252,26 @@ def run(args: argparse.Namespace) -> dict:
         raise ValueError(f"the nominal in {nominal_dir} is not feasible (summary.json): re-optimising from it would "
                          f"compare against no optimum")
     base = max_speed.QUICK if args.quick else max_speed.ChainSettings()
-    given = {k: v for k, v in (("sprint_iterations", args.iterations), ("max_wall_time", args.max_wall_time))
+    given = {k: v for k, v in (("sprint_iterations", args.iterations), ("max_wall_time", args.max_wall_time),
+                               ("sprint_optimiser", args.optimiser), ("sprint_rounds", args.rounds))
              if v is not None}
     settings = {"restoration_iterations": base.restoration_iterations, "sprint_iterations": base.sprint_iterations,
                 "max_wall_time": base.max_wall_time, "burst": base.burst, "timestep": base.timestep,
-                **given}
+                "sprint_optimiser": base.sprint_optimiser, "sprint_rounds": base.sprint_rounds, **given}
     max_speed.ChainSettings(**settings)  # bad values fail here, not in every worker
     out = Path(args.out)
     run_solution = nominal_dir / "run" / "solution.npz"  # the nominal sprint's t_f was bounded by its run's
     final_time_max = (float(read_solution(run_solution)["t"][-1]) if run_solution.is_file()
                       else max_speed.SPRINT_FINAL_TIME[1])
     threads = max(1, (os.cpu_count() or 1) // args.workers) if args.backend == "local" else 1
-    todo = cases(args.sweep, quick=bool(args.quick), cov=cov)
+    todo = cases(args.sweep, quick=bool(args.quick), cov=cov, control=bool(args.control))
     for case in todo:
         case.params.update(nominal=str((nominal_dir / "solution.npz").resolve()), settings=settings,
                            folder=str((out / "cases" / case.name).resolve()), name=case.name, threads=threads,
                            step_length=float(nominal["step_length"]), final_time_max=final_time_max)
+        if not args.resume and Path(case.params["folder"]).exists():  # a case goes on from its checkpoints there
+            raise ValueError(f"{case.params['folder']} exists: pass --resume to continue the sweep in {out}, or "
+                             f"choose an empty folder")
     start = time.perf_counter()
     records = sweep.run_sweep(TASK, todo, out, backend=args.backend, workers=args.workers, address=args.address,
                               resume=args.resume, retry_failed=args.retry_failed)
@@ -261,7 +287,7 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
     """summary.json: the baseline, one row per case (failed ones with their reason), the CoVs
     and their sources, the thesis' numbers and units."""
     baseline = float(nominal["speed"])
-    rows = []
+    rows, control = [], None
     for record in records:
         edit, result = record["params"]["edit"], record.get("result") or {}
         row = {"name": record["name"], "parameter": edit["parameter"], "muscles": edit["muscles"],
@@ -275,14 +301,21 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
             row["audit"] = result["audit"]
         else:
             row |= {"feasible": False, "error": record["error"]}
-        rows.append(row)
+        if record["name"] == CONTROL:
+            control = row
+        else:
+            rows.append(row)
+    reference = control["speed"] if control and control["status"] == "ok" and control["feasible"] else None
+    for row in rows:
+        if "speed" in row:
+            row["change_percent_vs_control"] = None if reference is None else 100.0 * (row["speed"] / reference - 1.0)
     used = {name: (cov.get(name, value), source if name not in cov else "given with --cov")
             for name, (value, source) in COV.items()}
     return {"study": f"sensitivity-{study}", "quick": quick, "baseline_speed": baseline,
             "baseline": {k: nominal.get(k) for k in ("speed", "stride_length", "stride_frequency", "contact_time",
                                                      "swing_time", "effective_impulse", "propulsive_work",
                                                      "peak_ankle_power", "peak_grf_bw", "feasible")},
-            "cases": rows, "cov": {k: {"value": v, "source": src} for k, (v, src) in used.items()} if study ==
+            "cases": rows, "control": control, "control_speed": reference, "cov": {k: {"value": v, "source": src} for k, (v, src) in used.items()} if study ==
             "plantarflexor" else None, "thesis": None if quick else THESIS[study], "backend": backend,
             "workers": workers, "wall_time": wall_time, "units": UNITS}
 
