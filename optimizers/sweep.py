@@ -212,6 +212,18 @@ def _run_ray(task: str, cases: list[Case], workers: int, address: str | None,
                 on_record(_died(task, case, f"ray worker failed: {type(err).__name__}"))
 
 
+def pick_names(names: str | None, every: Sequence[str]) -> list[str]:
+    """The comma-separated ``names`` (a --cases value) among ``every``, in ``every``'s order (None: all of
+    them); ValueError naming any unknown one, or an empty choice."""
+    if names is None:
+        return list(every)
+    chosen = [n.strip() for n in names.split(",") if n.strip()]
+    unknown = [n for n in chosen if n not in every]
+    if unknown or not chosen:
+        raise ValueError(f"--cases {names!r}: unknown {unknown or 'empty'}; the cases are {sorted(every)}")
+    return [n for n in every if n in chosen]
+
+
 def run_sweep(task: str, cases: Sequence[Case], out: Path, *, backend: str = "local", workers: int = 1,
               address: str | None = None, resume: bool = False, retry_failed: bool = False,
               progress: bool = True) -> list[dict]:

@@ -152,7 +152,7 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
 
 def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_path):
     """A case goes on from the checkpoints in its folder, so a sweep without --resume refuses a folder that holds
-    one (naming it) before any case runs."""
+    one (naming it) before any case runs; --cases names among the study's own cases."""
     import argparse
 
     from gait_envs.io import write_json
@@ -167,4 +167,7 @@ def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_pat
     args = parser.parse_args(["--study", "plantarflexor", "--nominal", str(nominal)])
     args.out, args.quick = tmp_path / "out", True
     with pytest.raises(ValueError, match=r"f_max_-2sd exists: pass --resume"):
+        sensitivity.run(args)
+    args.cases = "f_max_+2sd,SOL_+20pct"  # SOL_+20pct is the fmax study's, not this one's
+    with pytest.raises(ValueError, match=r"unknown \['SOL_\+20pct'\]"):
         sensitivity.run(args)

@@ -223,6 +223,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--control", action="store_true",
                         help="also re-optimise the unedited model with the same settings (case 'control'), and give "
                              "each case's change against it: for a nominal that is not an optimum")
+    parser.add_argument("--cases", default=None,
+                        help="only these cases, comma-separated (e.g. control,SOL_+20pct; names as in cases/)")
     sweep.add_arguments(parser)
 
 
@@ -265,6 +267,8 @@ def run(args: argparse.Namespace) -> dict:
                       else max_speed.SPRINT_FINAL_TIME[1])
     threads = max(1, (os.cpu_count() or 1) // args.workers) if args.backend == "local" else 1
     todo = cases(args.sweep, quick=bool(args.quick), cov=cov, control=bool(args.control))
+    chosen = set(sweep.pick_names(args.cases, [case.name for case in todo]))
+    todo = [case for case in todo if case.name in chosen]
     for case in todo:
         case.params.update(nominal=str((nominal_dir / "solution.npz").resolve()), settings=settings,
                            folder=str((out / "cases" / case.name).resolve()), name=case.name, threads=threads,

@@ -320,13 +320,7 @@ def chosen_cases(names: str | None) -> list[tuple[str, tuple[float, float, float
     """(effort, weights) of the twelve, or of the comma-separated ``names`` among them (e.g.
     ``activation_100,metabolic_111``); ValueError naming an unknown one."""
     every = {case_name(e, w): (e, w) for e in EFFORTS for w in WEIGHT_SETS}
-    if names is None:
-        return list(every.values())
-    chosen = [n.strip() for n in names.split(",") if n.strip()]
-    unknown = [n for n in chosen if n not in every]
-    if unknown or not chosen:
-        raise ValueError(f"--cases {names!r}: unknown {unknown or 'empty'}; the twelve are {sorted(every)}")
-    return [every[n] for n in every if n in chosen]
+    return [every[n] for n in sweep.pick_names(names, list(every))]
 
 
 def recorded_cases(out: Path, chosen: list[tuple[str, tuple[float, float, float]]]) -> list[dict]:
