@@ -876,10 +876,9 @@ def test_finish_step_reseats_then_takes_newton_steps(model):
         assert returned is kept and not reseated
 
 
-def test_resume_continues_an_infeasible_stage_from_its_end(model, tmp_path):
-    """--resume reads a feasible stage back; one that ended infeasible is computed again, from its end."""
-    sol = simulated(model, n_nodes=3)
-    seen = []
+def stage_recorder(model):
+    """A stage's ``compute`` maker that returns a 3-node solution with the given info, and the starts it saw."""
+    sol, seen = simulated(model, n_nodes=3), []
 
     def compute(info):
         def run(folder, start):
@@ -887,6 +886,12 @@ def test_resume_continues_an_infeasible_stage_from_its_end(model, tmp_path):
             return sol, info
         return run
 
+    return compute, seen, sol
+
+
+def test_resume_continues_an_infeasible_stage_from_its_end(model, tmp_path):
+    """--resume reads a feasible stage back; one that ended infeasible is computed again, from its end."""
+    compute, seen, sol = stage_recorder(model)
     max_speed.stage("run", tmp_path, True, compute({"feasible": False}))
     max_speed.stage("run", tmp_path, True, compute({"feasible": True}))
     max_speed.stage("run", tmp_path, True, compute({"feasible": True}))
@@ -898,15 +903,7 @@ def test_resume_goes_on_with_a_sprint_stage_that_has_rounds_to_do(model, tmp_pat
     """A feasible sprint stage read back with more ``--sprint-rounds`` asked than it holds is computed again
     from its own start (its rounds read back there), not from its end; one that holds them all, or whose last
     round ended first-order optimal, converged or infeasible, is read back."""
-    sol = simulated(model, n_nodes=3)
-    seen = []
-
-    def compute(info):
-        def run(folder, start):
-            seen.append(start)
-            return sol, info
-        return run
-
+    compute, seen, _ = stage_recorder(model)
     two = {"feasible": True, "ipopt_converged": False, "fslp": {"first_order_optimal": False},
            "rounds": [{"round": 1}, {"round": 2}]}
     finished = partial(max_speed.rounds_finished, rounds=3)
