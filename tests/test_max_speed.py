@@ -917,9 +917,10 @@ def test_resume_goes_on_with_a_sprint_stage_that_has_rounds_to_do(model, tmp_pat
     assert max_speed.rounds_finished(two | {"feasible": False}, 3)
 
 
-def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp_path):
+def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp_path, monkeypatch):
     """gait-reproduce sensitivity --quick on the quick max-speed output: two plantarflexor cases
-    (F_max at -2 and +2 SD) re-optimised on edited models, each row what its own solution says."""
+    (F_max at -2 and +2 SD) re-optimised on edited models, each row what its own solution says; a
+    feasible case is verified at half its RK4 step (asked for here: the quick variant skips it)."""
     import argparse
 
     from gait_envs.io import read_solution
@@ -928,6 +929,7 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
     from gait_envs.io import read_json
 
     nominal, _ = quick_run
+    monkeypatch.setattr(max_speed, "QUICK", replace(max_speed.QUICK, verify_timestep=None))
     parser = argparse.ArgumentParser()
     sensitivity.add_arguments(parser)
     args = parser.parse_args(["--study", "plantarflexor", "--nominal", str(nominal)])
@@ -944,6 +946,9 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
         assert row["speed"] == pytest.approx((sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1], rel=1e-9)
         assert row["change_percent"] == pytest.approx(100 * (row["speed"] / summary["baseline_speed"] - 1))
         assert not row["feasible"] or row["max_defect"] <= 1e-6
+        verification = read_json(tmp_path / "cases" / f"{row['name']}.json")["result"]["verification"]
+        assert (verification is not None) == row["feasible"]
+        assert row["verified"] == bool(verification and verification["converged"])
     assert (tmp_path / "fig5-4_5-6_plantarflexor.png").is_file()
 
 

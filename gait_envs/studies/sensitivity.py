@@ -28,7 +28,7 @@ from gait_envs import plotting
 from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import SIDES
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
-from gait_envs.optimizers import MultipleShooting, solution_guess
+from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess
 from gait_envs.optimizers import sweep
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures
@@ -190,6 +190,11 @@ def sensitivity_case(params: dict) -> dict:
     tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(end, tolerance=1e-6)))
     shooting.close()
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
+    verification = None  # as the nominal's: at a finer RK4 step, t_f held
+    if settings.verify_timestep != 0 and info["feasible"]:
+        driver = StageDriver(build, max_timestep=max_speed.MAX_TIMESTEP, threads=int(params["threads"]),
+                             projection_tolerance=max_speed.PROJECTION_TOLERANCE)
+        verification = driver.verify(sol, **max_speed.verify_steps(sol, settings.verify_timestep)).report
     fine = replay(model, sol, max_speed.REPLAY_SUBSTEPS)
     measures = step_measures(model, sol, fine)
     return {**{k: measures[k] for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
@@ -197,6 +202,7 @@ def sensitivity_case(params: dict) -> dict:
             "feasible": bool(info["feasible"]), "converged": bool(info["ipopt_converged"]),
             "periodicity_violation": periodicity_violation(problem, states), "iterations": int(info["iterations"]),
             "max_defect": float(info["max_defect"]), "audit": loophole_audit(model, fine), "stage": info,
+            "verified": bool(verification and verification["converged"]), "verification": verification,
             "case_wall_time": time.perf_counter() - start}
 
 
@@ -259,6 +265,7 @@ def run(args: argparse.Namespace) -> dict:
              if v is not None}
     settings = {"restoration_iterations": base.restoration_iterations, "sprint_iterations": base.sprint_iterations,
                 "max_wall_time": base.max_wall_time, "burst": base.burst, "timestep": base.timestep,
+                "verify_timestep": base.verify_timestep,
                 "sprint_optimiser": base.sprint_optimiser, "sprint_rounds": base.sprint_rounds, **given}
     max_speed.ChainSettings(**settings)  # bad values fail here, not in every worker
     out = Path(args.out)
@@ -300,7 +307,8 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
         if record["status"] == "ok":
             row |= {k: result[k] for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
                                            "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw",
-                                           "feasible", "converged", "iterations", "periodicity_violation", "max_defect")}
+                                           "feasible", "converged", "iterations", "periodicity_violation", "max_defect",
+                                           "verified")}
             row["change_percent"] = 100.0 * (result["speed"] / baseline - 1.0)
             row["audit"] = result["audit"]
         else:
