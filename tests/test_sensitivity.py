@@ -130,7 +130,7 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
 
     measures = ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time", "effective_impulse",
                 "propulsive_work", "peak_ankle_power", "peak_grf_bw", "feasible", "converged", "iterations",
-                "periodicity_violation", "max_defect")
+                "periodicity_violation", "max_defect", "verified")
 
     def record(case, speed, status="ok"):
         result = {k: 1.0 for k in measures} | {"speed": speed, "feasible": True, "audit": {}}
