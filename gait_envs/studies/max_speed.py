@@ -1247,7 +1247,8 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
 def rounds_finished(info: dict, rounds: int) -> bool:
     """Whether a sprint stage read back needs no more ``rounds``: it holds that many (one, for a stage
     written before rounds were recorded), or its last ended where another would not go on (not
-    feasible, first-order optimal, IPOPT converged; as ``sprint_rounds`` stops)."""
+    feasible, first-order optimal, IPOPT converged; as ``sprint_rounds`` stops).  Only rounds in
+    OUT/sprint/round<k> are read back: a stage solved as one round (in OUT/sprint) starts its rounds afresh."""
     return (len(info.get("rounds") or [None]) >= rounds or not info["feasible"] or info["ipopt_converged"]
             or bool((info.get("fslp") or {}).get("first_order_optimal")))
 

@@ -58,7 +58,8 @@ THESIS = {  # percent change of maximum speed
     "fmax": {"+20 % range": (0.35, 3.73), "-20 % range": (-3.92, -0.43), "largest": ("SOL", "HFL"),
              "smallest": ("RF", "VAS", "TA")},
 }
-UNITS = {"speed": "m/s", "change_percent": "% of baseline_speed", "change_percent_vs_control": "% of control_speed", "stride_length": "m", "stride_frequency": "Hz",
+UNITS = {"speed": "m/s", "change_percent": "% of baseline_speed", "change_percent_vs_control": "% of control_speed",
+         "stride_length": "m", "stride_frequency": "Hz",
          "contact_time": "s of one foot's stance per stride", "swing_time": "s", "effective_impulse": "N s per stance",
          "propulsive_work": "J per stance", "peak_ankle_power": "W/kg", "peak_grf_bw": "body weights",
          "wall_time": "s", "perturbation": "fraction of the nominal value (plantarflexor: i CoV)"}
