@@ -257,13 +257,18 @@ def _hessian_state(hessian: BlockBFGS, scale: float, multipliers: np.ndarray) ->
             | {"hessian_scale": np.array(scale), "hessian_multipliers": np.asarray(multipliers, dtype=float).copy()})
 
 
+def _hessian_entries(checkpoint) -> dict[str, np.ndarray]:
+    """The ``hessian_*`` arrays of an open checkpoint (``np.load``'s NpzFile)."""
+    return {k: checkpoint[k].copy() for k in checkpoint.files if k.startswith("hessian_")}
+
+
 def read_hessian(path: Path, same_discretisation: bool = True) -> dict[str, np.ndarray] | None:
     """The quasi-Newton state in an FSLP checkpoint (None: it holds none, a plain FSLP run's).  With
     ``same_discretisation`` False (the next round of a sprint, on RK4 steps re-derived from this end) it
     leaves out the previous iterate's block Jacobians, which belong to the old steps: the next run's first
     update then only records, and the blocks, scale and multipliers carry over."""
     with np.load(path, allow_pickle=False) as z:
-        state = {k: z[k].copy() for k in z.files if k.startswith("hessian_")}
+        state = _hessian_entries(z)
     if not same_discretisation:
         state = {k: v for k, v in state.items() if not k.startswith("hessian_previous_")}
     return state or None
@@ -321,8 +326,8 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
             if z["w"].shape != w.shape:
                 raise ValueError(f"{path} holds {z['w'].shape[0]} variables; this problem has {w.shape[0]}")
             w, radius, done, taken = z["w"].copy(), float(z["radius"]), int(z["iteration"]), int(z["steps"])
-        saved = read_hessian(path)
-        hessian_start = saved if saved is not None and lin.hessian is not None else hessian_start
+            saved = _hessian_entries(z)
+        hessian_start = saved if saved and lin.hessian is not None else hessian_start
         print(f"{label}: resuming from {path} (iteration {done}, radius {radius:.2e})", flush=True)
     if hessian_start is not None:
         scale, multipliers = _start_hessian(lin, hessian_start, n_con)

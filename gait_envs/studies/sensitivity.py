@@ -28,7 +28,7 @@ from gait_envs import plotting
 from gait_envs.io import read_json, read_solution, write_json, write_solution
 from gait_envs.models import SIDES
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
-from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess
+from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess, solution_substeps
 from gait_envs.optimizers import sweep
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures
@@ -184,11 +184,9 @@ def sensitivity_case(params: dict) -> dict:
                                         threads=int(params["threads"]), final_time_max=final_time_max,
                                         first_wall_time=settings.max_wall_time, resume=True,
                                         label=str(params["name"]))
-    end = solution_guess(sol)
-    problem = build(n_nodes=n_nodes, substeps=max_speed.stable_substeps(model, end, n_nodes, settings.timestep),
-                    final_time_max=final_time_max)
+    problem = build(n_nodes=n_nodes, substeps=solution_substeps(sol), final_time_max=final_time_max)  # as solved
     shooting = MultipleShooting(problem)
-    tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(end, tolerance=1e-6)))
+    tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(solution_guess(sol), tolerance=1e-6)))
     shooting.close()
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
     verification = None  # as the nominal's: at a finer RK4 step, t_f held
