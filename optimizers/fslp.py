@@ -373,10 +373,12 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
                 break
             continue
         predicted = float(g @ d)
-        if -predicted <= options.stationarity * max(1.0, abs(f)) * radius:
+        first_order = -predicted / (max(1.0, abs(f)) * radius)  # the LP's fall per unit radius, relative
+        if first_order <= options.stationarity:
             status = "first-order optimal"
             history.append({"iteration": done, "objective": f, "predicted": predicted, "actual": 0.0,
-                            "radius": radius, "taken": False, "wall_time": time.perf_counter() - start})
+                            "radius": radius, "taken": False, "first_order": first_order,
+                            "wall_time": time.perf_counter() - start})
             break
         if lin.hessian is not None:
             step, model_change, qp_multipliers = eqp_step(g, scale * hessian, d, d0, jac, e, je, lin.lower,
@@ -405,12 +407,12 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
         step_size = float(np.max(np.abs(d), initial=0.0))  # |d|_inf: below the box's radius, the QP's own minimum
         history.append({"iteration": done, "objective": f + (actual if step_taken else 0.0), "predicted": predicted,
                         "actual": actual if trial.converged else None, "step": step_size, "box": box_radius,
-                        "radius": radius, "taken": bool(step_taken),
+                        "radius": radius, "taken": bool(step_taken), "first_order": first_order,
                         "projection_steps": projections, "wall_time": time.perf_counter() - start})
         if options.progress:
             print(f"{label} {done:4d}  objective {history[-1]['objective']:.6g}  predicted {predicted:+.3e}  "
                   f"actual {actual:+.3e}  {'taken' if step_taken else 'refused'}  step {step_size:.2e} of "
-                  f"{box_radius:.2e}  radius {radius:.2e}  "
+                  f"{box_radius:.2e}  radius {radius:.2e}  first-order {first_order:.1e}  "
                   + (f"curvature {np.max(np.abs(lin.hessian.blocks)):.1e} x {scale:.1e}  "
                      if lin.hessian is not None else "") +
                   f"{time.perf_counter() - start:7.1f} s", flush=True, file=sys.stdout)

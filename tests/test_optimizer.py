@@ -518,6 +518,10 @@ def test_fslp_reaches_the_bang_bang_optimum_through_feasible_iterates(tmp_path):
     objectives = [h["objective"] for h in result.history]
     assert all(b <= a + 1e-15 for a, b in zip(objectives, objectives[1:]))
     assert objectives[0] < 2.0 * np.sqrt(distance * MASS / (0.5 * FORCE))
+    # the first-order measure (the LP's relative fall per unit radius) is what ends it, and it fell to get there
+    first_order = [h["first_order"] for h in result.history if h.get("first_order") is not None]
+    assert first_order[-1] <= options.stationarity < first_order[0]
+    assert all(f > options.stationarity for f in first_order[:-1])
 
     stopped = fslp(shooting, w0, replace(options, max_iterations=3), out_dir=tmp_path)
     assert stopped.status == "iteration limit" and (tmp_path / FSLP_CHECKPOINT).is_file()
