@@ -1084,7 +1084,7 @@ def test_sprint_rounds_go_on_from_each_end_on_its_own_steps(model, tmp_path, mon
     sol, info = max_speed.sprint_rounds(model, guess, build, **kwargs)
     assert [s[:2] for s in seen] == [("sprint round 1", "round1"), ("sprint round 2", "round2")]
     assert [s[4] for s in seen] == [250.0, 300.0]
-    # round 2's first LP at round 1's last radius, here below FSLP's first (every projection failed): FSLP's first
+    # each round's first LP at FSLP's first radius, whatever the last one ended with (1e-7, then 0.004)
     assert [s[5] for s in seen] == [max_speed.FSLP.radius, max_speed.FSLP.radius]
     assert seen[1][3] == pytest.approx(0.99 * guess.final_time)  # round 2 starts at round 1's end ...
     np.testing.assert_array_equal(seen[1][2], max_speed.stable_substeps(model, solution_guess(
@@ -1098,7 +1098,7 @@ def test_sprint_rounds_go_on_from_each_end_on_its_own_steps(model, tmp_path, mon
     sol3, info3 = max_speed.sprint_rounds(model, guess, build, resume=True,
                                           **kwargs | {"settings": replace(settings, sprint_rounds=3)})
     assert [s[1] for s in seen] == ["round3"] and seen[0][3] == pytest.approx(sol["t"][-1])
-    assert seen[0][5] == 0.004  # the radius read back from round 2's record
+    assert seen[0][5] == max_speed.FSLP.radius  # not round 2's 0.004
     assert len(info3["rounds"]) == 3
     seen.clear()  # all three read back: the stage writes their end as it writes a computed one
     sol3_again, _ = max_speed.sprint_rounds(model, guess, build, resume=True,
@@ -1116,7 +1116,8 @@ def test_sprint_rounds_go_on_from_each_end_on_its_own_steps(model, tmp_path, mon
 def test_fsqp_sprint_rounds_carry_the_quasi_newton_hessian(model, tmp_path, monkeypatch):
     """With fsqp each round's Hessian starts from the last round's FSLP checkpoint: its blocks, scale and
     multipliers, not the previous iterate's Jacobians (the next round's RK4 steps are re-derived).  The
-    first round starts afresh.  The optimiser is replaced by one that writes such a checkpoint."""
+    first round starts afresh, or from ``hessian_start`` (a sensitivity case from its nominal's); every round's
+    FSLP at its first radius.  The optimiser is replaced by one that writes such a checkpoint."""
     from gait_envs.io import write_npz
     from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT
 
@@ -1124,8 +1125,9 @@ def test_fsqp_sprint_rounds_carry_the_quasi_newton_hessian(model, tmp_path, monk
     build = partial(max_speed._sprint_factory, model, step_length=float(sol0["qpos"][-1, 0] - sol0["qpos"][0, 0]))
     received = []
 
-    def optimiser(shooting, guess, *, folder, hessian_start=None, **_):
+    def optimiser(shooting, guess, *, folder, ascent, hessian_start=None, **_):
         received.append(hessian_start)
+        assert ascent.radius == max_speed.FSLP.radius  # not the last round's 0.004
         write_npz(folder / FSLP_CHECKPOINT, w=np.zeros(1), hessian_blocks=np.full((2, 3, 3), len(received)),
                   hessian_scale=np.array(0.5), hessian_multipliers=np.ones(4), hessian_previous_w=np.zeros(1))
         info = {"objective": -1.0, "status": "wall time", "iterations": 1, "feasible": True, "ipopt_converged": False,
@@ -1141,3 +1143,24 @@ def test_fsqp_sprint_rounds_carry_the_quasi_newton_hessian(model, tmp_path, monk
     assert received[0] is None
     assert [float(h["hessian_blocks"].flat[0]) for h in received[1:]] == [1.0, 2.0]  # the last round's
     assert all(set(h) == {"hessian_blocks", "hessian_scale", "hessian_multipliers"} for h in received[1:])
+    received.clear()
+    start = {"hessian_blocks": np.ones((2, 3, 3)), "hessian_scale": np.array(0.5), "hessian_multipliers": np.ones(4)}
+    max_speed.sprint_rounds(model, solution_guess(sol0), build, settings=replace(settings, sprint_rounds=1),
+                            folder=tmp_path / "case", threads=1, final_time_max=float(sol0["t"][-1]),
+                            first_wall_time=10.0, hessian_start=start)
+    assert received == [start]
+
+
+def test_sprint_checkpoint_is_the_last_rounds(tmp_path):
+    """``sprint_checkpoint`` finds a max-speed output's last round's FSLP checkpoint (whose Hessian a sensitivity
+    case can start from), and None where the checkpoints were not kept."""
+    from gait_envs.io import write_npz
+    from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT
+
+    assert max_speed.sprint_checkpoint(tmp_path) is None
+    for k in (1, 2, 10):  # round10 is the last, not round2 (sorted as numbers)
+        (tmp_path / "sprint" / f"round{k}").mkdir(parents=True)
+        write_npz(tmp_path / "sprint" / f"round{k}" / FSLP_CHECKPOINT, w=np.zeros(1))
+    assert max_speed.sprint_checkpoint(tmp_path) == tmp_path / "sprint" / "round10" / FSLP_CHECKPOINT
+    (tmp_path / "sprint" / "round10" / FSLP_CHECKPOINT).unlink()  # the last round's state is gone: none, not round 2's
+    assert max_speed.sprint_checkpoint(tmp_path) is None

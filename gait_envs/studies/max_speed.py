@@ -1186,23 +1186,26 @@ def starting_solution(path: Path, model, n_nodes: int) -> dict:
 
 def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder: Path, threads: int,
                   final_time_max: float, first_wall_time: float, resume: bool = False,
-                  label: str = "sprint") -> tuple[dict, dict]:
+                  label: str = "sprint", hessian_start: dict | None = None) -> tuple[dict, dict]:
     """``settings.sprint_rounds`` runs of ``optimise_stage`` on the sprint that ``build`` declares, each
-    from the last one's end (the first from ``guess``) on ``stable_substeps`` re-derived from that end
-    (FSLP from the trust radius it ended with, or ``FSLP.radius`` if that is larger: a round whose
-    projections all failed ends below ``min_radius``), the first with ``first_wall_time`` s and the
-    others with ``settings.max_wall_time``.  One round works in ``folder``; several in
-    folder/round<k>, each writing its solution.npz and round.json, which ``resume`` reads back where
-    it ended feasible (an unfinished round goes on from its FSLP checkpoint: its steps are derived
-    from the same end).  With several rounds, FSLP ends a round early where its iterate's RK4 steps
-    come within ``RESTEP_RATIO`` of their stability limit (``restep_stop``).  With fsqp each round's
-    quasi-Newton Hessian starts from the last round's (its BFGS blocks, scale and multipliers, from that
-    round's FSLP checkpoint; ``fslp.read_hessian``), not afresh.  They stop after an end
-    that is not feasible, or first-order optimal (FSLP), or converged (IPOPT).  The info is the last
-    round's, with ``iterations`` and ``wall_time`` summed over the rounds and ``rounds``, a record of
-    each."""
+    from the last one's end (the first from ``guess``) on ``stable_substeps`` re-derived from that end,
+    the first with ``first_wall_time`` s and the others with ``settings.max_wall_time``.  One round works
+    in ``folder``; several in folder/round<k>, each writing its solution.npz and round.json, which
+    ``resume`` reads back where it ended feasible (an unfinished round goes on from its FSLP checkpoint:
+    its steps are derived from the same end).  Each round's FSLP starts at ``FSLP.radius``, not at the
+    radius the last one ended with: a round's start, re-seated on its new steps, lies about 0.005 m/s
+    below the last end, the first taken step, which wins that back, was 5e-4 to 1.25e-2 (mostly under
+    1e-3), and larger first LPs failed their projections, so that the first step came after 17-161 s
+    (mean 99) from carried radii and 24-71 s (mean 44) from 1e-3 ("Session 32").  With several rounds,
+    FSLP ends a round early where its iterate's RK4 steps come within ``RESTEP_RATIO`` of their
+    stability limit (``restep_stop``).  With fsqp each round's quasi-Newton
+    Hessian starts from the last round's (its BFGS blocks, scale and multipliers, from that round's
+    FSLP checkpoint; ``fslp.read_hessian``), not afresh; the first round's from ``hessian_start`` where
+    given (another run's end: ``sprint_checkpoint``).  They stop after an end that is not feasible, or
+    first-order optimal (FSLP), or converged (IPOPT).  The info is the last round's, with ``iterations``
+    and ``wall_time`` summed over the rounds and ``rounds``, a record of each."""
     n_nodes, many = settings.nodes, settings.sprint_rounds > 1
-    records, sol, info, ascent, hessian = [], None, None, FSLP, None
+    records, sol, info, hessian = [], None, None, hessian_start
     for k in range(settings.sprint_rounds):
         where = folder / f"round{k + 1}" if many else folder
         done = where / "round.json"
@@ -1220,7 +1223,7 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
                                            iterations=settings.sprint_iterations, folder=where,
                                            label=f"{label} round {k + 1}" if many else label,
                                            wall_time=first_wall_time if k == 0 else settings.max_wall_time,
-                                           optimiser=settings.sprint_optimiser, resume=resume, ascent=ascent,
+                                           optimiser=settings.sprint_optimiser, resume=resume, ascent=FSLP,
                                            stop=restep_stop(shooting) if many else None, hessian_start=hessian)
             finally:
                 shooting.close()
@@ -1236,12 +1239,20 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
         checkpoint = where / FSLP_CHECKPOINT
         if settings.sprint_optimiser == "fsqp" and checkpoint.is_file():  # the next round's steps are re-derived
             hessian = read_hessian(checkpoint, same_discretisation=False)
-        if info.get("fslp"):  # the next round's first LP at the radius this one ended with, at least FSLP's first
-            ascent = replace(FSLP, radius=float(np.clip(info["fslp"]["radius"], FSLP.radius, FSLP.max_radius)))
         if not info["feasible"] or info["ipopt_converged"] or (info["fslp"] or {}).get("first_order_optimal"):
             break
     return sol, info | {"iterations": sum(r["iterations"] for r in records),
                         "wall_time": sum(r["wall_time"] for r in records), "rounds": records}
+
+
+def sprint_checkpoint(out: Path) -> Path | None:
+    """The FSLP checkpoint that a max-speed output's sprint stage ended with: its last round's
+    (OUT/sprint/round<k>/, or OUT/sprint/ for a stage of one round); None where there is none (an
+    IPOPT stage, or checkpoints not kept)."""
+    sprint = Path(out) / "sprint"
+    rounds = sorted((p for p in sprint.glob("round*") if p.name[5:].isdigit()), key=lambda p: int(p.name[5:]))
+    checkpoint = (rounds[-1] if rounds else sprint) / FSLP_CHECKPOINT
+    return checkpoint if checkpoint.is_file() else None
 
 
 def rounds_finished(info: dict, rounds: int) -> bool:
