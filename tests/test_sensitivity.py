@@ -171,3 +171,50 @@ def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_pat
     args.cases = "f_max_+2sd,SOL_+20pct"  # SOL_+20pct is the fmax study's, not this one's
     with pytest.raises(ValueError, match=r"unknown \['SOL_\+20pct'\]"):
         sensitivity.run(args)
+
+
+def test_cases_start_from_the_nominal_hessian_only_where_it_exists(tmp_path, monkeypatch):
+    """``--hessian-start nominal`` hands each case the nominal sprint's last FSLP checkpoint (plain data, its
+    path); it refuses cases not solved by fsqp and a nominal without a checkpoint or without a Hessian in it,
+    naming what is missing.  A case starts its rounds from the checkpoint's blocks, scale and multipliers, not
+    the previous iterate's Jacobians (the case's RK4 steps are its own)."""
+    from gait_envs.io import write_json, write_npz
+    from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT
+    from gait_envs.studies import max_speed
+
+    assert sensitivity.nominal_hessian(tmp_path, "fresh", "ipopt") is None
+    with pytest.raises(ValueError, match="needs --optimiser fsqp, not 'fslp'"):
+        sensitivity.nominal_hessian(tmp_path, "nominal", "fslp")
+    with pytest.raises(ValueError, match="holds no FSLP checkpoint"):
+        sensitivity.nominal_hessian(tmp_path, "nominal", "fsqp")
+    with pytest.raises(ValueError, match="--hessian-start 'warm'"):
+        sensitivity.nominal_hessian(tmp_path, "warm", "fsqp")
+    folder = tmp_path / "sprint" / "round3"
+    folder.mkdir(parents=True)
+    write_json(folder / "round.json", {"fslp": {"radius": 0.05}})
+    write_npz(folder / FSLP_CHECKPOINT, w=np.zeros(1))
+    with pytest.raises(ValueError, match="holds no quasi-Newton Hessian"):
+        sensitivity.nominal_hessian(tmp_path, "nominal", "fsqp")
+    write_npz(folder / FSLP_CHECKPOINT, w=np.zeros(1), hessian_blocks=np.ones((2, 3, 3)),
+              hessian_scale=np.array(0.5), hessian_multipliers=np.ones(4), hessian_previous_w=np.zeros(1))
+    checkpoint = sensitivity.nominal_hessian(tmp_path, "nominal", "fsqp")
+    assert checkpoint == str((folder / FSLP_CHECKPOINT).resolve())
+
+    class Seen(Exception):
+        pass
+
+    def rounds(*_, hessian_start, **__):  # what the case would start its rounds from
+        raise Seen(hessian_start)
+
+    monkeypatch.setattr(max_speed, "sprint_rounds", rounds)
+    params = {"edit": Edit("f_max", ("SOL",), 1.2).as_dict(), "settings": {"sprint_optimiser": "fsqp"},
+              "folder": str(tmp_path / "case"), "nominal": "results/max-speed-jog-s28-fslp-resumed2/solution.npz",
+              "final_time_max": 0.3, "step_length": 1.3, "threads": 1, "name": "SOL_+20pct",
+              "hessian_checkpoint": checkpoint}
+    with pytest.raises(Seen) as seen:
+        sensitivity.sensitivity_case(params)
+    assert set(seen.value.args[0]) == {"hessian_blocks", "hessian_scale", "hessian_multipliers"}
+    for other in ({"hessian_checkpoint": None}, {"settings": {"sprint_optimiser": "fslp"}}):  # afresh
+        with pytest.raises(Seen) as seen:
+            sensitivity.sensitivity_case(params | other)
+        assert seen.value.args == (None,)

@@ -30,6 +30,7 @@ from gait_envs.models import SIDES
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
 from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess, solution_substeps
 from gait_envs.optimizers import sweep
+from gait_envs.optimizers.fslp import read_hessian
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures
 
@@ -68,6 +69,7 @@ TASK = "gait_envs.studies.sensitivity:sensitivity_case"
 # a case's speed holds what its own re-optimisation gains on top of the edit's effect, and this case measures that
 # gain alone (``change_percent_vs_control``)
 CONTROL = "control"
+HESSIAN_STARTS = ("fresh", "nominal")  # a case's first FSQP Hessian: afresh, or the nominal sprint's last
 
 
 @dataclass(frozen=True)
@@ -165,7 +167,9 @@ def cases(study: str, *, quick: bool = False, cov: dict[str, float] | None = Non
 def sensitivity_case(params: dict) -> dict:
     """Sweep task: the nominal optimum re-optimised on the edited model as the nominal sprint is
     (``max_speed.sprint_rounds``: a restoration, then the settings' optimiser maximising eq. 5.14 for
-    their rounds, each on RK4 steps re-derived from the last end; an unfinished case goes on from its
+    their rounds, each on RK4 steps re-derived from the last end; with ``params["hessian_checkpoint"]``
+    and fsqp the first round's quasi-Newton Hessian is the nominal's end's (its blocks, scale and
+    multipliers); an unfinished case goes on from its
     checkpoints in ``folder``, which ``run`` refuses to reuse without --resume), replayed, measured and
     audited; writes ``folder/solution.npz``."""
     start = time.perf_counter()
@@ -180,10 +184,13 @@ def sensitivity_case(params: dict) -> dict:
     settings = replace(settings, nodes=n_nodes)  # the nominal's node count
     final_time_max = float(params["final_time_max"])
     build = partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
+    checkpoint = params.get("hessian_checkpoint")  # the nominal's end (--hessian-start nominal), else fresh
+    hessian = (read_hessian(Path(checkpoint), same_discretisation=False)
+               if checkpoint and settings.sprint_optimiser == "fsqp" else None)
     sol, info = max_speed.sprint_rounds(model, solution_guess(nominal), build, settings=settings, folder=folder,
                                         threads=int(params["threads"]), final_time_max=final_time_max,
                                         first_wall_time=settings.max_wall_time, resume=True,
-                                        label=str(params["name"]))
+                                        label=str(params["name"]), hessian_start=hessian)
     problem = build(n_nodes=n_nodes, substeps=solution_substeps(sol), final_time_max=final_time_max)  # as solved
     shooting = MultipleShooting(problem)
     tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(solution_guess(sol), tolerance=1e-6)))
@@ -230,7 +237,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "each case's change against it: for a nominal that is not an optimum")
     parser.add_argument("--cases", default=None,
                         help="only these cases, comma-separated (e.g. control,SOL_+20pct; names as in cases/)")
+    parser.add_argument("--hessian-start", choices=HESSIAN_STARTS, default="fresh",
+                        help="each case's first quasi-Newton Hessian (--optimiser fsqp): fresh, or the one the "
+                             "nominal's sprint ended with (its last round's FSLP checkpoint in --nominal)")
     sweep.add_arguments(parser)
+
+
+def nominal_hessian(nominal_dir: Path, start: str, optimiser: str) -> str | None:
+    """The FSLP checkpoint whose quasi-Newton Hessian the cases start from (plain data): None for
+    ``fresh``; for ``nominal`` the nominal sprint's last (``max_speed.sprint_checkpoint``).  ValueError
+    where that cannot be: cases not solved by fsqp, or a nominal folder without the checkpoint or
+    without a Hessian in it (an FSLP run's)."""
+    if start not in HESSIAN_STARTS:
+        raise ValueError(f"--hessian-start {start!r}: choose one of {HESSIAN_STARTS}")
+    if start == "fresh":
+        return None
+    if optimiser != "fsqp":
+        raise ValueError(f"--hessian-start nominal needs --optimiser fsqp, not {optimiser!r}")
+    checkpoint = max_speed.sprint_checkpoint(nominal_dir)
+    if checkpoint is None:
+        raise ValueError(f"--hessian-start nominal: {nominal_dir}/sprint holds no FSLP checkpoint of its last "
+                         f"round (an IPOPT sprint, or its checkpoints were not kept); use --hessian-start fresh")
+    if read_hessian(checkpoint) is None:
+        raise ValueError(f"--hessian-start nominal: {checkpoint} holds no quasi-Newton Hessian (an FSLP run's); "
+                         f"use --hessian-start fresh")
+    return str(checkpoint.resolve())
 
 
 def _parse_cov(items: list[str]) -> dict[str, float]:
@@ -267,6 +298,7 @@ def run(args: argparse.Namespace) -> dict:
                 "verify_timestep": base.verify_timestep,
                 "sprint_optimiser": base.sprint_optimiser, "sprint_rounds": base.sprint_rounds, **given}
     max_speed.ChainSettings(**settings)  # bad values fail here, not in every worker
+    hessian_checkpoint = nominal_hessian(nominal_dir, args.hessian_start, settings["sprint_optimiser"])
     out = Path(args.out)
     run_solution = nominal_dir / "run" / "solution.npz"  # the nominal sprint's t_f was bounded by its run's
     final_time_max = (float(read_solution(run_solution)["t"][-1]) if run_solution.is_file()
@@ -278,7 +310,8 @@ def run(args: argparse.Namespace) -> dict:
     for case in todo:
         case.params.update(nominal=str((nominal_dir / "solution.npz").resolve()), settings=settings,
                            folder=str((out / "cases" / case.name).resolve()), name=case.name, threads=threads,
-                           step_length=float(nominal["step_length"]), final_time_max=final_time_max)
+                           step_length=float(nominal["step_length"]), final_time_max=final_time_max,
+                           hessian_checkpoint=hessian_checkpoint)
         if not args.resume and Path(case.params["folder"]).exists():  # a case goes on from its checkpoints there
             raise ValueError(f"{case.params['folder']} exists: pass --resume to continue the sweep in {out}, or "
                              f"choose an empty folder")
@@ -287,6 +320,7 @@ def run(args: argparse.Namespace) -> dict:
                               resume=args.resume, retry_failed=args.retry_failed)
     summary = _summary(args.sweep, nominal, records, cov, quick=bool(args.quick),
                        wall_time=time.perf_counter() - start, backend=args.backend, workers=args.workers)
+    summary["hessian_start"] = args.hessian_start
     summary["figures"] = [str(p) for p in _figures(out, args.sweep, summary)]
     write_json(out / "summary.json", summary)
     return summary
