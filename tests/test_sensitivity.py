@@ -178,7 +178,7 @@ def test_cases_start_from_the_nominal_hessian_only_where_it_exists(tmp_path, mon
     path); it refuses cases not solved by fsqp and a nominal without a checkpoint or without a Hessian in it,
     naming what is missing.  A case starts its rounds from the checkpoint's blocks, scale and multipliers, not
     the previous iterate's Jacobians (the case's RK4 steps are its own)."""
-    from gait_envs.io import write_json, write_npz
+    from gait_envs.io import write_npz
     from gait_envs.optimizers.fslp import CHECKPOINT as FSLP_CHECKPOINT
     from gait_envs.studies import max_speed
 
@@ -191,7 +191,6 @@ def test_cases_start_from_the_nominal_hessian_only_where_it_exists(tmp_path, mon
         sensitivity.nominal_hessian(tmp_path, "warm", "fsqp")
     folder = tmp_path / "sprint" / "round3"
     folder.mkdir(parents=True)
-    write_json(folder / "round.json", {"fslp": {"radius": 0.05}})
     write_npz(folder / FSLP_CHECKPOINT, w=np.zeros(1))
     with pytest.raises(ValueError, match="holds no quasi-Newton Hessian"):
         sensitivity.nominal_hessian(tmp_path, "nominal", "fsqp")

@@ -1193,14 +1193,12 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
     in ``folder``; several in folder/round<k>, each writing its solution.npz and round.json, which
     ``resume`` reads back where it ended feasible (an unfinished round goes on from its FSLP checkpoint:
     its steps are derived from the same end).  Each round's FSLP starts at ``FSLP.radius``, not at the
-    radius the last one ended with: a round's start, re-seated on its new steps, lies about 0.005 m/s
-    below the last end, the first taken step, which wins that back, was 5e-4 to 1.25e-2 (mostly under
-    1e-3), and larger first LPs failed their projections, so that the first step came after 17-161 s
-    (mean 99) from carried radii and 24-71 s (mean 44) from 1e-3 ("Session 32").  With several rounds,
+    radius the last one ended with: a small first step wins back what re-seating the start on its new
+    steps cost, and larger first LPs failed their projections ("Session 32").  With several rounds,
     FSLP ends a round early where its iterate's RK4 steps come within ``RESTEP_RATIO`` of their
-    stability limit (``restep_stop``).  With fsqp each round's quasi-Newton
-    Hessian starts from the last round's (its BFGS blocks, scale and multipliers, from that round's
-    FSLP checkpoint; ``fslp.read_hessian``), not afresh; the first round's from ``hessian_start`` where
+    stability limit (``restep_stop``).  With fsqp each round's quasi-Newton Hessian starts from the
+    last round's (its BFGS blocks, scale and multipliers, from that round's FSLP checkpoint;
+    ``fslp.read_hessian``), not afresh; the first round's from ``hessian_start`` where
     given (another run's end: ``sprint_checkpoint``).  They stop after an end that is not feasible, or
     first-order optimal (FSLP), or converged (IPOPT).  The info is the last round's, with ``iterations``
     and ``wall_time`` summed over the rounds and ``rounds``, a record of each."""
