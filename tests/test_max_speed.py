@@ -949,7 +949,17 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
         verification = read_json(tmp_path / "cases" / f"{row['name']}.json")["result"]["verification"]
         assert (verification is not None) == row["feasible"]
         assert row["verified"] == bool(verification and verification["converged"])
+        record = read_json(tmp_path / "cases" / f"{row['name']}.json")
+        assert row["active_bounds"] == record["result"]["active_bounds"] == \
+            sensitivity.recorded_activity(record["params"])["active_bounds"]  # as listed in the case: its own end
     assert (tmp_path / "fig5-4_5-6_plantarflexor.png").is_file()
+    # a record made before the cases listed their active bounds gets them from its solution on --resume
+    first = tmp_path / "cases" / f"{summary['cases'][0]['name']}.json"
+    record = read_json(first)
+    listed = record["result"].pop("active_bounds")
+    write_json(first, record)
+    args.resume = True
+    assert sensitivity.run(args)["cases"][0]["active_bounds"] == listed
 
 
 def test_flight_stage_from_a_run_cut_at_its_swing_landing(tmp_path):

@@ -133,7 +133,7 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
                 "periodicity_violation", "max_defect", "verified")
 
     def record(case, speed, status="ok"):
-        result = {k: 1.0 for k in measures} | {"speed": speed, "feasible": True, "audit": {}}
+        result = {k: 1.0 for k in measures} | {"speed": speed, "feasible": True, "audit": {}, "active_bounds": {}}
         return {"name": case.name, "params": case.params, "status": status, "wall_time": 1.0,
                 "result": result if status == "ok" else None, "error": None if status == "ok" else "ValueError: x"}
 

@@ -31,6 +31,7 @@ from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
 from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess, solution_substeps
 from gait_envs.optimizers import sweep
 from gait_envs.optimizers.fslp import read_hessian
+from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures
 
@@ -191,10 +192,7 @@ def sensitivity_case(params: dict) -> dict:
                                         threads=int(params["threads"]), final_time_max=final_time_max,
                                         first_wall_time=settings.max_wall_time, resume=True,
                                         label=str(params["name"]), hessian_start=hessian)
-    problem = build(n_nodes=n_nodes, substeps=solution_substeps(sol), final_time_max=final_time_max)  # as solved
-    shooting = MultipleShooting(problem)
-    tf, states, _ = shooting.unpack(shooting.unscale(shooting.check_guess(solution_guess(sol), tolerance=1e-6)))
-    shooting.close()
+    active, periodicity = activity(build, sol, final_time_max)
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
     verification = None  # as the nominal's: at a finer RK4 step, t_f held
     if settings.verify_timestep != 0 and info["feasible"]:
@@ -206,10 +204,37 @@ def sensitivity_case(params: dict) -> dict:
     return {**{k: measures[k] for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
                                          "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw")},
             "feasible": bool(info["feasible"]), "converged": bool(info["ipopt_converged"]),
-            "periodicity_violation": periodicity_violation(problem, states), "iterations": int(info["iterations"]),
-            "max_defect": float(info["max_defect"]), "audit": loophole_audit(model, fine), "stage": info,
+            "periodicity_violation": periodicity, "iterations": int(info["iterations"]),
+            "max_defect": float(info["max_defect"]), "audit": loophole_audit(model, fine), **active, "stage": info,
             "verified": bool(verification and verification["converged"]), "verification": verification,
             "case_wall_time": time.perf_counter() - start}
+
+
+def activity(build, sol: dict, final_time_max: float) -> tuple[dict, float]:
+    """The bounds and trajectory constraints active at a case's end (as the nominal's summary lists
+    them) and its periodicity violation, on the problem it was solved on (``build``'s, at the
+    solution's node count and RK4 steps, t_f <= ``final_time_max``)."""
+    problem = build(n_nodes=len(sol["t"]), substeps=solution_substeps(sol), final_time_max=final_time_max)
+    shooting = MultipleShooting(problem)
+    try:
+        w = shooting.check_guess(solution_guess(sol), tolerance=1e-6)
+        tf, states, controls = shooting.unpack(shooting.unscale(w))
+        return ({"active_bounds": active_bounds(shooting, w),
+                 "active_constraints": active_trajectory_constraints(problem, tf, states, controls)},
+                periodicity_violation(problem, states))
+    finally:
+        shooting.close()
+
+
+def recorded_activity(params: dict) -> dict:
+    """``activity`` of a finished case from its params and ``folder/solution.npz``: for records made
+    before the cases listed their active bounds (read back on --resume)."""
+    model = max_speed.sprint_model()
+    apply_edit(model, Edit(params["edit"]["parameter"], tuple(params["edit"]["muscles"]),
+                           float(params["edit"]["factor"])))
+    build = partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
+    sol = read_solution(Path(params["folder"]) / "solution.npz")
+    return activity(build, sol, float(params["final_time_max"]))[0]
 
 
 # --- the study ---------------------------------------------------------------------------
@@ -318,6 +343,9 @@ def run(args: argparse.Namespace) -> dict:
     start = time.perf_counter()
     records = sweep.run_sweep(TASK, todo, out, backend=args.backend, workers=args.workers, address=args.address,
                               resume=args.resume, retry_failed=args.retry_failed)
+    for record in records:
+        if record["status"] == "ok" and "active_bounds" not in record["result"]:
+            record["result"].update(recorded_activity(record["params"]))
     summary = _summary(args.sweep, nominal, records, cov, quick=bool(args.quick),
                        wall_time=time.perf_counter() - start, backend=args.backend, workers=args.workers)
     summary["hessian_start"] = args.hessian_start
@@ -344,6 +372,7 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
                                            "verified")}
             row["change_percent"] = 100.0 * (result["speed"] / baseline - 1.0)
             row["audit"] = result["audit"]
+            row["active_bounds"] = result["active_bounds"]
         else:
             row |= {"feasible": False, "error": record["error"]}
         if record["name"] == CONTROL:
