@@ -946,10 +946,10 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
         assert row["speed"] == pytest.approx((sol["qpos"][-1, 0] - sol["qpos"][0, 0]) / sol["t"][-1], rel=1e-9)
         assert row["change_percent"] == pytest.approx(100 * (row["speed"] / summary["baseline_speed"] - 1))
         assert not row["feasible"] or row["max_defect"] <= 1e-6
-        verification = read_json(tmp_path / "cases" / f"{row['name']}.json")["result"]["verification"]
+        record = read_json(tmp_path / "cases" / f"{row['name']}.json")
+        verification = record["result"]["verification"]
         assert (verification is not None) == row["feasible"]
         assert row["verified"] == bool(verification and verification["converged"])
-        record = read_json(tmp_path / "cases" / f"{row['name']}.json")
         assert row["active_bounds"] == record["result"]["active_bounds"] == \
             sensitivity.recorded_activity(record["params"])["active_bounds"]  # as listed in the case: its own end
     assert (tmp_path / "fig5-4_5-6_plantarflexor.png").is_file()

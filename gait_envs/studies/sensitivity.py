@@ -174,17 +174,14 @@ def sensitivity_case(params: dict) -> dict:
     checkpoints in ``folder``, which ``run`` refuses to reuse without --resume), replayed, measured and
     audited; writes ``folder/solution.npz``."""
     start = time.perf_counter()
-    edit = Edit(params["edit"]["parameter"], tuple(params["edit"]["muscles"]), float(params["edit"]["factor"]))
     settings = max_speed.ChainSettings(**params["settings"])
     folder = Path(params["folder"])
     folder.mkdir(parents=True, exist_ok=True)
     nominal = read_solution(Path(params["nominal"]))
-    model = max_speed.sprint_model()
-    apply_edit(model, edit)
+    model, build = _edited_sprint(params)
     n_nodes = len(nominal["t"])
     settings = replace(settings, nodes=n_nodes)  # the nominal's node count
     final_time_max = float(params["final_time_max"])
-    build = partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
     checkpoint = params.get("hessian_checkpoint")  # the nominal's end (--hessian-start nominal), else fresh
     hessian = (read_hessian(Path(checkpoint), same_discretisation=False)
                if checkpoint and settings.sprint_optimiser == "fsqp" else None)
@@ -210,6 +207,15 @@ def sensitivity_case(params: dict) -> dict:
             "case_wall_time": time.perf_counter() - start}
 
 
+def _edited_sprint(params: dict):
+    """A case's edited sprint model and its problem factory (``max_speed._sprint_factory`` at the
+    nominal's step length)."""
+    edit = params["edit"]
+    model = max_speed.sprint_model()
+    apply_edit(model, Edit(edit["parameter"], tuple(edit["muscles"]), float(edit["factor"])))
+    return model, partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
+
+
 def activity(build, sol: dict, final_time_max: float) -> tuple[dict, float]:
     """The bounds and trajectory constraints active at a case's end (as the nominal's summary lists
     them) and its periodicity violation, on the problem it was solved on (``build``'s, at the
@@ -229,10 +235,7 @@ def activity(build, sol: dict, final_time_max: float) -> tuple[dict, float]:
 def recorded_activity(params: dict) -> dict:
     """``activity`` of a finished case from its params and ``folder/solution.npz``: for records made
     before the cases listed their active bounds (read back on --resume)."""
-    model = max_speed.sprint_model()
-    apply_edit(model, Edit(params["edit"]["parameter"], tuple(params["edit"]["muscles"]),
-                           float(params["edit"]["factor"])))
-    build = partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
+    _, build = _edited_sprint(params)
     sol = read_solution(Path(params["folder"]) / "solution.npz")
     return activity(build, sol, float(params["final_time_max"]))[0]
 
