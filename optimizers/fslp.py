@@ -109,6 +109,15 @@ class FSLPResult:
     # second_order: the quasi-Newton state at the end (``read_hessian``'s form), for a next run's ``hessian_start``
     hessian: dict | None = None
 
+    def progress(self) -> dict:
+        """Where this run stopped on its climb: the last taken step's objective change
+        (``last_step_change``, < 0) and the last LP's first-order measure (``last_first_order``);
+        None where it took no step or solved no LP."""
+        taken = [h for h in self.history if h["taken"]]
+        measured = [h for h in self.history if h.get("first_order") is not None]
+        return {"last_step_change": taken[-1]["actual"] if taken else None,
+                "last_first_order": measured[-1]["first_order"] if measured else None}
+
 
 class _Linearisation:
     """The objective's gradient and the node constraints (with their Jacobian) as CasADi functions."""

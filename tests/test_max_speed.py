@@ -952,6 +952,10 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
         assert row["verified"] == bool(verification and verification["converged"])
         assert row["active_bounds"] == record["result"]["active_bounds"] == \
             sensitivity.recorded_activity(record["params"])["active_bounds"]  # as listed in the case: its own end
+        climb, stage = row["climb"], record["result"]["stage"]
+        if stage["fslp"] is not None:  # a feasible start: every FSLP iterate is feasible and none loses speed
+            assert -stage["objective"] >= climb["start_speed"] - 1e-9
+            assert climb["last_gain"] is None or climb["last_gain"] > 0
     assert (tmp_path / "fig5-4_5-6_plantarflexor.png").is_file()
     # a record made before the cases listed their active bounds gets them from its solution on --resume
     first = tmp_path / "cases" / f"{summary['cases'][0]['name']}.json"
@@ -1020,6 +1024,44 @@ def test_fslp_raises_the_speed_of_an_ipopt_end_through_feasible_iterates(model, 
     with pytest.raises(ValueError, match="optimiser must be one of"):
         max_speed.optimise_stage(shooting, start, settings=max_speed.ChainSettings(), iterations=1, folder=tmp_path,
                                  label="t", optimiser="snopt")
+
+
+def test_optimiser_wall_time_starts_at_the_feasible_start(tmp_path, monkeypatch):
+    """With ``optimiser_wall_time`` FSLP gets that many seconds however long the restoration took; without
+    it, what ``max_wall_time`` leaves after the restoration (at least 1 s).  The restoration is a real one
+    (the point mass' constant-speed guess is not at rest at its ends), slowed by 0.5 s."""
+    import time
+
+    from gait_envs.optimizers.examples import POINT_MASS, line_guess, point_mass_problem
+
+    class Stop(Exception):
+        pass
+
+    given = []
+    restore = max_speed.restore_then_project
+
+    def slow_restoration(*args, **kwargs):
+        time.sleep(0.5)
+        return restore(*args, **kwargs)
+
+    def fslp(shooting, w, options, **kwargs):
+        given.append(options.max_wall_time)
+        assert np.max(np.abs(shooting.defects(w))) <= max_speed.PROJECTION_TOLERANCE  # a feasible start
+        raise Stop
+
+    monkeypatch.setattr(max_speed, "restore_then_project", slow_restoration)
+    monkeypatch.setattr(max_speed, "fslp", fslp)
+    problem = point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), 1.0, 11)
+    shooting = MultipleShooting(problem)
+    for settings in (max_speed.ChainSettings(max_wall_time=0.4),
+                     max_speed.ChainSettings(max_wall_time=0.4, optimiser_wall_time=30.0)):
+        with pytest.raises(Stop):
+            max_speed.optimise_stage(shooting, line_guess(problem, 1.0, 3.0), settings=settings, iterations=5,
+                                     folder=tmp_path, label="t", optimiser="fslp")
+    assert given[0] == 1.0  # the restoration spent max_wall_time
+    assert 29.0 < given[1] <= 30.0
+    with pytest.raises(ValueError, match="optimiser_wall_time"):
+        max_speed.ChainSettings(optimiser_wall_time=0.0)
 
 
 def test_sprint_start_names_a_file_it_cannot_start_from(model, tmp_path):

@@ -522,6 +522,12 @@ def test_fslp_reaches_the_bang_bang_optimum_through_feasible_iterates(tmp_path):
     first_order = [h["first_order"] for h in result.history if h.get("first_order") is not None]
     assert first_order[-1] <= options.stationarity < first_order[0]
     assert all(f > options.stationarity for f in first_order[:-1])
+    # where it stopped on its climb: the last taken step's fall and the measure that ended it
+    last = max(k for k, h in enumerate(result.history) if h["taken"])
+    assert result.progress() == {"last_step_change": result.history[last]["actual"],
+                                 "last_first_order": first_order[-1]}
+    assert result.history[last]["actual"] == pytest.approx(objectives[last] - objectives[last - 1], abs=1e-12)
+    assert result.history[last]["actual"] < 0  # t_f fell
 
     stopped = fslp(shooting, w0, replace(options, max_iterations=3), out_dir=tmp_path)
     assert stopped.status == "iteration limit" and (tmp_path / FSLP_CHECKPOINT).is_file()
@@ -549,6 +555,7 @@ def test_fslp_linearises_once_per_iterate(monkeypatch):
     assert [h["taken"] for h in result.history] == [False] * 3
     assert len(calls) == 1
     np.testing.assert_array_equal(result.w, w0)
+    assert result.progress()["last_step_change"] is None  # no step taken
 
 
 def test_fslp_stops_where_its_stop_says_so():

@@ -133,7 +133,10 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
                 "periodicity_violation", "max_defect", "verified")
 
     def record(case, speed, status="ok"):
-        result = {k: 1.0 for k in measures} | {"speed": speed, "feasible": True, "audit": {}, "active_bounds": {}}
+        stage = {"fslp": {"start_objective": -0.9 * speed, "wall_time": 2.0, "last_step_change": -1e-3,
+                          "last_first_order": 0.05}}
+        result = {k: 1.0 for k in measures} | {"speed": speed, "feasible": True, "audit": {}, "active_bounds": {},
+                                               "stage": stage}
         return {"name": case.name, "params": case.params, "status": status, "wall_time": 1.0,
                 "result": result if status == "ok" else None, "error": None if status == "ok" else "ValueError: x"}
 
@@ -145,6 +148,10 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
     assert [r["name"] for r in summary["cases"]] == ["f_max_-2sd", "f_max_+2sd"]
     assert [r["change_percent_vs_control"] for r in summary["cases"]] == pytest.approx([-10.0, 10.0])
     assert [r["change_percent"] for r in summary["cases"]] == pytest.approx([12.5, 37.5])  # against the nominal
+    assert summary["cases"][0]["climb"] == {"start_speed": pytest.approx(0.9 * 4.5), "wall_time": 2.0,
+                                            "last_gain": 1e-3, "first_order": 0.05}
+    assert sensitivity.climb({"fslp": None})["start_speed"] is None  # an IPOPT stage, or an older record
+    assert summary["cases_wall_time"] == 3.0  # the three cases' own times; wall_time is this invocation's
     failed = sensitivity._summary("plantarflexor", nominal, [record(todo[0], 5.0, "failed"), record(todo[1], 4.5)],
                                   **kwargs)
     assert failed["control_speed"] is None and failed["cases"][0]["change_percent_vs_control"] is None
@@ -217,3 +224,38 @@ def test_cases_start_from_the_nominal_hessian_only_where_it_exists(tmp_path, mon
         with pytest.raises(Seen) as seen:
             sensitivity.sensitivity_case(params | other)
         assert seen.value.args == (None,)
+
+
+def test_optimiser_wall_time_reaches_every_case_and_a_bad_one_is_refused(tmp_path, monkeypatch):
+    """--optimiser-wall-time goes into each case's settings (absent without it, so a sweep begun before the
+    option resumes with the same params); a value that is not a positive number of seconds is refused before
+    any case runs, naming the setting."""
+    import argparse
+
+    from gait_envs.io import write_json
+
+    nominal = tmp_path / "nominal"
+    nominal.mkdir()
+    (nominal / "solution.npz").write_bytes(b"")
+    write_json(nominal / "summary.json", {"speed": 6.0, "feasible": True, "step_length": 1.3})
+    parser = argparse.ArgumentParser()
+    sensitivity.add_arguments(parser)
+
+    class Seen(Exception):
+        pass
+
+    def run_sweep(task, todo, out, **kwargs):
+        raise Seen([case.params["settings"] for case in todo])
+
+    monkeypatch.setattr(sensitivity.sweep, "run_sweep", run_sweep)
+    for extra, expected in (([], None), (["--optimiser-wall-time", "120"], 120.0)):
+        args = parser.parse_args(["--study", "fmax", "--nominal", str(nominal), *extra])
+        args.out, args.quick = tmp_path / "out", True
+        with pytest.raises(Seen) as seen:
+            sensitivity.run(args)
+        assert [s.get("optimiser_wall_time", None) for s in seen.value.args[0]] == [expected, expected]
+        assert ("optimiser_wall_time" in seen.value.args[0][0]) == (expected is not None)
+    args = parser.parse_args(["--study", "fmax", "--nominal", str(nominal), "--optimiser-wall-time", "0"])
+    args.out, args.quick = tmp_path / "out", True
+    with pytest.raises(ValueError, match="optimiser_wall_time must be a positive number of seconds"):
+        sensitivity.run(args)

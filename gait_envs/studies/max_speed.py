@@ -136,6 +136,10 @@ class ChainSettings:
     # drift toward RK4's limit where the load moved (ratio 0.93 at results/max-speed-jog-s28-fslp-resumed2's end)
     sprint_rounds: int = 1
     max_wall_time: float = 1800.0  # s of IPOPT per optimisation stage
+    # s of the optimiser (FSLP/FSQP or IPOPT) once a stage has a feasible start, on top of what its restoration took;
+    # None: max_wall_time covers both, so a hard restoration leaves the optimiser less (sensitivity cases compared
+    # on equal optimiser time need this)
+    optimiser_wall_time: float | None = None
     # s after IPOPT for projecting (and restoring) its iterates; None: no deadline. Past it the stage ends at its
     # feasible start if nothing projected (optimise_stage)
     projection_time: float | None = None
@@ -166,6 +170,10 @@ class ChainSettings:
                 and self.speed_increment >= 0 and (self.timestep is None or 0 < self.timestep <= MAX_TIMESTEP)):
             raise ValueError(f"ChainSettings needs max_wall_time > 0, verify_timestep >= 0, speed_increment >= 0 and "
                              f"timestep None or in (0, MAX_TIMESTEP], got {self!r}")
+        if self.optimiser_wall_time is not None and not (np.isfinite(self.optimiser_wall_time)
+                                                         and self.optimiser_wall_time > 0):
+            raise ValueError(f"ChainSettings.optimiser_wall_time must be a positive number of seconds or None, "
+                             f"got {self.optimiser_wall_time!r}")
         if self.projection_time is not None and not (np.isfinite(self.projection_time) and self.projection_time > 0):
             raise ValueError(f"ChainSettings.projection_time must be a positive number of seconds or None, "
                              f"got {self.projection_time!r}")
@@ -1291,7 +1299,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
                    optimiser: str = "ipopt", ascent: FSLPOptions = FSLP, resume: bool = False,
                    stop=None, hessian_start: dict | None = None) -> tuple[dict, dict]:
     """IPOPT towards the optimum within ``iterations`` and ``wall_time`` s (default
-    ``settings.max_wall_time``; a stage that spent part of its budget before passes the rest).  First a
+    ``settings.max_wall_time``; a stage that spent part of its budget before passes the rest; with
+    ``settings.optimiser_wall_time`` the optimiser has that many s from its feasible start instead).  First a
     Levenberg-Marquardt restoration (``settings.restoration_iterations``; none if the guess meets
     the constraints already): at a stable step it takes the first 3.15 m/s run from a max defect of
     0.50 to 1e-10 in 5 iterations, where IPOPT had gained 5 % per iteration, and it re-seats a
@@ -1349,6 +1358,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
             w_guess, method = Guess(*shooting.unpack(shooting.unscale(feasible.w))), "bursts"
     else:
         print(f"{label}: the restoration reached the constraints; {optimiser.upper()} from there", flush=True)
+    if feasible is not None and settings.optimiser_wall_time is not None:  # the optimiser's own time from here
+        budget = time.perf_counter() - start + settings.optimiser_wall_time
     result_fslp = None
     if feasible is not None and iterations > done and optimiser in ("fslp", "fsqp"):
         result_fslp = fslp(shooting, feasible.w, replace(ascent, max_iterations=iterations - done,
@@ -1385,7 +1396,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
             "fslp": None if result_fslp is None else {
                 "status": result_fslp.status, "iterations": result_fslp.iterations, "steps": result_fslp.steps,
                 "first_order_optimal": result_fslp.converged, "predicted": result_fslp.predicted,
-                "radius": result_fslp.radius, "wall_time": result_fslp.wall_time},
+                "radius": result_fslp.radius, "wall_time": result_fslp.wall_time,
+                "start_objective": _objective(shooting, feasible.w), **result_fslp.progress()},
             "ipopt_objective": result.objective if result else None, "objective": _objective(shooting, end.w),
             "feasible": bool(end.converged), "end": method,
             "max_defect": end.max_defect, "max_violation": end.max_violation, "restoration": restoration,

@@ -64,7 +64,10 @@ UNITS = {"speed": "m/s", "change_percent": "% of baseline_speed", "change_percen
          "stride_length": "m", "stride_frequency": "Hz",
          "contact_time": "s of one foot's stance per stride", "swing_time": "s", "effective_impulse": "N s per stance",
          "propulsive_work": "J per stance", "peak_ankle_power": "W/kg", "peak_grf_bw": "body weights",
-         "wall_time": "s", "perturbation": "fraction of the nominal value (plantarflexor: i CoV)"}
+         "wall_time": "s", "cases_wall_time": "s, the cases' own times summed (over every invocation of the sweep)",
+         "climb": "start_speed, last_gain: m/s of mean node hip speed (eq. 5.14); wall_time: s; first_order: FSLP's "
+                  "relative measure (stops at 1e-6)",
+         "perturbation": "fraction of the nominal value (plantarflexor: i CoV)"}
 TASK = "gait_envs.studies.sensitivity:sensitivity_case"
 # The unedited model, re-optimised from the nominal with the cases' settings: where the nominal is not an optimum,
 # a case's speed holds what its own re-optimisation gains on top of the edit's effect, and this case measures that
@@ -252,7 +255,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=None,
                         help=f"optimiser iterations (IPOPT's, or LPs) per case ({d.sprint_iterations}; --quick: 1)")
     parser.add_argument("--max-wall-time", type=float, default=None,
-                        help=f"seconds of the optimiser per case and round ({d.max_wall_time:g})")
+                        help=f"seconds of the optimiser per case and round ({d.max_wall_time:g}), the "
+                             f"restoration's included")
+    parser.add_argument("--optimiser-wall-time", type=float, default=None,
+                        help="seconds of the optimiser per case and round from its feasible start, on top of what "
+                             "the restoration took (default: none; --max-wall-time covers both)")
     parser.add_argument("--optimiser", choices=max_speed.OPTIMISERS, default=None,
                         help=f"what re-optimises each case, as max-speed's --sprint-optimiser ({d.sprint_optimiser})")
     parser.add_argument("--rounds", type=int, default=None,
@@ -319,6 +326,7 @@ def run(args: argparse.Namespace) -> dict:
                          f"compare against no optimum")
     base = max_speed.QUICK if args.quick else max_speed.ChainSettings()
     given = {k: v for k, v in (("sprint_iterations", args.iterations), ("max_wall_time", args.max_wall_time),
+                               ("optimiser_wall_time", args.optimiser_wall_time),
                                ("sprint_optimiser", args.optimiser), ("sprint_rounds", args.rounds))
              if v is not None}
     settings = {"restoration_iterations": base.restoration_iterations, "sprint_iterations": base.sprint_iterations,
@@ -376,6 +384,7 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
             row["change_percent"] = 100.0 * (result["speed"] / baseline - 1.0)
             row["audit"] = result["audit"]
             row["active_bounds"] = result["active_bounds"]
+            row["climb"] = climb(result["stage"])
         else:
             row |= {"feasible": False, "error": record["error"]}
         if record["name"] == CONTROL:
@@ -394,7 +403,19 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
                                                      "peak_ankle_power", "peak_grf_bw", "feasible")},
             "cases": rows, "control": control, "control_speed": reference, "cov": {k: {"value": v, "source": src} for k, (v, src) in used.items()} if study ==
             "plantarflexor" else None, "thesis": None if quick else THESIS[study], "backend": backend,
-            "workers": workers, "wall_time": wall_time, "units": UNITS}
+            "workers": workers, "wall_time": wall_time,
+            "cases_wall_time": sum(float(record["wall_time"]) for record in records), "units": UNITS}
+
+
+def climb(stage: dict) -> dict:
+    """How far a case's FSLP/FSQP climb got (its last round's, from the case's stage record): the
+    mean node hip speed where it started (after the restoration), its time, the last taken step's
+    gain and the last LP's first-order measure; None where the stage ran no FSLP or its record
+    predates these entries."""
+    fslp = stage.get("fslp") or {}
+    start, change = fslp.get("start_objective"), fslp.get("last_step_change")
+    return {"start_speed": None if start is None else -start, "wall_time": fslp.get("wall_time"),
+            "last_gain": None if change is None else -change, "first_order": fslp.get("last_first_order")}
 
 
 FIGURE_MEASURES = (("speed", "speed"), ("stride_length", "stride length"), ("stride_frequency", "stride frequency"),
