@@ -957,6 +957,7 @@ def test_quick_sensitivity_reoptimises_each_edit_from_the_nominal(quick_run, tmp
             assert -stage["objective"] >= climb["start_speed"] - 1e-9
             assert climb["last_gain"] is None or climb["last_gain"] > 0
     assert (tmp_path / "fig5-4_5-6_plantarflexor.png").is_file()
+    assert (tmp_path / "summary.md").read_text().count("\n| f_max_") == 2  # the table of the two cases
     # a record made before the cases listed their active bounds gets them from its solution on --resume
     first = tmp_path / "cases" / f"{summary['cases'][0]['name']}.json"
     record = read_json(first)

@@ -152,9 +152,16 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
                                             "last_gain": 1e-3, "first_order": 0.05}
     assert sensitivity.climb({"fslp": None})["start_speed"] is None  # an IPOPT stage, or an older record
     assert summary["cases_wall_time"] == 3.0  # the three cases' own times; wall_time is this invocation's
+    rows = [line for line in sensitivity.table(summary).splitlines() if line.startswith("| ")][1:]
+    assert [line.split(" | ")[0] for line in rows] == ["| control", "| f_max_-2sd", "| f_max_+2sd"]
+    assert [line.split(" | ")[2] for line in rows] == ["+0.00 %", "-10.00 %", "+10.00 %"]  # against the control
+    assert rows[1].split(" | ")[8:10] == ["4.050", "2"]  # the climb's start speed and time
     failed = sensitivity._summary("plantarflexor", nominal, [record(todo[0], 5.0, "failed"), record(todo[1], 4.5)],
                                   **kwargs)
     assert failed["control_speed"] is None and failed["cases"][0]["change_percent_vs_control"] is None
+    text = sensitivity.table(failed)
+    assert "against the nominal (4.0000 m/s)" in text and "| control | failed: ValueError: x |" in text
+    assert "| f_max_-2sd | 4.5000 m/s | +12.50 % |" in text
 
 
 def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_path):

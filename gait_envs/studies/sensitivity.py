@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from gait_envs import plotting
-from gait_envs.io import read_json, read_solution, write_json, write_solution
+from gait_envs.io import atomic_write, read_json, read_solution, write_json, write_solution
 from gait_envs.models import SIDES
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
 from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess, solution_substeps
@@ -362,6 +362,7 @@ def run(args: argparse.Namespace) -> dict:
     summary["hessian_start"] = args.hessian_start
     summary["figures"] = [str(p) for p in _figures(out, args.sweep, summary)]
     write_json(out / "summary.json", summary)
+    atomic_write(out / "summary.md", lambda fh: fh.write(table(summary).encode()))
     return summary
 
 
@@ -385,6 +386,8 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
             row["audit"] = result["audit"]
             row["active_bounds"] = result["active_bounds"]
             row["climb"] = climb(result["stage"])
+            row["restoration"] = {**(result["stage"].get("restoration") or {}),
+                                  "bursts": len(result["stage"].get("bursts") or [])}
         else:
             row |= {"feasible": False, "error": record["error"]}
         if record["name"] == CONTROL:
@@ -405,6 +408,39 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
             "plantarflexor" else None, "thesis": None if quick else THESIS[study], "backend": backend,
             "workers": workers, "wall_time": wall_time,
             "cases_wall_time": sum(float(record["wall_time"]) for record in records), "units": UNITS}
+
+
+def table(summary: dict) -> str:
+    """summary.md: one Markdown row per case from ``summary`` alone (speed, its change against the control
+    where there is one, else against the nominal, the stride, the restoration and where the climb stopped)."""
+    reference = summary["control_speed"] or summary["baseline_speed"]
+    against = "control" if summary["control_speed"] else "nominal"
+
+    def number(value, form):
+        return "" if value is None else format(value, form)
+
+    lines = [f"Speed change against the {against} ({reference:.4f} m/s). climb: FSLP/FSQP's start speed, time, last "
+             f"taken step's gain and last first-order measure; restoration: Levenberg-Marquardt iterations, "
+             f"converged or not, IPOPT bursts.", "",
+             f"| case | speed | vs {against} | stride length, frequency | contact time | peak ankle power | verified | "
+             f"restoration | climb start [m/s] | climb time [s] | last gain [m/s] | first-order |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row in ([summary["control"]] if summary["control"] else []) + summary["cases"]:
+        if row["status"] != "ok":
+            lines.append(f"| {row['name']} | {row['status']}: {row.get('error', '')} | | | | | | | | | | |")
+            continue
+        climbed, restored = row.get("climb") or {}, row.get("restoration") or {}
+        change = 100.0 * (row["speed"] / reference - 1.0)
+        restoration = (f"{restored['iterations']}{'' if restored.get('converged') else ' (not converged)'}"
+                       f"{', %d bursts' % restored['bursts'] if restored.get('bursts') else ''}"
+                       if "iterations" in restored else "")
+        lines.append(
+            f"| {row['name']} | {row['speed']:.4f} m/s | {change:+.2f} % | {row['stride_length']:.2f} m, "
+            f"{row['stride_frequency']:.2f} Hz | {row['contact_time']:.3f} s | {row['peak_ankle_power']:.2f} W/kg | "
+            f"{'yes' if row['verified'] else 'no'} | {restoration} | {number(climbed.get('start_speed'), '.3f')} | "
+            f"{number(climbed.get('wall_time'), '.0f')} | {number(climbed.get('last_gain'), '.1e')} | "
+            f"{number(climbed.get('first_order'), '.1e')} |")
+    return "\n".join(lines) + "\n"
 
 
 def climb(stage: dict) -> dict:
