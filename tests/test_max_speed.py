@@ -1065,6 +1065,47 @@ def test_optimiser_wall_time_starts_at_the_feasible_start(tmp_path, monkeypatch)
         max_speed.ChainSettings(optimiser_wall_time=0.0)
 
 
+def test_bursts_stop_where_one_gains_no_feasibility(tmp_path, monkeypatch):
+    """A burst whose most feasible iterate is no better than its start is not repeated (IPOPT would repeat it
+    identically until the budget ran out): bursts that gain go on from their most feasible iterate, the first
+    that gains nothing is the last, marked stalled.  IPOPT and the defects are stand-ins here: iterate k
+    (w0 shifted by k steps in its first entry) has a max defect of 2^-k."""
+    from types import SimpleNamespace
+
+    from gait_envs.optimizers.examples import POINT_MASS, line_guess, point_mass_problem
+
+    class Stop(Exception):
+        pass
+
+    problem = point_mass_problem(mujoco.MjModel.from_xml_string(POINT_MASS), 1.0, 11)
+    shooting = MultipleShooting(problem)
+    guess = line_guess(problem, 1.0, 3.0)
+    w0, shift = shooting.check_guess(guess), 1e-3
+
+    def index(w):
+        return int(round((w[0] - w0[0]) / shift))
+
+    monkeypatch.setattr(shooting, "defects", lambda w: np.array([0.5 ** index(w)]))
+    starts = []
+
+    def solve(shooting_, start, options, out_dir=None):  # two bursts that halve the defect, then one that does not
+        k = index(shooting_.check_guess(start))
+        starts.append(k)
+        w = w0.copy()
+        w[0] += min(k + 1, 2) * shift
+        return SimpleNamespace(iterations=options.max_iterations, w=w, objective=3.0)
+
+    def end(*args, **kwargs):  # the stage's end, after the bursts: the point of this test
+        raise Stop
+
+    monkeypatch.setattr(max_speed, "solve", solve)
+    monkeypatch.setattr(max_speed, "restore_then_project", end)
+    settings = max_speed.ChainSettings(restoration_iterations=0, burst=10, max_wall_time=60.0)
+    with pytest.raises(Stop):
+        max_speed.optimise_stage(shooting, guess, settings=settings, iterations=100, folder=tmp_path, label="t")
+    assert starts == [0, 1, 2]  # the third burst, from iterate 2, ended at iterate 2: no fourth
+
+
 def test_sprint_start_names_a_file_it_cannot_start_from(model, tmp_path):
     """--sprint-start takes a musculo_biped solution with the chain's node count; anything else is
     refused before a stage runs, naming the file and what is wrong with it."""

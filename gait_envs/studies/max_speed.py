@@ -1307,7 +1307,8 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
     feasible guess on a new RK4 step.  If that stops short, bursts of ``settings.burst`` IPOPT
     iterations (``INFEASIBLE_SOLVER``), each restarted from the previous one's most feasible
     iterate (a fresh barrier and multipliers gain feasibility faster than one long run), until
-    one's end projects onto the constraints.  From there one run of ``solver`` (``SOLVER``) and its
+    one's end projects onto the constraints, or until one's most feasible iterate is no better than its
+    start (the next would repeat it).  From there one run of ``solver`` (``SOLVER``) and its
     projection (a last iterate that Newton's steps do not project is restored first, at most
     ``settings.restoration_iterations``).  If nothing projects, the most feasible iterate's
     restoration is the end (then not feasible).  The projection after IPOPT, and that last restoration,
@@ -1341,6 +1342,9 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
         if restored.converged:
             feasible, method = restored, "restoration"
     if feasible is None:
+        # IPOPT is deterministic: a burst whose most feasible iterate is no better than its start would be repeated
+        # from that start, identically, until the budget ran out (l_opt -2 SD, session 34), so the bursts stop there
+        previous = float(np.max(np.abs(shooting.defects(shooting.check_guess(w_guess)))))
         while done < iterations and remaining() > 0:
             options = replace(INFEASIBLE_SOLVER, max_iterations=min(settings.burst, iterations - done),
                               max_wall_time=remaining())
@@ -1353,6 +1357,12 @@ def optimise_stage(shooting: MultipleShooting, guess: Guess, *, settings: ChainS
                 feasible = project_result(shooting, result, tolerance=PROJECTION_TOLERANCE, label=label)
             if feasible is not None or result.iterations == 0:
                 break
+            if violation >= previous:
+                bursts[-1]["stalled"] = True
+                print(f"{label}: the burst's most feasible iterate is no better than its start "
+                      f"({violation:.2e}); no more bursts", flush=True)
+                break
+            previous = violation
             w_guess = Guess(*shooting.unpack(shooting.unscale(result.w)))
         if feasible is not None:
             w_guess, method = Guess(*shooting.unpack(shooting.unscale(feasible.w))), "bursts"
