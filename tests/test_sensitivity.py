@@ -162,6 +162,10 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
     text = sensitivity.table(failed)
     assert "against the nominal (4.0000 m/s)" in text and "| control | failed: ValueError: x |" in text
     assert "| f_max_-2sd | 4.5000 m/s | +12.50 % |" in text
+    infeasible = record(todo[1], 4.5)
+    infeasible["result"]["feasible"] = False  # its speed is no finding: the table says so instead of a change
+    text = sensitivity.table(sensitivity._summary("plantarflexor", nominal, [infeasible], **kwargs))
+    assert "| f_max_-2sd | 4.5000 m/s | not feasible (max defect 1.0e+00) |" in text
 
 
 def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_path):

@@ -430,12 +430,13 @@ def table(summary: dict) -> str:
             lines.append(f"| {row['name']} | {row['status']}: {row.get('error', '')} | | | | | | | | | | |")
             continue
         climbed, restored = row.get("climb") or {}, row.get("restoration") or {}
-        change = 100.0 * (row["speed"] / reference - 1.0)
+        change = (f"{100.0 * (row['speed'] / reference - 1.0):+.2f} %" if row["feasible"]
+                  else f"not feasible (max defect {row['max_defect']:.1e})")
         restoration = (f"{restored['iterations']}{'' if restored.get('converged') else ' (not converged)'}"
-                       f"{', %d bursts' % restored['bursts'] if restored.get('bursts') else ''}"
+                       f"{', IPOPT bursts: %d' % restored['bursts'] if restored.get('bursts') else ''}"
                        if "iterations" in restored else "")
         lines.append(
-            f"| {row['name']} | {row['speed']:.4f} m/s | {change:+.2f} % | {row['stride_length']:.2f} m, "
+            f"| {row['name']} | {row['speed']:.4f} m/s | {change} | {row['stride_length']:.2f} m, "
             f"{row['stride_frequency']:.2f} Hz | {row['contact_time']:.3f} s | {row['peak_ankle_power']:.2f} W/kg | "
             f"{'yes' if row['verified'] else 'no'} | {restoration} | {number(climbed.get('start_speed'), '.3f')} | "
             f"{number(climbed.get('wall_time'), '.0f')} | {number(climbed.get('last_gain'), '.1e')} | "
