@@ -168,22 +168,29 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
     assert "| f_max_-2sd | 4.5000 m/s | not feasible (max defect 1.0e+00) |" in text
 
 
-def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_path):
-    """A case goes on from the checkpoints in its folder, so a sweep without --resume refuses a folder that holds
-    one (naming it) before any case runs; --cases names among the study's own cases."""
+def quick_args(tmp_path, *argv):
+    """``gait-reproduce sensitivity --quick ARGV`` into tmp_path/out, from a stand-in nominal in tmp_path/nominal
+    (a summary and an empty solution: for what ``run`` checks before any case starts)."""
     import argparse
 
     from gait_envs.io import write_json
 
     nominal = tmp_path / "nominal"
-    nominal.mkdir()
+    nominal.mkdir(exist_ok=True)
     (nominal / "solution.npz").write_bytes(b"")
     write_json(nominal / "summary.json", {"speed": 6.0, "feasible": True, "step_length": 1.3})
-    (tmp_path / "out" / "cases" / "f_max_-2sd").mkdir(parents=True)
     parser = argparse.ArgumentParser()
     sensitivity.add_arguments(parser)
-    args = parser.parse_args(["--study", "plantarflexor", "--nominal", str(nominal)])
+    args = parser.parse_args([*argv, "--nominal", str(nominal)])
     args.out, args.quick = tmp_path / "out", True
+    return args
+
+
+def test_a_sweep_refuses_case_folders_it_would_go_on_from_without_resume(tmp_path):
+    """A case goes on from the checkpoints in its folder, so a sweep without --resume refuses a folder that holds
+    one (naming it) before any case runs; --cases names among the study's own cases."""
+    (tmp_path / "out" / "cases" / "f_max_-2sd").mkdir(parents=True)
+    args = quick_args(tmp_path, "--study", "plantarflexor")
     with pytest.raises(ValueError, match=r"f_max_-2sd exists: pass --resume"):
         sensitivity.run(args)
     args.cases = "f_max_+2sd,SOL_+20pct"  # SOL_+20pct is the fmax study's, not this one's
@@ -241,17 +248,6 @@ def test_optimiser_wall_time_reaches_every_case_and_a_bad_one_is_refused(tmp_pat
     """--optimiser-wall-time goes into each case's settings (absent without it, so a sweep begun before the
     option resumes with the same params); a value that is not a positive number of seconds is refused before
     any case runs, naming the setting."""
-    import argparse
-
-    from gait_envs.io import write_json
-
-    nominal = tmp_path / "nominal"
-    nominal.mkdir()
-    (nominal / "solution.npz").write_bytes(b"")
-    write_json(nominal / "summary.json", {"speed": 6.0, "feasible": True, "step_length": 1.3})
-    parser = argparse.ArgumentParser()
-    sensitivity.add_arguments(parser)
-
     class Seen(Exception):
         pass
 
@@ -260,13 +256,11 @@ def test_optimiser_wall_time_reaches_every_case_and_a_bad_one_is_refused(tmp_pat
 
     monkeypatch.setattr(sensitivity.sweep, "run_sweep", run_sweep)
     for extra, expected in (([], None), (["--optimiser-wall-time", "120"], 120.0)):
-        args = parser.parse_args(["--study", "fmax", "--nominal", str(nominal), *extra])
-        args.out, args.quick = tmp_path / "out", True
+        args = quick_args(tmp_path, "--study", "fmax", *extra)
         with pytest.raises(Seen) as seen:
             sensitivity.run(args)
         assert [s.get("optimiser_wall_time", None) for s in seen.value.args[0]] == [expected, expected]
         assert ("optimiser_wall_time" in seen.value.args[0][0]) == (expected is not None)
-    args = parser.parse_args(["--study", "fmax", "--nominal", str(nominal), "--optimiser-wall-time", "0"])
-    args.out, args.quick = tmp_path / "out", True
+    args = quick_args(tmp_path, "--study", "fmax", "--optimiser-wall-time", "0")
     with pytest.raises(ValueError, match="optimiser_wall_time must be a positive number of seconds"):
         sensitivity.run(args)
