@@ -2,6 +2,8 @@
 Table B-2's own relations, and their case lists."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -264,3 +266,78 @@ def test_optimiser_wall_time_reaches_every_case_and_a_bad_one_is_refused(tmp_pat
     args = quick_args(tmp_path, "--study", "fmax", "--optimiser-wall-time", "0")
     with pytest.raises(ValueError, match="optimiser_wall_time must be a positive number of seconds"):
         sensitivity.run(args)
+
+
+def test_two_sd_cases_continue_from_their_one_sd_optimum_with_start_from(tmp_path, monkeypatch):
+    """--start-from DIR: a +-2 SD case starts from DIR's feasible +-1 SD case of its parameter and side (its
+    solution, plain data in the params, and its name in the row and summary.md); the +-1 SD cases and the
+    control keep the nominal's start and their params as before; an inner case that is missing, failed or
+    not feasible, and a study without SD steps, are refused before any case runs, naming the case."""
+    import shutil
+
+    from gait_envs.io import read_solution, write_json
+    from gait_envs.optimizers import sweep
+    from gait_envs.studies import max_speed
+
+    inner = tmp_path / "inner"
+    solution = Path("results/sensitivity-plantarflexor-s34/cases/f_max_+2sd/solution.npz")
+
+    def finished(name, **result):
+        folder = inner / "cases" / name
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copy(solution, folder / "solution.npz")
+        write_json(sweep.case_path(inner, name), {"name": name, "status": "ok", "params": {"folder": str(folder)},
+                                                   "result": {"feasible": True, **result}})
+
+    finished("f_max_+1sd")
+    todo = {case.name: case for case in sensitivity.cases("plantarflexor", control=True)}
+    starts = sensitivity.continuation_starts(inner, [todo[n] for n in ("control", "f_max_+1sd", "f_max_+2sd")])
+    assert starts == {"f_max_+2sd": {"start": str((inner / "cases" / "f_max_+1sd" / "solution.npz").resolve()),
+                                     "start_case": "f_max_+1sd"}}
+    with pytest.raises(ValueError, match=r"f_max_-2sd starts from f_max_-1sd, which is missing"):
+        sensitivity.continuation_starts(inner, [todo["f_max_-2sd"]])
+    finished("f_max_-1sd", feasible=False)
+    with pytest.raises(ValueError, match=r"f_max_-2sd starts from f_max_-1sd, which is not feasible"):
+        sensitivity.continuation_starts(inner, [todo["f_max_-2sd"]])
+    with pytest.raises(ValueError, match=r"case 'SOL_\+20pct' has no SD step"):
+        sensitivity.continuation_starts(inner, sensitivity.cases("fmax", quick=True))
+
+    class Seen(Exception):
+        pass
+
+    def run_sweep(task, cases, out, **kwargs):
+        raise Seen({case.name: case.params for case in cases})
+
+    monkeypatch.setattr(sensitivity.sweep, "run_sweep", run_sweep)
+    args = quick_args(tmp_path, "--study", "plantarflexor", "--cases", "f_max_+2sd", "--start-from", str(inner))
+    with pytest.raises(Seen) as seen:
+        sensitivity.run(args)
+    assert seen.value.args[0]["f_max_+2sd"]["start_case"] == "f_max_+1sd"
+    with pytest.raises(Seen) as seen:
+        sensitivity.run(quick_args(tmp_path, "--study", "plantarflexor", "--cases", "f_max_+2sd"))
+    assert "start" not in seen.value.args[0]["f_max_+2sd"]  # without it: the params a sweep began with
+
+    def rounds(model, guess, *_, **__):  # what the case would start its rounds from
+        raise Seen(guess)
+
+    monkeypatch.setattr(max_speed, "sprint_rounds", rounds)
+    params = {"edit": Edit("f_max", sensitivity.PLANTARFLEXORS, 1.36).as_dict(), "settings": {},
+              "folder": str(tmp_path / "case"), "nominal": "results/max-speed-jog-s32-round6/solution.npz",
+              "final_time_max": 0.3, "step_length": 1.3, "threads": 1, "name": "f_max_+2sd", **starts["f_max_+2sd"]}
+    with pytest.raises(Seen) as seen:
+        sensitivity.sensitivity_case(params)
+    assert seen.value.args[0].final_time == pytest.approx(float(read_solution(solution)["t"][-1]))
+    nominal_tf = float(read_solution(Path(params["nominal"]))["t"][-1])
+    assert abs(nominal_tf - seen.value.args[0].final_time) > 1e-6  # the start, not the nominal
+
+    record = {"name": "f_max_+2sd", "status": "ok", "wall_time": 1.0, "params": {**todo["f_max_+2sd"].params,
+                                                                                 **starts["f_max_+2sd"]},
+              "result": {k: 1.0 for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
+                                          "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw",
+                                          "iterations", "periodicity_violation", "max_defect")}
+              | {"feasible": True, "converged": False, "verified": True, "audit": {}, "active_bounds": [],
+                 "stage": {"fslp": None, "restoration": {"iterations": 3, "converged": True}}}}
+    summary = sensitivity._summary("plantarflexor", {"speed": 1.0}, [record], {}, quick=True, wall_time=1.0,
+                                   backend="local", workers=1)
+    assert summary["cases"][0]["start"] == "f_max_+1sd"
+    assert "| from f_max_+1sd: 3 |" in sensitivity.table(summary)

@@ -175,20 +175,21 @@ def sensitivity_case(params: dict) -> dict:
     and fsqp the first round's quasi-Newton Hessian is the nominal's end's (its blocks, scale and
     multipliers); an unfinished case goes on from its
     checkpoints in ``folder``, which ``run`` refuses to reuse without --resume), replayed, measured and
-    audited; writes ``folder/solution.npz``."""
+    audited; writes ``folder/solution.npz``.  With ``params["start"]`` (--start-from) the case starts from
+    that solution instead of the nominal."""
     start = time.perf_counter()
     settings = max_speed.ChainSettings(**params["settings"])
     folder = Path(params["folder"])
     folder.mkdir(parents=True, exist_ok=True)
-    nominal = read_solution(Path(params["nominal"]))
+    start_solution = read_solution(Path(params.get("start", params["nominal"])))  # --start-from's case, or the nominal
     model, build = _edited_sprint(params)
-    n_nodes = len(nominal["t"])
+    n_nodes = len(start_solution["t"])
     settings = replace(settings, nodes=n_nodes)  # the nominal's node count
     final_time_max = float(params["final_time_max"])
     checkpoint = params.get("hessian_checkpoint")  # the nominal's end (--hessian-start nominal), else fresh
     hessian = (read_hessian(Path(checkpoint), same_discretisation=False)
                if checkpoint and settings.sprint_optimiser == "fsqp" else None)
-    sol, info = max_speed.sprint_rounds(model, solution_guess(nominal), build, settings=settings, folder=folder,
+    sol, info = max_speed.sprint_rounds(model, solution_guess(start_solution), build, settings=settings, folder=folder,
                                         threads=int(params["threads"]), final_time_max=final_time_max,
                                         first_wall_time=settings.max_wall_time, resume=True,
                                         label=str(params["name"]), hessian_start=hessian)
@@ -272,10 +273,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "each case's change against it: for a nominal that is not an optimum")
     parser.add_argument("--cases", default=None,
                         help="only these cases, comma-separated (e.g. control,SOL_+20pct; names as in cases/)")
+    parser.add_argument("--start-from", type=Path, default=None, metavar="DIR",
+                        help="continuation: each +-2 SD case starts from DIR's finished +-1 SD case of the same "
+                             "parameter and side (a sensitivity output folder), not from the nominal; +-1 SD cases "
+                             "start from the nominal (plantarflexor study)")
     parser.add_argument("--hessian-start", choices=HESSIAN_STARTS, default="fresh",
                         help="each case's first quasi-Newton Hessian (--optimiser fsqp): fresh, or the one the "
                              "nominal's sprint ended with (its last round's FSLP checkpoint in --nominal)")
     sweep.add_arguments(parser)
+
+
+def continuation_starts(folder: Path, todo: list[sweep.Case]) -> dict[str, dict]:
+    """--start-from: each case at +-2 SD starts from ``folder``'s finished, feasible case of the same
+    parameter at +-1 SD on the same side (a continuation along eq. 5.19: the edit's second half from an
+    optimum of its first, where the nominal's start is far from feasible for the full edit); the +-1 SD
+    cases and the control start from the nominal as before.  Returns {case name: {"start": solution path,
+    "start_case": name}} (plain data); ValueError naming the case whose inner case is missing, failed or
+    not feasible, or a study without such steps."""
+    starts = {}
+    for case in todo:
+        sd = case.params.get("sd")
+        if sd is None:
+            raise ValueError(f"--start-from: case {case.name!r} has no SD step to continue from (the "
+                             f"plantarflexor study's cases have; the fmax study's have not)")
+        if abs(sd) < 2:
+            continue
+        inner = case.name.replace(f"{sd:+d}sd", f"{sd // 2:+d}sd")
+        record_path = sweep.case_path(folder, inner)
+        record = read_json(record_path) if record_path.is_file() else None
+        if record is None or record.get("status") != "ok" or not record["result"].get("feasible"):
+            state = ("missing" if record is None else "failed" if record.get("status") != "ok" else "not feasible")
+            raise ValueError(f"--start-from {folder}: {case.name} starts from {inner}, which is {state} there "
+                             f"({record_path}); run {inner} first (gait-reproduce sensitivity --cases {inner})")
+        solution = Path(record["params"]["folder"]) / "solution.npz"
+        if not solution.is_file():
+            raise ValueError(f"--start-from {folder}: {inner}'s solution {solution} is missing")
+        starts[case.name] = {"start": str(solution.resolve()), "start_case": inner}
+    return starts
 
 
 def nominal_hessian(nominal_dir: Path, start: str, optimiser: str) -> str | None:
@@ -348,6 +382,9 @@ def run(args: argparse.Namespace) -> dict:
                            folder=str((out / "cases" / case.name).resolve()), name=case.name, threads=threads,
                            step_length=float(nominal["step_length"]), final_time_max=final_time_max,
                            hessian_checkpoint=hessian_checkpoint)
+    starts = continuation_starts(Path(args.start_from), todo) if args.start_from is not None else {}
+    for case in todo:
+        case.params.update(starts.get(case.name, {}))  # absent without --start-from: older sweeps resume as they were
         if not args.resume and Path(case.params["folder"]).exists():  # a case goes on from its checkpoints there
             raise ValueError(f"{case.params['folder']} exists: pass --resume to continue the sweep in {out}, or "
                              f"choose an empty folder")
@@ -376,7 +413,8 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
         edit, result = record["params"]["edit"], record.get("result") or {}
         row = {"name": record["name"], "parameter": edit["parameter"], "muscles": edit["muscles"],
                "perturbation": record["params"]["perturbation"], "sd": record["params"].get("sd"),
-               "factor": edit["factor"], "status": record["status"], "wall_time": record["wall_time"]}
+               "factor": edit["factor"], "status": record["status"], "wall_time": record["wall_time"],
+               "start": record["params"].get("start_case", "nominal")}
         if record["status"] == "ok":
             row |= {k: result[k] for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
                                            "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw",
@@ -420,8 +458,8 @@ def table(summary: dict) -> str:
         return "" if value is None else format(value, form)
 
     lines = [f"Speed change against the {against} ({reference:.4f} m/s). climb: FSLP/FSQP's start speed, time, last "
-             f"taken step's gain and last first-order measure; restoration: Levenberg-Marquardt iterations, "
-             f"converged or not, IPOPT bursts.", "",
+             f"taken step's gain and last first-order measure; restoration: the start where it is not the nominal, "
+             f"Levenberg-Marquardt iterations, converged or not, IPOPT bursts.", "",
              f"| case | speed | vs {against} | stride length, frequency | contact time | peak ankle power | verified | "
              f"restoration | climb start [m/s] | climb time [s] | last gain [m/s] | first-order |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -435,6 +473,8 @@ def table(summary: dict) -> str:
         restoration = (f"{restored['iterations']}{'' if restored.get('converged') else ' (not converged)'}"
                        f"{', IPOPT bursts: %d' % restored['bursts'] if restored.get('bursts') else ''}"
                        if "iterations" in restored else "")
+        if row.get("start", "nominal") != "nominal":  # --start-from's continuation
+            restoration = f"from {row['start']}: {restoration}"
         lines.append(
             f"| {row['name']} | {row['speed']:.4f} m/s | {change} | {row['stride_length']:.2f} m, "
             f"{row['stride_frequency']:.2f} Hz | {row['contact_time']:.3f} s | {row['peak_ankle_power']:.2f} W/kg | "
