@@ -1,0 +1,70 @@
+"""Where a sensitivity edit puts the start's fibres against Appendix B's fibre-length bounds.
+
+A case starts from the nominal's step on the edited model.  At each node this keeps the nominal's
+tendon length (l_MT - l_CE, the tendon carrying the same force at the same stretch) and reads the
+fibre length that the edited model's musculotendon length then leaves, l_CE' = l_MT'(q) - l_SEE,
+over the edited optimal fibre length.  Per case and plantarflexor it prints that range of
+l_CE' / l_opt' and the nodes below or above ``musculo_step.FIBRE_BOUNDS`` (0.25, 1.35): where a
+start needs fibres outside them at the nominal's kinematics, the restoration must change the
+step's motion, not only its muscle states.
+
+    python benchmarks/edit_fibre_range.py results/max-speed-jog-s32-round6/solution.npz \
+        [--cases l_opt_-2sd,l_opt_-1sd]
+"""
+from __future__ import annotations
+
+import argparse
+
+import mujoco
+import numpy as np
+
+from gait_envs.io import read_solution
+from gait_envs.models import SIDES
+from gait_envs.muscle import musculotendon_length, parameters
+from gait_envs.optimizers import sweep
+from gait_envs.studies import max_speed, sensitivity
+from gait_envs.studies.musculo_step import FIBRE_BOUNDS
+
+
+def fibre_ranges(model: mujoco.MjModel, edited: mujoco.MjModel, sol: dict, muscles: tuple[str, ...]) -> dict:
+    """{muscle_side: (normalised fibre lengths on the edited model at each node)} for ``sol``'s nodes."""
+    data, edited_data = mujoco.MjData(model), mujoco.MjData(edited)
+    params, edited_params = parameters(model), parameters(edited)
+    names = [f"{m}_{side}" for m in muscles for side in SIDES]
+    index = {name: params.names.index(name) for name in names}
+    out = {name: [] for name in names}
+    for qpos, act in zip(sol["qpos"], sol["act"]):
+        for d, m in ((data, model), (edited_data, edited)):
+            d.qpos[:] = qpos
+            mujoco.mj_fwdPosition(m, d)
+        l_mt, edited_l_mt = (musculotendon_length(model, data, params),
+                             musculotendon_length(edited, edited_data, edited_params))
+        for name, i in index.items():
+            fibre = act[model.actuator_actadr[params.actuator[i]]]
+            tendon = l_mt[i] - fibre
+            out[name].append((edited_l_mt[i] - tendon) / edited_params.l_opt[i])
+    return {name: np.array(values) for name, values in out.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("solution", help="the nominal step (a max-speed solution.npz)")
+    parser.add_argument("--cases", default=None, help="plantarflexor cases, comma-separated (default: all)")
+    args = parser.parse_args()
+    sol = read_solution(args.solution)
+    todo = sensitivity.cases("plantarflexor")
+    chosen = set(sweep.pick_names(args.cases, [case.name for case in todo]))
+    model = max_speed.sprint_model()
+    low, high = FIBRE_BOUNDS
+    print(f"l_CE'/l_opt' at the start's {len(sol['t'])} nodes (the nominal's tendon lengths kept); bounds {low}-{high}")
+    for case in (case for case in todo if case.name in chosen):
+        edit = case.params["edit"]
+        edited = max_speed.sprint_model()
+        sensitivity.apply_edit(edited, sensitivity.Edit(edit["parameter"], tuple(edit["muscles"]), edit["factor"]))
+        for name, values in fibre_ranges(model, edited, sol, tuple(edit["muscles"])).items():
+            print(f"{case.name:24s} {name:6s} {values.min():6.3f} .. {values.max():6.3f}   "
+                  f"below {low}: {int(np.sum(values < low)):2d}   above {high}: {int(np.sum(values > high)):2d}")
+
+
+if __name__ == "__main__":
+    main()
