@@ -6,10 +6,11 @@ fibre length that the edited model's musculotendon length then leaves, l_CE' = l
 over the edited optimal fibre length.  Per case and plantarflexor it prints that range of
 l_CE' / l_opt' and the nodes below or above ``musculo_step.FIBRE_BOUNDS`` (0.25, 1.35): where a
 start needs fibres outside them at the nominal's kinematics, the restoration must change the
-step's motion, not only its muscle states.
+step's motion, not only its muscle states.  ``--solved-on CASE``: the step is that case's optimum
+(e.g. a --start-from continuation's start), so the edit is read against that case's model.
 
     python benchmarks/edit_fibre_range.py results/max-speed-jog-s32-round6/solution.npz \
-        [--cases l_opt_-2sd,l_opt_-1sd]
+        [--cases l_opt_-2sd,l_opt_-1sd] [--solved-on l_opt_-1sd]
 """
 from __future__ import annotations
 
@@ -46,22 +47,34 @@ def fibre_ranges(model: mujoco.MjModel, edited: mujoco.MjModel, sol: dict, muscl
     return {name: np.array(values) for name, values in out.items()}
 
 
+def edited_model(case: sweep.Case | None) -> mujoco.MjModel:
+    """The sprint model with ``case``'s edit (None: unedited)."""
+    model = max_speed.sprint_model()
+    if case is not None:
+        edit = case.params["edit"]
+        sensitivity.apply_edit(model, sensitivity.Edit(edit["parameter"], tuple(edit["muscles"]), edit["factor"]))
+    return model
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("solution", help="the nominal step (a max-speed solution.npz)")
     parser.add_argument("--cases", default=None, help="plantarflexor cases, comma-separated (default: all)")
+    parser.add_argument("--solved-on", default=None, metavar="CASE",
+                        help="the plantarflexor case whose model the step was solved on (default: the unedited one)")
     args = parser.parse_args()
     sol = read_solution(args.solution)
     todo = sensitivity.cases("plantarflexor")
     chosen = set(sweep.pick_names(args.cases, [case.name for case in todo]))
-    model = max_speed.sprint_model()
+    by_name = {case.name: case for case in todo}
+    if args.solved_on is not None and args.solved_on not in by_name:
+        parser.error(f"--solved-on {args.solved_on!r}: not a plantarflexor case ({', '.join(by_name)})")
+    model = edited_model(by_name.get(args.solved_on))
     low, high = FIBRE_BOUNDS
     print(f"l_CE'/l_opt' at the start's {len(sol['t'])} nodes (the nominal's tendon lengths kept); bounds {low}-{high}")
     for case in (case for case in todo if case.name in chosen):
-        edit = case.params["edit"]
-        edited = max_speed.sprint_model()
-        sensitivity.apply_edit(edited, sensitivity.Edit(edit["parameter"], tuple(edit["muscles"]), edit["factor"]))
-        for name, values in fibre_ranges(model, edited, sol, tuple(edit["muscles"])).items():
+        edited = edited_model(case)
+        for name, values in fibre_ranges(model, edited, sol, tuple(case.params["edit"]["muscles"])).items():
             print(f"{case.name:24s} {name:6s} {values.min():6.3f} .. {values.max():6.3f}   "
                   f"below {low}: {int(np.sum(values < low)):2d}   above {high}: {int(np.sum(values > high)):2d}")
 
