@@ -20,31 +20,9 @@ import mujoco
 import numpy as np
 
 from gait_envs.io import read_solution
-from gait_envs.models import SIDES
-from gait_envs.muscle import musculotendon_length, parameters
 from gait_envs.optimizers import sweep
 from gait_envs.studies import max_speed, sensitivity
 from gait_envs.studies.musculo_step import FIBRE_BOUNDS
-
-
-def fibre_ranges(model: mujoco.MjModel, edited: mujoco.MjModel, sol: dict, muscles: tuple[str, ...]) -> dict:
-    """{muscle_side: (normalised fibre lengths on the edited model at each node)} for ``sol``'s nodes."""
-    data, edited_data = mujoco.MjData(model), mujoco.MjData(edited)
-    params, edited_params = parameters(model), parameters(edited)
-    names = [f"{m}_{side}" for m in muscles for side in SIDES]
-    index = {name: params.names.index(name) for name in names}
-    out = {name: [] for name in names}
-    for qpos, act in zip(sol["qpos"], sol["act"]):
-        for d, m in ((data, model), (edited_data, edited)):
-            d.qpos[:] = qpos
-            mujoco.mj_fwdPosition(m, d)
-        l_mt, edited_l_mt = (musculotendon_length(model, data, params),
-                             musculotendon_length(edited, edited_data, edited_params))
-        for name, i in index.items():
-            fibre = act[model.actuator_actadr[params.actuator[i]]]
-            tendon = l_mt[i] - fibre
-            out[name].append((edited_l_mt[i] - tendon) / edited_params.l_opt[i])
-    return {name: np.array(values) for name, values in out.items()}
 
 
 def edited_model(case: sweep.Case | None) -> mujoco.MjModel:
@@ -74,7 +52,7 @@ def main() -> None:
     print(f"l_CE'/l_opt' at the start's {len(sol['t'])} nodes (the nominal's tendon lengths kept); bounds {low}-{high}")
     for case in (case for case in todo if case.name in chosen):
         edited = edited_model(case)
-        for name, values in fibre_ranges(model, edited, sol, tuple(case.params["edit"]["muscles"])).items():
+        for name, values in sensitivity.start_fibre_lengths(model, edited, sol, tuple(case.params["edit"]["muscles"])).items():
             print(f"{case.name:24s} {name:6s} {values.min():6.3f} .. {values.max():6.3f}   "
                   f"below {low}: {int(np.sum(values < low)):2d}   above {high}: {int(np.sum(values > high)):2d}")
 

@@ -341,3 +341,25 @@ def test_two_sd_cases_continue_from_their_one_sd_optimum_with_start_from(tmp_pat
                                    backend="local", workers=1)
     assert summary["cases"][0]["start"] == "f_max_+1sd"
     assert "| from f_max_+1sd: 3 |" in sensitivity.table(summary)
+
+
+def test_a_fibre_length_edit_moves_the_starts_fibres_as_table_b2_says():
+    """``start_fibre_lengths``: with the tendon lengths kept, l_opt x f lengthens l_MT by (f - 1) l_opt, so a
+    fibre at L l_opt sits at (L + f - 1) / f of the new l_opt; an F_max edit leaves the fibres where they were;
+    only the edited muscles are read.  At f = 1 - 2 CoV (l_opt -2 SD) a fibre below (0.25 + 1.5 CoV) l_opt, 0.439
+    l_opt at CoV 0.126, falls under Appendix B's 0.25 l_opt bound."""
+    from gait_envs.studies.musculo_step import FIBRE_BOUNDS
+
+    model = load_model(MUSCULO_BIPED)
+    posture = state(model, 0.2)
+    sol = {"qpos": posture.data.qpos[None].copy(), "act": posture.data.act[None].copy()}
+    nominal = {m: posture.fiber_length(m) / posture.optimal_fiber_length(m) for m in ("SOL_R", "GAS_L")}
+    factor = 1.0 - 2 * sensitivity.COV["l_opt"][0]
+    shifted = sensitivity.start_fibre_lengths(model, edited("l_opt", factor=factor), sol, sensitivity.PLANTARFLEXORS)
+    assert set(shifted) == {"SOL_R", "SOL_L", "GAS_R", "GAS_L"}
+    for muscle, lbar in nominal.items():
+        assert shifted[muscle][0] == pytest.approx((lbar + factor - 1.0) / factor, rel=1e-9)
+    edge = FIBRE_BOUNDS[0] * factor + 1.0 - factor  # the nominal fibre length that lands on the bound
+    assert edge == pytest.approx(0.25 + 2 * 0.75 * sensitivity.COV["l_opt"][0])
+    same = sensitivity.start_fibre_lengths(model, edited("f_max"), sol, ("SOL",))
+    assert same["SOL_R"][0] == pytest.approx(nominal["SOL_R"], rel=1e-12)

@@ -28,6 +28,7 @@ from gait_envs import plotting
 from gait_envs.io import atomic_write, read_json, read_solution, write_json, write_solution
 from gait_envs.models import SIDES
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
+from gait_envs.muscle import musculotendon_length, parameters
 from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess, solution_substeps
 from gait_envs.optimizers import sweep
 from gait_envs.optimizers.fslp import read_hessian
@@ -209,6 +210,29 @@ def sensitivity_case(params: dict) -> dict:
             "max_defect": float(info["max_defect"]), "audit": loophole_audit(model, fine), **active, "stage": info,
             "verified": bool(verification and verification["converged"]), "verification": verification,
             "case_wall_time": time.perf_counter() - start}
+
+
+def start_fibre_lengths(model: mujoco.MjModel, edited: mujoco.MjModel, sol: dict, muscles: tuple[str, ...]) -> dict:
+    """The normalised fibre lengths l_CE' / l_opt' that ``sol`` (solved on ``model``) leaves on ``edited`` at
+    each node, its tendon lengths l_MT - l_CE kept: {muscle_side: array over nodes}, for ``muscles`` of both
+    legs.  Where they leave Appendix B's bounds (``musculo_step.FIBRE_BOUNDS``), a case starting from ``sol``
+    must change the step's motion, not only its muscle states (benchmarks/edit_fibre_range.py)."""
+    data, edited_data = mujoco.MjData(model), mujoco.MjData(edited)
+    params, edited_params = parameters(model), parameters(edited)
+    names = [f"{m}_{side}" for m in muscles for side in SIDES]
+    index = {name: params.names.index(name) for name in names}
+    out = {name: [] for name in names}
+    for qpos, act in zip(sol["qpos"], sol["act"]):
+        for d, m in ((data, model), (edited_data, edited)):
+            d.qpos[:] = qpos
+            mujoco.mj_fwdPosition(m, d)
+        l_mt, edited_l_mt = (musculotendon_length(model, data, params),
+                             musculotendon_length(edited, edited_data, edited_params))
+        for name, i in index.items():
+            fibre = act[model.actuator_actadr[params.actuator[i]]]
+            tendon = l_mt[i] - fibre
+            out[name].append((edited_l_mt[i] - tendon) / edited_params.l_opt[i])
+    return {name: np.array(values) for name, values in out.items()}
 
 
 def _edited_sprint(params: dict):
