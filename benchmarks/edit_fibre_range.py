@@ -16,22 +16,12 @@ from __future__ import annotations
 
 import argparse
 
-import mujoco
 import numpy as np
 
 from gait_envs.io import read_solution
 from gait_envs.optimizers import sweep
-from gait_envs.studies import max_speed, sensitivity
+from gait_envs.studies import sensitivity
 from gait_envs.studies.musculo_step import FIBRE_BOUNDS
-
-
-def edited_model(case: sweep.Case | None) -> mujoco.MjModel:
-    """The sprint model with ``case``'s edit (None: unedited)."""
-    model = max_speed.sprint_model()
-    if case is not None:
-        edit = case.params["edit"]
-        sensitivity.apply_edit(model, sensitivity.Edit(edit["parameter"], tuple(edit["muscles"]), edit["factor"]))
-    return model
 
 
 def main() -> None:
@@ -47,11 +37,12 @@ def main() -> None:
     by_name = {case.name: case for case in todo}
     if args.solved_on is not None and args.solved_on not in by_name:
         parser.error(f"--solved-on {args.solved_on!r}: not a plantarflexor case ({', '.join(by_name)})")
-    model = edited_model(by_name.get(args.solved_on))
+    solved_on = by_name.get(args.solved_on)
+    model = sensitivity.edited_model(solved_on.params["edit"] if solved_on else None)
     low, high = FIBRE_BOUNDS
     print(f"l_CE'/l_opt' at the start's {len(sol['t'])} nodes (the nominal's tendon lengths kept); bounds {low}-{high}")
     for case in (case for case in todo if case.name in chosen):
-        edited = edited_model(case)
+        edited = sensitivity.edited_model(case.params["edit"])
         for name, values in sensitivity.start_fibre_lengths(model, edited, sol, tuple(case.params["edit"]["muscles"])).items():
             print(f"{case.name:24s} {name:6s} {values.min():6.3f} .. {values.max():6.3f}   "
                   f"below {low}: {int(np.sum(values < low)):2d}   above {high}: {int(np.sum(values > high)):2d}")

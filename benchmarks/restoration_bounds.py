@@ -22,6 +22,12 @@ the bounds hold the restoration.
 
     python benchmarks/restoration_bounds.py results/max-speed-contact/contact/solution.npz \
         results/max-speed-contact/run [--threads 2]
+
+``--case OUT/cases/NAME.json`` does the same for a sensitivity case's end (``OUT/cases/NAME/solution.npz``,
+its edited model and problem at that end's RK4 steps, the problem's own bounds), e.g. one whose restoration
+stalled:
+
+    python benchmarks/restoration_bounds.py --case results/sensitivity-plantarflexor-s35/cases/l_opt_-1sd.json
 """
 from __future__ import annotations
 
@@ -29,36 +35,69 @@ import argparse
 from collections import Counter
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from gait_envs.io import read_json, read_solution
-from gait_envs.optimizers import feasibility
-from gait_envs.studies import max_speed
+from gait_envs.optimizers import MultipleShooting, feasibility, solution_guess, solution_substeps
+from gait_envs.studies import max_speed, sensitivity
 
 DAMPINGS = (1e-6, 1e-4, 1e-2)  # scaled units, the range the stalled restorations' damping spans
 HELD_DAMPINGS = (1e-6, 1e-4)  # the step within the bounds (undamped, it runs away: |step| ~ 6, 2-norm 0.5)
 
 
+def case_end(record_path: Path, threads: int):
+    """(shooting, scaled w, bounds, header) of a sensitivity case's end: its edited model's problem at the
+    end's nodes and RK4 steps, the problem's own bounds."""
+    record = read_json(record_path)
+    params = record["params"]
+    _, build = sensitivity._edited_sprint(params)
+    end = read_solution(Path(params["folder"]) / "solution.npz")
+    problem = build(n_nodes=len(end["t"]), substeps=solution_substeps(end), final_time_max=params["final_time_max"])
+    shooting = MultipleShooting(problem, threads=threads)
+    guess = solution_guess(end)
+    w = shooting.scale(shooting.pack(guess.final_time, guess.states, guess.controls))
+    return shooting, w, None, f"{record['name']}'s end ({record_path})"
+
+
+def residual_names(shooting: MultipleShooting) -> list[str]:
+    """What each entry of ``restoration_residual`` is: a continuity defect's state and interval, then each
+    node, trajectory or periodicity constraint's row."""
+    names = shooting.problem.layout.state_names
+    defects = [f"defect of {names[k]} in interval {j}" for j in range(shooting.m) for k in range(shooting.nx)]
+    return defects + shooting.constraints(ca.MX.sym("w", shooting.n_var))[3]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("walk", type=Path, help="solution.npz the continuation started from (the contact stage)")
-    parser.add_argument("run_folder", type=Path, help="a run stage folder with continuation.npz and continuation.json")
+    parser.add_argument("walk", type=Path, nargs="?", help="solution.npz the continuation started from (the contact stage)")
+    parser.add_argument("run_folder", type=Path, nargs="?",
+                        help="a run stage folder with continuation.npz and continuation.json")
+    parser.add_argument("--case", type=Path, default=None, help="a sensitivity case's record, OUT/cases/NAME.json")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--show", type=int, default=12, help="variables past their bounds to list")
     args = parser.parse_args()
-
-    shooting, (lo_s, hi_s), end, k, steps = max_speed.written_step(read_solution(args.walk), args.run_folder,
-                                                                   threads=args.threads)
-    entry = read_json(args.run_folder / "continuation.json")["continuation"][-1]
-    bounds = max_speed.scaled_bounds(shooting, (lo_s, hi_s))
-    w = shooting.scale(shooting.pack(end.final_time, end.states, end.controls))
+    if (args.case is None) == (args.walk is None or args.run_folder is None):
+        parser.error("give WALK and RUN_FOLDER, or --case RECORD")
+    if args.case is not None:
+        shooting, w, bounds, header = case_end(args.case, args.threads)
+    else:
+        shooting, (lo_s, hi_s), end, k, steps = max_speed.written_step(read_solution(args.walk), args.run_folder,
+                                                                       threads=args.threads)
+        entry = read_json(args.run_folder / "continuation.json")["continuation"][-1]
+        bounds = max_speed.scaled_bounds(shooting, (lo_s, hi_s))
+        w = shooting.scale(shooting.pack(end.final_time, end.states, end.controls))
+        header = (f"step {k} of {steps}: {entry['speed']:.3f} m/s, step {entry['step_time']:.4f} s, bounds widened "
+                  f"x{1 - k / steps:.2f}")
     residual, jacobian, lo, hi, movable, w = feasibility.restoration_residual(shooting, w, bounds=bounds)
     r = residual(w)
     jac = jacobian(w, r)
-    print(f"step {k} of {steps}: {entry['speed']:.3f} m/s, step {entry['step_time']:.4f} s, bounds widened "
-          f"x{1 - k / steps:.2f}; residual max {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}")
+    print(f"{header}; residual max {np.max(np.abs(r)):.3e}, 2-norm {np.linalg.norm(r):.3e}")
+    largest = np.argsort(-np.abs(r))[:args.show // 2]
+    labels = residual_names(shooting)
+    print("largest residual entries: " + ", ".join(f"{labels[i]} {r[i]:+.2e}" for i in largest))
     for damping in DAMPINGS:
         step = feasibility._bounded_step(jac, r, w, lo, hi, movable, damping)
         trial = np.clip(w + step, lo, hi)

@@ -282,18 +282,20 @@ def test_two_sd_cases_continue_from_their_one_sd_optimum_with_start_from(tmp_pat
     inner = tmp_path / "inner"
     solution = Path("results/sensitivity-plantarflexor-s34/cases/f_max_+2sd/solution.npz")
 
+    todo = {case.name: case for case in sensitivity.cases("plantarflexor", control=True)}
+
     def finished(name, **result):
         folder = inner / "cases" / name
         folder.mkdir(parents=True, exist_ok=True)
         shutil.copy(solution, folder / "solution.npz")
-        write_json(sweep.case_path(inner, name), {"name": name, "status": "ok", "params": {"folder": str(folder)},
+        write_json(sweep.case_path(inner, name), {"name": name, "status": "ok",
+                                                   "params": {"folder": str(folder), "edit": todo[name].params["edit"]},
                                                    "result": {"feasible": True, **result}})
 
     finished("f_max_+1sd")
-    todo = {case.name: case for case in sensitivity.cases("plantarflexor", control=True)}
     starts = sensitivity.continuation_starts(inner, [todo[n] for n in ("control", "f_max_+1sd", "f_max_+2sd")])
     assert starts == {"f_max_+2sd": {"start": str((inner / "cases" / "f_max_+1sd" / "solution.npz").resolve()),
-                                     "start_case": "f_max_+1sd"}}
+                                     "start_case": "f_max_+1sd", "start_edit": todo["f_max_+1sd"].params["edit"]}}
     with pytest.raises(ValueError, match=r"f_max_-2sd starts from f_max_-1sd, which is missing"):
         sensitivity.continuation_starts(inner, [todo["f_max_-2sd"]])
     finished("f_max_-1sd", feasible=False)
@@ -316,6 +318,10 @@ def test_two_sd_cases_continue_from_their_one_sd_optimum_with_start_from(tmp_pat
     with pytest.raises(Seen) as seen:
         sensitivity.run(quick_args(tmp_path, "--study", "plantarflexor", "--cases", "f_max_+2sd"))
     assert "start" not in seen.value.args[0]["f_max_+2sd"]  # without it: the params a sweep began with
+    assert "fibre_start" not in seen.value.args[0]["f_max_+2sd"]  # likewise at --fibre-start's default
+    with pytest.raises(Seen) as seen:
+        sensitivity.run(quick_args(tmp_path, "--study", "plantarflexor", "--fibre-start", "tendon"))
+    assert {params["fibre_start"] for params in seen.value.args[0].values()} == {"tendon"}
 
     def rounds(model, guess, *_, **__):  # what the case would start its rounds from
         raise Seen(guess)
@@ -363,3 +369,59 @@ def test_a_fibre_length_edit_moves_the_starts_fibres_as_table_b2_says():
     assert edge == pytest.approx(0.25 + 2 * 0.75 * sensitivity.COV["l_opt"][0])
     same = sensitivity.start_fibre_lengths(model, edited("f_max"), sol, ("SOL",))
     assert same["SOL_R"][0] == pytest.approx(nominal["SOL_R"], rel=1e-12)
+
+
+def test_a_tendon_kept_start_keeps_every_tendon_force_and_stays_within_appendix_b(tmp_path, monkeypatch):
+    """--fibre-start tendon (``tendon_kept_start``): each node's fibres move onto the edited model with the
+    tendon lengths kept, so at the same posture every tendon carries the nominal's force (an l_opt or moment-arm
+    edit leaves l_slack and the tendon law alone); fibres the move would carry below 0.25 l_opt' are set on that
+    bound; an F_max edit moves nothing.  A case given it starts from that guess."""
+    from gait_envs.optimizers import Guess
+    from gait_envs.studies import max_speed
+    from gait_envs.studies.musculo_step import FIBRE_BOUNDS
+
+    model = load_model(MUSCULO_BIPED)
+    posture = state(model, 0.2)
+    guess = Guess(0.3, np.hstack([posture.data.qpos, posture.data.qvel, posture.data.act])[None], np.zeros((0, 16)))
+    nq, nv = model.nq, model.nv
+    for parameter, factor in (("l_opt", 0.9), ("moment_arm", 1.1)):
+        target = edited(parameter, factor=factor)
+        mapped = sensitivity.tendon_kept_start(model, target, guess)
+        data = mujoco.MjData(target)
+        data.qpos[:], data.qvel[:], data.act[:] = (mapped.states[0, :nq], mapped.states[0, nq:nq + nv],
+                                                   mapped.states[0, nq + nv:])
+        mujoco.mj_forward(target, data)
+        after = MusculoBiped(target, data)
+        for muscle in ("SOL_R", "GAS_L", "TA_R"):
+            assert after.muscle_force(muscle) == pytest.approx(posture.muscle_force(muscle), rel=1e-9, abs=1e-9)
+        assert np.array_equal(mapped.states[0, :nq + nv], guess.states[0, :nq + nv])
+    factor = 0.1  # GAS's fibre at L l_opt lands at (L + f - 1) / f of the new l_opt: below 0.25 where L < 1 - 0.75 f
+    assert posture.fiber_length("GAS_R") / posture.optimal_fiber_length("GAS_R") < 1 - 0.75 * factor
+    short = edited("l_opt", factor=factor)
+    mapped = sensitivity.tendon_kept_start(model, short, guess)
+    gas = nq + nv + model.actuator_actadr[model.actuator("GAS_R").id]
+    assert mapped.states[0, gas] == pytest.approx(FIBRE_BOUNDS[0] * short.actuator_gainprm[
+        short.actuator("GAS_R").id, 1])
+    assert np.allclose(sensitivity.tendon_kept_start(model, edited("f_max"), guess).states, guess.states, rtol=0,
+                       atol=1e-15)
+
+    class Seen(Exception):
+        pass
+
+    def rounds(model, guess, *_, **__):
+        raise Seen(guess)
+
+    monkeypatch.setattr(max_speed, "sprint_rounds", rounds)
+    params = {"edit": Edit("l_opt", sensitivity.PLANTARFLEXORS, 0.8).as_dict(), "settings": {},
+              "folder": str(tmp_path / "case"), "nominal": "results/max-speed-jog-s32-round6/solution.npz",
+              "final_time_max": 0.3, "step_length": 1.3, "threads": 1, "name": "l_opt_-2sd"}
+    seen = {}
+    for fibre_start in ("nominal", "tendon"):
+        with pytest.raises(Seen) as caught:
+            sensitivity.sensitivity_case(params | {"fibre_start": fibre_start})
+        seen[fibre_start] = caught.value.args[0]
+    nominal = sensitivity.solution_guess(sensitivity.read_solution(Path(params["nominal"])))
+    assert np.array_equal(seen["nominal"].states, nominal.states)
+    expected = sensitivity.tendon_kept_start(sensitivity.edited_model(None), sensitivity.edited_model(params["edit"]),
+                                             nominal)
+    assert np.array_equal(seen["tendon"].states, expected.states)

@@ -29,12 +29,12 @@ from gait_envs.io import atomic_write, read_json, read_solution, write_json, wri
 from gait_envs.models import SIDES
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
 from gait_envs.muscle import musculotendon_length, parameters
-from gait_envs.optimizers import MultipleShooting, StageDriver, solution_guess, solution_substeps
+from gait_envs.optimizers import Guess, MultipleShooting, StageDriver, solution_guess, solution_substeps
 from gait_envs.optimizers import sweep
 from gait_envs.optimizers.fslp import read_hessian
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
 from gait_envs.studies import max_speed
-from gait_envs.studies.musculo_step import loophole_audit, periodicity_violation, replay, step_measures
+from gait_envs.studies.musculo_step import FIBRE_BOUNDS, loophole_audit, periodicity_violation, replay, step_measures
 
 PLANTARFLEXORS = ("SOL", "GAS")
 PARAMETERS = ("f_max", "l_opt", "tendon_stiffness", "moment_arm")
@@ -74,6 +74,7 @@ TASK = "gait_envs.studies.sensitivity:sensitivity_case"
 # a case's speed holds what its own re-optimisation gains on top of the edit's effect, and this case measures that
 # gain alone (``change_percent_vs_control``)
 CONTROL = "control"
+FIBRE_STARTS = ("nominal", "tendon")  # a case's start fibres: the start's own, or moved with its tendons kept
 HESSIAN_STARTS = ("fresh", "nominal")  # a case's first FSQP Hessian: afresh, or the nominal sprint's last
 
 
@@ -177,20 +178,24 @@ def sensitivity_case(params: dict) -> dict:
     multipliers); an unfinished case goes on from its
     checkpoints in ``folder``, which ``run`` refuses to reuse without --resume), replayed, measured and
     audited; writes ``folder/solution.npz``.  With ``params["start"]`` (--start-from) the case starts from
-    that solution instead of the nominal."""
+    that solution instead of the nominal; with ``params["fibre_start"] == "tendon"`` the start's fibre
+    lengths are first moved onto the edited model, its tendon lengths kept (``tendon_kept_start``)."""
     start = time.perf_counter()
     settings = max_speed.ChainSettings(**params["settings"])
     folder = Path(params["folder"])
     folder.mkdir(parents=True, exist_ok=True)
     start_solution = read_solution(Path(params.get("start", params["nominal"])))  # --start-from's case, or the nominal
     model, build = _edited_sprint(params)
+    guess = solution_guess(start_solution)
+    if params.get("fibre_start", FIBRE_STARTS[0]) == "tendon":  # the start's fibres moved onto the edited model
+        guess = tendon_kept_start(edited_model(params.get("start_edit")), model, guess)
     n_nodes = len(start_solution["t"])
     settings = replace(settings, nodes=n_nodes)  # the nominal's node count
     final_time_max = float(params["final_time_max"])
     checkpoint = params.get("hessian_checkpoint")  # the nominal's end (--hessian-start nominal), else fresh
     hessian = (read_hessian(Path(checkpoint), same_discretisation=False)
                if checkpoint and settings.sprint_optimiser == "fsqp" else None)
-    sol, info = max_speed.sprint_rounds(model, solution_guess(start_solution), build, settings=settings, folder=folder,
+    sol, info = max_speed.sprint_rounds(model, guess, build, settings=settings, folder=folder,
                                         threads=int(params["threads"]), final_time_max=final_time_max,
                                         first_wall_time=settings.max_wall_time, resume=True,
                                         label=str(params["name"]), hessian_start=hessian)
@@ -212,35 +217,62 @@ def sensitivity_case(params: dict) -> dict:
             "case_wall_time": time.perf_counter() - start}
 
 
-def start_fibre_lengths(model: mujoco.MjModel, edited: mujoco.MjModel, sol: dict, muscles: tuple[str, ...]) -> dict:
-    """The normalised fibre lengths l_CE' / l_opt' that ``sol`` (solved on ``model``) leaves on ``edited`` at
-    each node, its tendon lengths l_MT - l_CE kept: {muscle_side: array over nodes}, for ``muscles`` of both
-    legs.  Where they leave Appendix B's bounds (``musculo_step.FIBRE_BOUNDS``), a case starting from ``sol``
-    must change the step's motion, not only its muscle states (benchmarks/edit_fibre_range.py)."""
+def kept_tendon_fibres(model: mujoco.MjModel, edited: mujoco.MjModel, qpos: np.ndarray, act: np.ndarray) -> np.ndarray:
+    """Fibre lengths l_CE' [m] (nodes x muscles, in ``parameters(edited)``' order) that states (``qpos``,
+    ``act``) solved on ``model`` leave on ``edited`` with each tendon length l_MT - l_CE kept:
+    l_CE' = l_MT'(q) - (l_MT(q) - l_CE)."""
     data, edited_data = mujoco.MjData(model), mujoco.MjData(edited)
     params, edited_params = parameters(model), parameters(edited)
-    names = [f"{m}_{side}" for m in muscles for side in SIDES]
-    index = {name: params.names.index(name) for name in names}
-    out = {name: [] for name in names}
-    for qpos, act in zip(sol["qpos"], sol["act"]):
+    fibre_adr = model.actuator_actadr[params.actuator]
+    out = np.empty((len(qpos), len(params.names)))
+    for j, (q, a) in enumerate(zip(qpos, act)):
         for d, m in ((data, model), (edited_data, edited)):
-            d.qpos[:] = qpos
+            d.qpos[:] = q
             mujoco.mj_fwdPosition(m, d)
-        l_mt, edited_l_mt = (musculotendon_length(model, data, params),
-                             musculotendon_length(edited, edited_data, edited_params))
-        for name, i in index.items():
-            fibre = act[model.actuator_actadr[params.actuator[i]]]
-            tendon = l_mt[i] - fibre
-            out[name].append((edited_l_mt[i] - tendon) / edited_params.l_opt[i])
-    return {name: np.array(values) for name, values in out.items()}
+        tendon = musculotendon_length(model, data, params) - a[fibre_adr]
+        out[j] = musculotendon_length(edited, edited_data, edited_params) - tendon
+    return out
+
+
+def start_fibre_lengths(model: mujoco.MjModel, edited: mujoco.MjModel, sol: dict, muscles: tuple[str, ...]) -> dict:
+    """The normalised fibre lengths l_CE' / l_opt' that ``sol`` (solved on ``model``) leaves on ``edited`` at
+    each node, its tendon lengths kept (``kept_tendon_fibres``): {muscle_side: array over nodes}, for
+    ``muscles`` of both legs.  Where they leave Appendix B's bounds (``musculo_step.FIBRE_BOUNDS``), a case
+    starting from ``sol`` must change the step's motion, not only its muscle states
+    (benchmarks/edit_fibre_range.py)."""
+    params = parameters(edited)
+    fibres = kept_tendon_fibres(model, edited, sol["qpos"], sol["act"]) / params.l_opt
+    return {f"{m}_{side}": fibres[:, params.names.index(f"{m}_{side}")] for m in muscles for side in SIDES}
+
+
+def tendon_kept_start(model: mujoco.MjModel, edited: mujoco.MjModel, guess: Guess) -> Guess:
+    """``guess`` (solved on ``model``) with each node's fibre lengths moved onto ``edited`` so that every
+    tendon keeps its length (``kept_tendon_fibres``), clipped to Appendix B's 0.25-1.35 l_opt': the start
+    of --fibre-start tendon.  Without it a shorter l_opt (or a moment arm that shortens l_MT) leaves the
+    nominal's fibres too long for the edited MT, so tendons go slack where they carried little force; a
+    fibre behind a slack tendon shortens at v_max whatever its length, so the restoration's linearisation
+    cannot see that a shorter fibre would take the slack up (docs/model-notes.md)."""
+    nq, nv = model.nq, model.nv
+    params = parameters(edited)
+    fibre_adr = nq + nv + edited.actuator_actadr[params.actuator]
+    states = guess.states.copy()
+    fibres = kept_tendon_fibres(model, edited, states[:, :nq], states[:, nq + nv:])
+    states[:, fibre_adr] = np.clip(fibres, FIBRE_BOUNDS[0] * params.l_opt, FIBRE_BOUNDS[1] * params.l_opt)
+    return Guess(guess.final_time, states, guess.controls)
+
+
+def edited_model(edit: dict | None) -> mujoco.MjModel:
+    """The sprint model with ``edit`` (an ``Edit.as_dict()``; None: unedited)."""
+    model = max_speed.sprint_model()
+    if edit is not None:
+        apply_edit(model, Edit(edit["parameter"], tuple(edit["muscles"]), float(edit["factor"])))
+    return model
 
 
 def _edited_sprint(params: dict):
     """A case's edited sprint model and its problem factory (``max_speed._sprint_factory`` at the
     nominal's step length)."""
-    edit = params["edit"]
-    model = max_speed.sprint_model()
-    apply_edit(model, Edit(edit["parameter"], tuple(edit["muscles"]), float(edit["factor"])))
+    model = edited_model(params["edit"])
     return model, partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
 
 
@@ -301,6 +333,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continuation: each +-2 SD case starts from DIR's finished +-1 SD case of the same "
                              "parameter and side (a sensitivity output folder), not from the nominal; +-1 SD cases "
                              "start from the nominal (plantarflexor study)")
+    parser.add_argument("--fibre-start", choices=FIBRE_STARTS, default=FIBRE_STARTS[0],
+                        help="each case's start fibre lengths: the nominal's (or --start-from's) own, or moved onto "
+                             "the edited model with every tendon's length kept (for l_opt and moment-arm edits, "
+                             "whose shorter MT lengths otherwise start tendons slack)")
     parser.add_argument("--hessian-start", choices=HESSIAN_STARTS, default="fresh",
                         help="each case's first quasi-Newton Hessian (--optimiser fsqp): fresh, or the one the "
                              "nominal's sprint ended with (its last round's FSLP checkpoint in --nominal)")
@@ -312,7 +348,7 @@ def continuation_starts(folder: Path, todo: list[sweep.Case]) -> dict[str, dict]
     parameter at +-1 SD on the same side (a continuation along eq. 5.19: the edit's second half from an
     optimum of its first, where the nominal's start is far from feasible for the full edit); the +-1 SD
     cases and the control start from the nominal as before.  Returns {case name: {"start": solution path,
-    "start_case": name}} (plain data); ValueError naming the case whose inner case is missing, failed or
+    "start_case": name, "start_edit": its edit}} (plain data); ValueError naming the case whose inner case is missing, failed or
     not feasible, or a study without such steps."""
     starts = {}
     for case in todo:
@@ -332,7 +368,8 @@ def continuation_starts(folder: Path, todo: list[sweep.Case]) -> dict[str, dict]
         solution = Path(record["params"]["folder"]) / "solution.npz"
         if not solution.is_file():
             raise ValueError(f"--start-from {folder}: {inner}'s solution {solution} is missing")
-        starts[case.name] = {"start": str(solution.resolve()), "start_case": inner}
+        starts[case.name] = {"start": str(solution.resolve()), "start_case": inner,
+                             "start_edit": record["params"]["edit"]}
     return starts
 
 
@@ -409,6 +446,8 @@ def run(args: argparse.Namespace) -> dict:
     starts = continuation_starts(Path(args.start_from), todo) if args.start_from is not None else {}
     for case in todo:
         case.params.update(starts.get(case.name, {}))  # absent without --start-from: older sweeps resume as they were
+        if args.fibre_start != FIBRE_STARTS[0]:  # likewise absent at the default
+            case.params["fibre_start"] = args.fibre_start
         if not args.resume and Path(case.params["folder"]).exists():  # a case goes on from its checkpoints there
             raise ValueError(f"{case.params['folder']} exists: pass --resume to continue the sweep in {out}, or "
                              f"choose an empty folder")
