@@ -54,7 +54,7 @@ def case_end(record_path: Path, threads: int):
     record = read_json(record_path)
     params = record["params"]
     _, build = sensitivity._edited_sprint(params)
-    end = read_solution(Path(params["folder"]) / "solution.npz")
+    end = read_solution(record_path.with_suffix("") / "solution.npz")  # the sweep's layout: cases/NAME/solution.npz
     problem = build(n_nodes=len(end["t"]), substeps=solution_substeps(end), final_time_max=params["final_time_max"])
     shooting = MultipleShooting(problem, threads=threads)
     guess = solution_guess(end)
