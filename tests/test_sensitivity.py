@@ -345,8 +345,13 @@ def test_two_sd_cases_continue_from_their_one_sd_optimum_with_start_from(tmp_pat
                  "stage": {"fslp": None, "restoration": {"iterations": 3, "converged": True}}}}
     summary = sensitivity._summary("plantarflexor", {"speed": 1.0}, [record], {}, quick=True, wall_time=1.0,
                                    backend="local", workers=1)
-    assert summary["cases"][0]["start"] == "f_max_+1sd"
+    assert summary["cases"][0]["start"] == "f_max_+1sd" and summary["cases"][0]["fibre_start"] == "nominal"
     assert "| from f_max_+1sd: 3 |" in sensitivity.table(summary)
+    record["params"]["fibre_start"] = "tendon"
+    summary = sensitivity._summary("plantarflexor", {"speed": 1.0}, [record], {}, quick=True, wall_time=1.0,
+                                   backend="local", workers=1)
+    assert summary["cases"][0]["fibre_start"] == "tendon"
+    assert "| from f_max_+1sd: tendon-kept start: 3 |" in sensitivity.table(summary)
 
 
 def test_a_fibre_length_edit_moves_the_starts_fibres_as_table_b2_says():

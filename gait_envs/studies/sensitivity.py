@@ -348,8 +348,8 @@ def continuation_starts(folder: Path, todo: list[sweep.Case]) -> dict[str, dict]
     parameter at +-1 SD on the same side (a continuation along eq. 5.19: the edit's second half from an
     optimum of its first, where the nominal's start is far from feasible for the full edit); the +-1 SD
     cases and the control start from the nominal as before.  Returns {case name: {"start": solution path,
-    "start_case": name, "start_edit": its edit}} (plain data); ValueError naming the case whose inner case is missing, failed or
-    not feasible, or a study without such steps."""
+    "start_case": name, "start_edit": its edit}} (plain data); ValueError naming the case whose inner case
+    is missing, failed or not feasible, or a study without such steps."""
     starts = {}
     for case in todo:
         sd = case.params.get("sd")
@@ -365,7 +365,7 @@ def continuation_starts(folder: Path, todo: list[sweep.Case]) -> dict[str, dict]
             state = ("missing" if record is None else "failed" if record.get("status") != "ok" else "not feasible")
             raise ValueError(f"--start-from {folder}: {case.name} starts from {inner}, which is {state} there "
                              f"({record_path}); run {inner} first (gait-reproduce sensitivity --cases {inner})")
-        solution = Path(record["params"]["folder"]) / "solution.npz"
+        solution = record_path.with_suffix("") / "solution.npz"  # the sweep's layout: cases/NAME/solution.npz
         if not solution.is_file():
             raise ValueError(f"--start-from {folder}: {inner}'s solution {solution} is missing")
         starts[case.name] = {"start": str(solution.resolve()), "start_case": inner,
@@ -477,7 +477,8 @@ def _summary(study: str, nominal: dict, records: list[dict], cov: dict, *, quick
         row = {"name": record["name"], "parameter": edit["parameter"], "muscles": edit["muscles"],
                "perturbation": record["params"]["perturbation"], "sd": record["params"].get("sd"),
                "factor": edit["factor"], "status": record["status"], "wall_time": record["wall_time"],
-               "start": record["params"].get("start_case", "nominal")}
+               "start": record["params"].get("start_case", "nominal"),
+               "fibre_start": record["params"].get("fibre_start", FIBRE_STARTS[0])}
         if record["status"] == "ok":
             row |= {k: result[k] for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
                                            "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw",
@@ -521,7 +522,7 @@ def table(summary: dict) -> str:
         return "" if value is None else format(value, form)
 
     lines = [f"Speed change against the {against} ({reference:.4f} m/s). climb: FSLP/FSQP's start speed, time, last "
-             f"taken step's gain and last first-order measure; restoration: the start where it is not the nominal, "
+             f"taken step's gain and last first-order measure; restoration: the start where it is not the nominal's own, "
              f"Levenberg-Marquardt iterations, converged or not, IPOPT bursts.", "",
              f"| case | speed | vs {against} | stride length, frequency | contact time | peak ankle power | verified | "
              f"restoration | climb start [m/s] | climb time [s] | last gain [m/s] | first-order |",
@@ -536,6 +537,8 @@ def table(summary: dict) -> str:
         restoration = (f"{restored['iterations']}{'' if restored.get('converged') else ' (not converged)'}"
                        f"{', IPOPT bursts: %d' % restored['bursts'] if restored.get('bursts') else ''}"
                        if "iterations" in restored else "")
+        if row.get("fibre_start", FIBRE_STARTS[0]) != FIBRE_STARTS[0]:  # --fibre-start tendon
+            restoration = f"tendon-kept start: {restoration}"
         if row.get("start", "nominal") != "nominal":  # --start-from's continuation
             restoration = f"from {row['start']}: {restoration}"
         lines.append(
