@@ -120,6 +120,22 @@ def test_bad_edits_and_covs_name_the_value():
         sensitivity.cases("hamstrings")
 
 
+MEASURES = ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time", "effective_impulse",
+            "propulsive_work", "peak_ankle_power", "peak_grf_bw", "feasible", "converged", "iterations",
+            "periodicity_violation", "max_defect", "verified")
+
+
+def finished_record(case, speed, status="ok", stage=None):
+    """A sweep record of ``case`` as ``sweep.run_sweep`` writes it: every measure 1.0 but ``speed``, and a stage
+    whose FSQP climb started at 0.9 ``speed`` (or ``stage``); failed ones with their error."""
+    stage = stage or {"fslp": {"start_objective": -0.9 * speed, "wall_time": 2.0, "last_step_change": -1e-3,
+                               "last_first_order": 0.05}}
+    result = {k: 1.0 for k in MEASURES} | {"speed": speed, "feasible": True, "audit": {}, "active_bounds": {},
+                                           "stage": stage}
+    return {"name": case.name, "params": case.params, "status": status, "wall_time": 1.0,
+            "result": result if status == "ok" else None, "error": None if status == "ok" else "ValueError: x"}
+
+
 def test_control_case_is_the_unedited_model_and_each_change_is_also_given_against_it():
     """``--control`` adds the unedited model (an F_max edit by 1, a no-op) first; the summary keeps it out of the
     cases and gives each case's speed change against it, or None where it failed."""
@@ -130,22 +146,10 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
     apply_edit(model, Edit(**{k: tuple(v) if k == "muscles" else v for k, v in todo[0].params["edit"].items()}))
     np.testing.assert_array_equal(model.actuator_gainprm, before)
 
-    measures = ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time", "effective_impulse",
-                "propulsive_work", "peak_ankle_power", "peak_grf_bw", "feasible", "converged", "iterations",
-                "periodicity_violation", "max_defect", "verified")
-
-    def record(case, speed, status="ok"):
-        stage = {"fslp": {"start_objective": -0.9 * speed, "wall_time": 2.0, "last_step_change": -1e-3,
-                          "last_first_order": 0.05}}
-        result = {k: 1.0 for k in measures} | {"speed": speed, "feasible": True, "audit": {}, "active_bounds": {},
-                                               "stage": stage}
-        return {"name": case.name, "params": case.params, "status": status, "wall_time": 1.0,
-                "result": result if status == "ok" else None, "error": None if status == "ok" else "ValueError: x"}
-
     nominal = {"speed": 4.0, "feasible": True}
     kwargs = dict(cov={}, quick=True, wall_time=3.0, backend="local", workers=1)
-    summary = sensitivity._summary("plantarflexor", nominal, [record(todo[0], 5.0), record(todo[1], 4.5),
-                                                              record(todo[2], 5.5)], **kwargs)
+    records = [finished_record(todo[0], 5.0), finished_record(todo[1], 4.5), finished_record(todo[2], 5.5)]
+    summary = sensitivity._summary("plantarflexor", nominal, records, **kwargs)
     assert summary["control_speed"] == 5.0 and summary["control"]["name"] == sensitivity.CONTROL
     assert [r["name"] for r in summary["cases"]] == ["f_max_-2sd", "f_max_+2sd"]
     assert [r["change_percent_vs_control"] for r in summary["cases"]] == pytest.approx([-10.0, 10.0])
@@ -158,13 +162,14 @@ def test_control_case_is_the_unedited_model_and_each_change_is_also_given_agains
     assert [line.split(" | ")[0] for line in rows] == ["| control", "| f_max_-2sd", "| f_max_+2sd"]
     assert [line.split(" | ")[2] for line in rows] == ["+0.00 %", "-10.00 %", "+10.00 %"]  # against the control
     assert rows[1].split(" | ")[8:10] == ["4.050", "2"]  # the climb's start speed and time
-    failed = sensitivity._summary("plantarflexor", nominal, [record(todo[0], 5.0, "failed"), record(todo[1], 4.5)],
+    failed = sensitivity._summary("plantarflexor", nominal,
+                                  [finished_record(todo[0], 5.0, "failed"), finished_record(todo[1], 4.5)],
                                   **kwargs)
     assert failed["control_speed"] is None and failed["cases"][0]["change_percent_vs_control"] is None
     text = sensitivity.table(failed)
     assert "against the nominal (4.0000 m/s)" in text and "| control | failed: ValueError: x |" in text
     assert "| f_max_-2sd | 4.5000 m/s | +12.50 % |" in text
-    infeasible = record(todo[1], 4.5)
+    infeasible = finished_record(todo[1], 4.5)
     infeasible["result"]["feasible"] = False  # its speed is no finding: the table says so instead of a change
     text = sensitivity.table(sensitivity._summary("plantarflexor", nominal, [infeasible], **kwargs))
     assert "| f_max_-2sd | 4.5000 m/s | not feasible (max defect 1.0e+00) |" in text
@@ -336,13 +341,8 @@ def test_two_sd_cases_continue_from_their_one_sd_optimum_with_start_from(tmp_pat
     nominal_tf = float(read_solution(Path(params["nominal"]))["t"][-1])
     assert abs(nominal_tf - seen.value.args[0].final_time) > 1e-6  # the start, not the nominal
 
-    record = {"name": "f_max_+2sd", "status": "ok", "wall_time": 1.0, "params": {**todo["f_max_+2sd"].params,
-                                                                                 **starts["f_max_+2sd"]},
-              "result": {k: 1.0 for k in ("speed", "stride_length", "stride_frequency", "contact_time", "swing_time",
-                                          "effective_impulse", "propulsive_work", "peak_ankle_power", "peak_grf_bw",
-                                          "iterations", "periodicity_violation", "max_defect")}
-              | {"feasible": True, "converged": False, "verified": True, "audit": {}, "active_bounds": [],
-                 "stage": {"fslp": None, "restoration": {"iterations": 3, "converged": True}}}}
+    continued = sweep.Case("f_max_+2sd", {**todo["f_max_+2sd"].params, **starts["f_max_+2sd"]})
+    record = finished_record(continued, 1.0, stage={"fslp": None, "restoration": {"iterations": 3, "converged": True}})
     summary = sensitivity._summary("plantarflexor", {"speed": 1.0}, [record], {}, quick=True, wall_time=1.0,
                                    backend="local", workers=1)
     assert summary["cases"][0]["start"] == "f_max_+1sd" and summary["cases"][0]["fibre_start"] == "nominal"
