@@ -48,7 +48,8 @@ def main() -> None:
     print(f"l_CE'/l_opt' at the start's {len(sol['t'])} nodes (the nominal's tendon lengths kept); bounds {low}-{high}")
     for case in (case for case in todo if case.name in chosen):
         edited = sensitivity.edited_model(case.params["edit"])
-        for name, values in sensitivity.start_fibre_lengths(model, edited, sol, tuple(case.params["edit"]["muscles"])).items():
+        muscles = tuple(case.params["edit"]["muscles"])
+        for name, values in sensitivity.start_fibre_lengths(model, edited, sol, muscles).items():
             print(f"{case.name:24s} {name:6s} {values.min():6.3f} .. {values.max():6.3f}   "
                   f"below {low}: {int(np.sum(values < low)):2d}   above {high}: {int(np.sum(values > high)):2d}")
         if args.residual:

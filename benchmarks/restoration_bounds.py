@@ -72,7 +72,8 @@ def residual_names(shooting: MultipleShooting) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("walk", type=Path, nargs="?", help="solution.npz the continuation started from (the contact stage)")
+    parser.add_argument("walk", type=Path, nargs="?",
+                        help="solution.npz the continuation started from (the contact stage)")
     parser.add_argument("run_folder", type=Path, nargs="?",
                         help="a run stage folder with continuation.npz and continuation.json")
     parser.add_argument("--case", type=Path, default=None, help="a sensitivity case's record, OUT/cases/NAME.json")
