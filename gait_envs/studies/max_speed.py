@@ -1194,15 +1194,18 @@ def starting_solution(path: Path, model, n_nodes: int) -> dict:
 
 def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder: Path, threads: int,
                   final_time_max: float, first_wall_time: float, resume: bool = False,
-                  label: str = "sprint", hessian_start: dict | None = None) -> tuple[dict, dict]:
-    """``settings.sprint_rounds`` runs of ``optimise_stage`` on the sprint that ``build`` declares, each
+                  label: str = "sprint", hessian_start: dict | None = None, solver: SolverOptions = SOLVER,
+                  ascent: FSLPOptions = FSLP, objective_is_speed: bool = True) -> tuple[dict, dict]:
+    """``settings.sprint_rounds`` runs of ``optimise_stage`` (with ``solver`` or ``ascent``) on the problem
+    that ``build`` declares (the sprint's; walking's with its own solver options), each
     from the last one's end (the first from ``guess``) on ``stable_substeps`` re-derived from that end,
     the first with ``first_wall_time`` s and the others with ``settings.max_wall_time``.  One round works
     in ``folder``; several in folder/round<k>, each writing its solution.npz and round.json, which
     ``resume`` reads back where it ended feasible (an unfinished round goes on from its FSLP checkpoint:
-    its steps are derived from the same end).  Each round's FSLP starts at ``FSLP.radius``, not at the
+    its steps are derived from the same end).  Each round's FSLP starts at ``ascent.radius``, not at the
     radius the last one ended with: a small first step wins back what re-seating the start on its new
-    steps cost, and larger first LPs failed their projections ("Session 32").  With several rounds,
+    steps cost, and larger first LPs failed their projections ("Session 32").  Each round's record has its
+    ``objective``, and with ``objective_is_speed`` (eq. 5.14's, minus the speed) its ``speed``.  With several rounds,
     FSLP ends a round early where its iterate's RK4 steps come within ``RESTEP_RATIO`` of their
     stability limit (``restep_stop``).  With fsqp each round's quasi-Newton Hessian starts from the
     last round's (its BFGS blocks, scale and multipliers, from that round's FSLP checkpoint;
@@ -1229,14 +1232,16 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
                                            iterations=settings.sprint_iterations, folder=where,
                                            label=f"{label} round {k + 1}" if many else label,
                                            wall_time=first_wall_time if k == 0 else settings.max_wall_time,
-                                           optimiser=settings.sprint_optimiser, resume=resume, ascent=FSLP,
-                                           stop=restep_stop(shooting) if many else None, hessian_start=hessian)
+                                           solver=solver, optimiser=settings.sprint_optimiser, resume=resume,
+                                           ascent=ascent, stop=restep_stop(shooting) if many else None,
+                                           hessian_start=hessian)
             finally:
                 shooting.close()
             if many:
                 write_solution(where / "solution.npz", model=MUSCULO_BIPED, **sol)
                 write_json(where / "round.json", info)
-        records.append({"round": k + 1, "speed": -info["objective"], "status": info["status"],
+        records.append({"round": k + 1, "objective": info["objective"],
+                        **({"speed": -info["objective"]} if objective_is_speed else {}), "status": info["status"],
                         "iterations": info["iterations"], "feasible": info["feasible"],
                         "substeps": int(np.sum(solution_substeps(sol))), "timestep": info["timestep"],
                         "timestep_max": info["timestep_max"], "rk4_stability_ratio": info["rk4_stability_ratio"],

@@ -105,19 +105,27 @@ class WalkingSettings:
     timestep: float | None = None  # s: RK4 step (None: from the guess' stiffest mode, max_speed.stable_substeps)
     verify_timestep: float | None = None  # s (None: the run's step / VERIFY_REFINEMENT; 0: no verification)
     optimiser: str = "ipopt"  # from the feasible start: IPOPT and its projection, or feasible SLP (max_speed.OPTIMISERS)
+    # optimiser runs per criterion, each (max_wall_time) from the last one's projected end on RK4 steps re-derived
+    # from it (max_speed.sprint_rounds): IPOPT's iterates creep at a violation of about 1e-2 after some 20
+    # iterations (results/walking-s20), and a round restarts its filter and quasi-Newton memory on the constraints
+    rounds: int = 1
 
     def __post_init__(self):
-        self.chain()  # the shared checks
         if self.iterations < 0 or not float(self.iterations).is_integer():
             raise ValueError(f"WalkingSettings needs iterations >= 0, got {self!r}")
+        if self.rounds < 1 or not float(self.rounds).is_integer():
+            raise ValueError(f"WalkingSettings needs rounds >= 1 (--rounds), got {self.rounds!r}")
         if self.optimiser not in max_speed.OPTIMISERS:
             raise ValueError(f"WalkingSettings.optimiser must be one of {max_speed.OPTIMISERS}, got {self.optimiser!r}")
+        self.chain()  # the shared checks
 
     def chain(self) -> max_speed.ChainSettings:
         """The max-speed chain's settings of the shared pieces (``periodic_run`` without IPOPT,
         ``optimise_stage``)."""
         return max_speed.ChainSettings(nodes=self.nodes, continuation_steps=self.continuation_steps,
                                        restoration_iterations=self.restoration_iterations, run_iterations=0,
+                                       sprint_iterations=self.iterations, sprint_optimiser=self.optimiser,
+                                       sprint_rounds=self.rounds,
                                        max_wall_time=self.max_wall_time, projection_time=self.projection_time,
                                        burst=self.burst, timestep=self.timestep,
                                        verify_timestep=self.verify_timestep)
@@ -193,7 +201,8 @@ def chain_start(out: Path, settings: WalkingSettings, *, threads: int, resume: b
 
 def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings, threads: int, out: Path,
              resume: bool, quick: bool) -> dict:
-    """One criterion from the start: IPOPT in OUT/run/, verification, report; writes OUT/summary.json."""
+    """One criterion from the start: IPOPT (``settings.rounds`` runs, each from the last one's end) in
+    OUT/run/ (OUT/run/round<k>/ with several), verification, report; writes OUT/summary.json."""
     clock = time.perf_counter()
     model = walking_model()
     weights = tuple(float(w) for w in weights)
@@ -201,21 +210,17 @@ def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings
     step_length = float(start_sol["qpos"][-1, 0] - start_sol["qpos"][0, 0])
     build = partial(_factory, model, effort=effort, weights=weights, step_length=step_length)
     guess = solution_guess(start_sol)
-    n_nodes = len(guess.states)
+    chain = replace(settings.chain(), nodes=len(guess.states))
 
     def run_stage(folder, start):
         first = guess if start is None else solution_guess(start)
-        shooting = MultipleShooting(build(n_nodes=n_nodes, substeps=max_speed.stable_substeps(
-            model, first, n_nodes, settings.timestep), final_time_max=STEP_TIME[1]), threads=threads)
-        try:
-            return max_speed.optimise_stage(shooting, max_speed.interior(shooting.problem, first),
-                                            settings=settings.chain(), iterations=settings.iterations, folder=folder,
-                                            label=name, solver=SOLVER, optimiser=settings.optimiser,
-                                            ascent=FSLP, resume=resume)
-        finally:
-            shooting.close()
+        return max_speed.sprint_rounds(model, first, build, settings=chain, folder=folder, threads=threads,
+                                       final_time_max=STEP_TIME[1], first_wall_time=settings.max_wall_time,
+                                       resume=resume, label=name, solver=SOLVER, ascent=FSLP,
+                                       objective_is_speed=False)
 
-    sol, info = max_speed.stage("run", out, resume, run_stage, study="walking")
+    sol, info = max_speed.stage("run", out, resume, run_stage, study="walking",
+                                finished=partial(max_speed.rounds_finished, rounds=settings.rounds))
     verification = None
     if settings.verify_timestep != 0 and info["feasible"]:
         driver = StageDriver(build, max_timestep=max_speed.MAX_TIMESTEP, threads=threads,
@@ -449,6 +454,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"what optimises each run from its feasible start: IPOPT and the projection of its "
                              f"iterates (ipopt), feasible SLP, every iterate projected (fslp), or feasible SLP with "
                              f"second-order (SLQP) steps (fsqp) ({d.optimiser})")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help=f"optimiser runs per criterion, each (--max-wall-time) from the last one's end on RK4 "
+                             f"steps re-derived from it, in OUT/run/round<k> ({d.rounds}: one, in OUT/run); with "
+                             f"--resume, more rounds than recorded go on from the last")
     parser.add_argument("--timestep", type=float, default=None,
                         help=f"RK4 step [s] (default: from the guess' stiffest mode, at most {max_speed.MAX_TIMESTEP:g})")
     parser.add_argument("--verify-timestep", type=float, default=None,
@@ -465,7 +474,7 @@ def settings_from(args: argparse.Namespace) -> WalkingSettings:
     base = QUICK if args.quick else WalkingSettings()
     given = {name: getattr(args, name) for name in ("nodes", "iterations", "continuation_steps",
                                                     "restoration_iterations", "max_wall_time", "projection_time",
-                                                    "timestep", "verify_timestep", "optimiser")
+                                                    "timestep", "verify_timestep", "optimiser", "rounds")
              if getattr(args, name) is not None}
     return replace(base, **given)
 
