@@ -1186,6 +1186,7 @@ def test_sprint_rounds_go_on_from_each_end_on_its_own_steps(model, tmp_path, mon
     assert not np.array_equal(seen[0][2], seen[1][2])  # (the 1 % shorter step takes fewer)
     assert info["iterations"] == 4 and [r["round"] for r in info["rounds"]] == [1, 2]
     assert info["rounds"][1]["substeps"] == int(seen[1][2].sum())
+    assert [(r["objective"], r["speed"]) for r in info["rounds"]] == [(-2.0, 2.0), (-3.0, 3.0)]  # eq. 5.14's
     assert sol["t"][-1] == pytest.approx(0.99 ** 2 * guess.final_time)
 
     seen.clear()  # three rounds asked on resume: two are read back, the third runs from the second's end

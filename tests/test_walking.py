@@ -181,6 +181,7 @@ def test_weights_and_cases_parsing():
     (["--effort", "activation", "--weights", "1,0"], "--weights"),
     (["--effort", "activation", "--weights", "1,0,0", "--workers", "2"], "are for --all"),
     (["--effort", "activation", "--weights", "1,0,0", "--cases", "activation_100"], "--cases"),
+    (["--effort", "activation", "--weights", "1,0,0", "--rounds", "0"], "rounds >= 1 (--rounds), got 0"),
 ])
 def test_bad_command_lines_fail_before_any_work(tmp_path, capsys, argv, message):
     assert main(["walking", "--quick", "--out", str(tmp_path / "w"), *argv]) == 2
@@ -341,3 +342,53 @@ def test_an_unknown_optimiser_is_refused_on_the_command_line(tmp_path, capsys):
               "--out", str(tmp_path / "w")])
     assert "invalid choice: 'snopt'" in capsys.readouterr().err
     assert not (tmp_path / "w").exists()
+
+
+def test_rounds_go_on_from_each_end_with_walkings_own_solver(tmp_path, monkeypatch):
+    """``--rounds``: each run starts from the last one's end with walking's IPOPT options and FSLP radius
+    (not the sprint's) and ``max_wall_time`` each, records its J as ``objective`` (no ``speed``: J is not
+    one), and a resume with more rounds reads the recorded ones back and goes on from the last.  The
+    optimiser is replaced by one that lowers t_f by 1 % (the ascent itself is tested above)."""
+    from dataclasses import replace
+    from functools import partial
+
+    from gait_envs.optimizers import Guess, solution_arrays, solution_guess
+    from gait_envs.studies import max_speed
+
+    start = read_solution("results/walking/start/solution.npz")
+    model = walking.walking_model()
+    build = partial(walking._factory, model, effort="activation", weights=(1.0, 0.0, 0.0),
+                    step_length=float(start["qpos"][-1, 0] - start["qpos"][0, 0]))
+    seen = []
+
+    def optimiser(shooting, guess, *, settings, iterations, folder, label, wall_time, solver, optimiser, ascent,
+                  **_):
+        seen.append((label, folder.name, guess.final_time, wall_time, solver, ascent, iterations, optimiser))
+        shorter = Guess(0.99 * guess.final_time, guess.states, guess.controls)
+        info = {"objective": 1.0 - 0.1 * len(seen), "status": "wall time", "iterations": 3, "feasible": True,
+                "ipopt_converged": False, "fslp": None, **max_speed.step_record(shooting, shorter),
+                "wall_time": 10.0}
+        return solution_arrays(shooting, shooting.scale(shooting.pack(shorter.final_time, shorter.states,
+                                                                       shorter.controls))), info
+
+    monkeypatch.setattr(max_speed, "optimise_stage", optimiser)
+    settings = replace(walking.WalkingSettings(), rounds=2, max_wall_time=120.0, iterations=7)
+    guess = solution_guess(start)
+    sol, info = walking.run_rounds(model, guess, build, settings=settings, folder=tmp_path, threads=1, resume=False,
+                                   label="activation_100")
+    assert [s[:2] for s in seen] == [("activation_100 round 1", "round1"), ("activation_100 round 2", "round2")]
+    assert all(s[3:] == (120.0, walking.SOLVER, walking.FSLP, 7, "ipopt") for s in seen)
+    assert walking.SOLVER.hessian == "limited-memory" and walking.FSLP.radius != max_speed.FSLP.radius
+    assert seen[1][2] == pytest.approx(0.99 * guess.final_time)
+    assert [r["objective"] for r in info["rounds"]] == [pytest.approx(0.9), pytest.approx(0.8)]
+    assert all("speed" not in r for r in info["rounds"]) and info["iterations"] == 6
+    assert sol["t"][-1] == pytest.approx(0.99 ** 2 * guess.final_time)
+
+    seen.clear()
+    _, info3 = walking.run_rounds(model, guess, build, settings=replace(settings, rounds=3), folder=tmp_path,
+                                  threads=1, resume=True, label="activation_100")
+    assert [s[1] for s in seen] == ["round3"] and seen[0][2] == pytest.approx(sol["t"][-1])
+    assert len(info3["rounds"]) == 3
+    assert max_speed.rounds_finished(info3, 3) and not max_speed.rounds_finished(info3, 4)
+    with pytest.raises(ValueError, match="rounds >= 1"):
+        replace(walking.QUICK, rounds=0)

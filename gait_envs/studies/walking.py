@@ -210,14 +210,10 @@ def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings
     step_length = float(start_sol["qpos"][-1, 0] - start_sol["qpos"][0, 0])
     build = partial(_factory, model, effort=effort, weights=weights, step_length=step_length)
     guess = solution_guess(start_sol)
-    chain = replace(settings.chain(), nodes=len(guess.states))
 
     def run_stage(folder, start):
-        first = guess if start is None else solution_guess(start)
-        return max_speed.sprint_rounds(model, first, build, settings=chain, folder=folder, threads=threads,
-                                       final_time_max=STEP_TIME[1], first_wall_time=settings.max_wall_time,
-                                       resume=resume, label=name, solver=SOLVER, ascent=FSLP,
-                                       objective_is_speed=False)
+        return run_rounds(model, guess if start is None else solution_guess(start), build, settings=settings,
+                          folder=folder, threads=threads, resume=resume, label=name)
 
     sol, info = max_speed.stage("run", out, resume, run_stage, study="walking",
                                 finished=partial(max_speed.rounds_finished, rounds=settings.rounds))
@@ -231,6 +227,17 @@ def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings
                      wall_time=time.perf_counter() - clock)
     write_json(out / "summary.json", summary)
     return summary
+
+
+def run_rounds(model, guess, build, *, settings: WalkingSettings, folder: Path, threads: int, resume: bool,
+               label: str) -> tuple[dict, dict]:
+    """``settings.rounds`` runs of the settings' optimiser (walking's ``SOLVER`` or ``FSLP``) from ``guess``,
+    each from the last one's end on RK4 steps re-derived from it (``max_speed.sprint_rounds``), each
+    with ``settings.max_wall_time``; each round's record gives its end's J (eq. 4.3) as ``objective``."""
+    chain = replace(settings.chain(), nodes=len(guess.states))
+    return max_speed.sprint_rounds(model, guess, build, settings=chain, folder=folder, threads=threads,
+                                   final_time_max=STEP_TIME[1], first_wall_time=settings.max_wall_time, resume=resume,
+                                   label=label, solver=SOLVER, ascent=FSLP, objective_is_speed=False)
 
 
 def metabolic_rate(model, sol: dict, fine: dict) -> float:
