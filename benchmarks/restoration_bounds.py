@@ -41,7 +41,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from gait_envs.io import read_json, read_solution
-from gait_envs.optimizers import MultipleShooting, feasibility, solution_guess, solution_substeps
+from gait_envs.optimizers import MultipleShooting, feasibility, solution_guess
 from gait_envs.studies import max_speed, sensitivity
 
 DAMPINGS = (1e-6, 1e-4, 1e-2)  # scaled units, the range the stalled restorations' damping spans
@@ -53,10 +53,8 @@ def case_end(record_path: Path, threads: int):
     end's nodes and RK4 steps, the problem's own bounds."""
     record = read_json(record_path)
     params = record["params"]
-    _, build = sensitivity._edited_sprint(params)
     end = read_solution(record_path.with_suffix("") / "solution.npz")  # the sweep's layout: cases/NAME/solution.npz
-    problem = build(n_nodes=len(end["t"]), substeps=solution_substeps(end), final_time_max=params["final_time_max"])
-    shooting = MultipleShooting(problem, threads=threads)
+    shooting = MultipleShooting(sensitivity.case_problem(params, end), threads=threads)
     guess = solution_guess(end)
     w = shooting.scale(shooting.pack(guess.final_time, guess.states, guess.controls))
     return shooting, w, None, f"{record['name']}'s end ({record_path})"

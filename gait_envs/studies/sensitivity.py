@@ -29,7 +29,8 @@ from gait_envs.io import atomic_write, read_json, read_solution, write_json, wri
 from gait_envs.models import SIDES
 from gait_envs.models.musculo import MUSCLES, MUSCULO_BIPED
 from gait_envs.muscle import musculotendon_length, parameters
-from gait_envs.optimizers import Guess, MultipleShooting, StageDriver, solution_guess, solution_substeps
+from gait_envs.optimizers import (Guess, MultipleShooting, ShootingProblem, StageDriver, solution_guess,
+                                  solution_substeps)
 from gait_envs.optimizers import sweep
 from gait_envs.optimizers.fslp import read_hessian
 from gait_envs.optimizers.diagnostics import active_bounds, active_trajectory_constraints
@@ -199,7 +200,7 @@ def sensitivity_case(params: dict) -> dict:
                                         threads=int(params["threads"]), final_time_max=final_time_max,
                                         first_wall_time=settings.max_wall_time, resume=True,
                                         label=str(params["name"]), hessian_start=hessian)
-    active, periodicity = activity(build, sol, final_time_max)
+    active, periodicity = activity(solved_on(build, sol, final_time_max), sol)
     write_solution(folder / "solution.npz", model=MUSCULO_BIPED, **sol)
     verification = None  # as the nominal's: at a finer RK4 step, t_f held
     if settings.verify_timestep != 0 and info["feasible"]:
@@ -276,11 +277,20 @@ def _edited_sprint(params: dict):
     return model, partial(max_speed._sprint_factory, model, step_length=float(params["step_length"]))
 
 
-def activity(build, sol: dict, final_time_max: float) -> tuple[dict, float]:
+def solved_on(build, sol: dict, final_time_max: float) -> ShootingProblem:
+    """The problem ``sol`` was solved on: ``build``'s at the solution's node count and RK4 steps, with
+    t_f <= ``final_time_max``."""
+    return build(n_nodes=len(sol["t"]), substeps=solution_substeps(sol), final_time_max=final_time_max)
+
+
+def case_problem(params: dict, sol: dict) -> ShootingProblem:
+    """A case's problem (its edited sprint, ``params``' step length and t_f bound) at ``sol``'s nodes and steps."""
+    return solved_on(_edited_sprint(params)[1], sol, float(params["final_time_max"]))
+
+
+def activity(problem: ShootingProblem, sol: dict) -> tuple[dict, float]:
     """The bounds and trajectory constraints active at a case's end (as the nominal's summary lists
-    them) and its periodicity violation, on the problem it was solved on (``build``'s, at the
-    solution's node count and RK4 steps, t_f <= ``final_time_max``)."""
-    problem = build(n_nodes=len(sol["t"]), substeps=solution_substeps(sol), final_time_max=final_time_max)
+    them) and its periodicity violation, on the problem it was solved on (``solved_on``)."""
     shooting = MultipleShooting(problem)
     try:
         w = shooting.check_guess(solution_guess(sol), tolerance=1e-6)
@@ -295,9 +305,8 @@ def activity(build, sol: dict, final_time_max: float) -> tuple[dict, float]:
 def recorded_activity(params: dict) -> dict:
     """``activity`` of a finished case from its params and ``folder/solution.npz``: for records made
     before the cases listed their active bounds (read back on --resume)."""
-    _, build = _edited_sprint(params)
     sol = read_solution(Path(params["folder"]) / "solution.npz")
-    return activity(build, sol, float(params["final_time_max"]))[0]
+    return activity(case_problem(params, sol), sol)[0]
 
 
 # --- the study ---------------------------------------------------------------------------
