@@ -255,6 +255,7 @@ def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     assert "stage read from" not in capsys.readouterr().out and tabulated["tabulated"] is True
     assert tabulated["runs"] == summary["runs"] and row["max_wall_time"] == walking.QUICK.max_wall_time
     assert row["projection_time"] == walking.QUICK.projection_time and row["optimiser"] == "ipopt"
+    assert row["rounds"] == 1
     with pytest.raises(ValueError, match="no record of \\['metabolic_111'\\]"):
         walking.recorded_cases(out, walking.chosen_cases("activation_101,metabolic_111"))
 

@@ -373,7 +373,8 @@ def run_all(args: argparse.Namespace, settings: WalkingSettings) -> dict:
                      **{k: result.get(k) for k in ROW if k != "status"}, "ipopt_status": result.get("status"),
                      "max_wall_time": record["params"]["settings"]["max_wall_time"],
                      "projection_time": record["params"]["settings"].get("projection_time"),
-                     "optimiser": record["params"]["settings"].get("optimiser", "ipopt")})
+                     "optimiser": record["params"]["settings"].get("optimiser", "ipopt"),
+                     "rounds": record["params"]["settings"].get("rounds", 1)})
     summary = {"study": "walking", "quick": bool(args.quick), "speed": SPEED, "runs": rows,
                "experiment": EXPERIMENT, "thesis": THESIS, "units": UNITS, "wall_time": time.perf_counter() - clock,
                "settings": None if args.tabulate else asdict(settings), "tabulated": bool(args.tabulate)}
