@@ -363,12 +363,12 @@ def test_rounds_go_on_from_each_end_with_walkings_own_solver(tmp_path, monkeypat
     seen = []
 
     def optimiser(shooting, guess, *, settings, iterations, folder, label, wall_time, solver, optimiser, ascent,
-                  cut=False, **_):
+                  **_):
         seen.append((label, folder.name, guess.final_time, wall_time, solver, ascent, iterations, optimiser))
         shorter = Guess(0.99 * guess.final_time, guess.states, guess.controls)
         info = {"objective": 1.0 - 0.1 * len(seen), "status": "wall time", "iterations": 3, "feasible": True,
-                "ipopt_converged": False, "fslp": None, "projection_deadline_passed": cut,
-                **max_speed.step_record(shooting, shorter), "wall_time": 10.0}
+                "ipopt_converged": False, "fslp": None, **max_speed.step_record(shooting, shorter),
+                "wall_time": 10.0}
         return solution_arrays(shooting, shooting.scale(shooting.pack(shorter.final_time, shorter.states,
                                                                        shorter.controls))), info
 
@@ -391,15 +391,5 @@ def test_rounds_go_on_from_each_end_with_walkings_own_solver(tmp_path, monkeypat
     assert [s[1] for s in seen] == ["round3"] and seen[0][2] == pytest.approx(sol["t"][-1])
     assert len(info3["rounds"]) == 3
     assert max_speed.rounds_finished(info3, 3) and not max_speed.rounds_finished(info3, 4)
-
-    seen.clear()  # a round that ended at its start (its projection's deadline passed) would be repeated: stop there
-    monkeypatch.setattr(max_speed, "optimise_stage", partial(optimiser, cut=True))
-    _, cut = walking.run_rounds(model, guess, build, settings=settings, folder=tmp_path / "cut", threads=1,
-                                resume=False, label="activation_100")
-    assert [s[1] for s in seen] == ["round1"] and len(cut["rounds"]) == 1
-    seen.clear()  # ... but a resume (e.g. with a longer --projection-time) goes on from it
-    walking.run_rounds(model, guess, build, settings=settings, folder=tmp_path / "cut", threads=1, resume=True,
-                       label="activation_100")
-    assert [s[1] for s in seen] == ["round2"]
     with pytest.raises(ValueError, match="rounds >= 1"):
         replace(walking.QUICK, rounds=0)

@@ -1211,17 +1211,14 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
     last round's (its BFGS blocks, scale and multipliers, from that round's FSLP checkpoint;
     ``fslp.read_hessian``), not afresh; the first round's from ``hessian_start`` where
     given (another run's end: ``sprint_checkpoint``).  They stop after an end that is not feasible, or
-    first-order optimal (FSLP), or converged (IPOPT), or after a round run now that ended at its start
-    because ``settings.projection_time`` passed (read back on a resume, it is gone on from).  The info is the last round's, with ``iterations``
+    first-order optimal (FSLP), or converged (IPOPT).  The info is the last round's, with ``iterations``
     and ``wall_time`` summed over the rounds and ``rounds``, a record of each."""
     n_nodes, many = settings.nodes, settings.sprint_rounds > 1
     records, sol, info, hessian = [], None, None, hessian_start
     for k in range(settings.sprint_rounds):
         where = folder / f"round{k + 1}" if many else folder
         done = where / "round.json"
-        computed = not (resume and many and (where / "solution.npz").is_file() and done.is_file()
-                        and read_json(done)["feasible"])
-        if not computed:
+        if resume and many and (where / "solution.npz").is_file() and done.is_file() and read_json(done)["feasible"]:
             sol, info = read_solution(where / "solution.npz"), read_json(done)
             sol.pop("model", None)  # as solution_arrays gives it: the stage writes the model's name
             print(f"{label}: round {k + 1} read from {where}", flush=True)
@@ -1254,12 +1251,6 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
         if settings.sprint_optimiser == "fsqp" and checkpoint.is_file():  # the next round's steps are re-derived
             hessian = read_hessian(checkpoint, same_discretisation=False)
         if not info["feasible"] or info["ipopt_converged"] or (info["fslp"] or {}).get("first_order_optimal"):
-            break
-        if computed and many and info.get("projection_deadline_passed"):
-            # the round ended at its own start; the next, from there on the same steps, would repeat it exactly
-            # (results/walking-s36-rounds, round 4). A resume, perhaps with a longer projection_time, goes on
-            print(f"{label}: round {k + 1} ended at its start (projection deadline passed); no more rounds",
-                  flush=True)
             break
     return sol, info | {"iterations": sum(r["iterations"] for r in records),
                         "wall_time": sum(r["wall_time"] for r in records), "rounds": records}
