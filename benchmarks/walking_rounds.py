@@ -1,6 +1,7 @@
 """What each round of a walking run (``gait-reproduce walking --rounds K``) reached: per round, eq. 4.3's
 J and its terms at the round's end, the stride, the peak vertical GRF and metabolic rate over a fine
-replay, the restoration that re-seated its start on its RK4 steps, its iterations and wall time.
+replay, the restoration that re-seated its start on its RK4 steps, its iterations and wall time; round 0
+is the run's start (OUT/start/).
 
     python benchmarks/walking_rounds.py OUT [--effort E --weights W1,W2,W3] [--json FILE]
 
@@ -25,8 +26,10 @@ def round_folders(out: Path) -> list[Path]:
 
 
 def round_row(model, folder: Path, *, effort: str, weights, step_length: float) -> dict:
-    """One round's end: J's terms on the problem it was solved on, its gait measures and the record's bookkeeping."""
-    info, sol = read_json(folder / "round.json"), read_solution(folder / "solution.npz")
+    """One round's end: J's terms on the problem it was solved on, its gait measures and the record's
+    bookkeeping (a folder without round.json, the start, has none: round 0)."""
+    sol = read_solution(folder / "solution.npz")
+    info = read_json(folder / "round.json") if (folder / "round.json").is_file() else {}
     problem, terms = walking.declare(model, n_nodes=len(sol["t"]), substeps=solution_substeps(sol),
                                      step_length=step_length, effort=effort, weights=weights)
     shooting = MultipleShooting(problem, threads=1)
@@ -37,12 +40,15 @@ def round_row(model, folder: Path, *, effort: str, weights, step_length: float) 
     fine = replay(model, sol, max_speed.REPLAY_SUBSTEPS)
     measures = step_measures(model, sol, fine)
     restoration = info.get("restoration") or {}
-    return {"round": int(folder.name[5:]), "objective": info["objective"], "terms": values,
+    return {"round": int(folder.name[5:]) if info else 0, "terms": values,
+            "objective": info["objective"] if info else sum(w * v for w, v in zip(weights, values.values())),
             "stride_length": measures["stride_length"], "stride_frequency": measures["stride_frequency"],
             "peak_grf_bw": measures["peak_grf_bw"], "metabolic_rate": walking.metabolic_rate(model, sol, fine),
-            "feasible": bool(info["feasible"]), "max_defect": info["max_defect"], "iterations": info["iterations"],
-            "restoration_iterations": restoration.get("iterations"), "status": info["status"],
-            "substeps": int(solution_substeps(sol).sum()), "wall_time": info["wall_time"]}
+            "feasible": bool((info or read_json(folder / "stage.json"))["feasible"]),
+            "max_defect": info.get("max_defect"),
+            "iterations": info.get("iterations", 0), "restoration_iterations": restoration.get("iterations"),
+            "status": info.get("status", "start"), "substeps": int(solution_substeps(sol).sum()),
+            "wall_time": info.get("wall_time", 0.0)}
 
 
 def main() -> None:
@@ -66,7 +72,7 @@ def main() -> None:
     rows = []
     print(f"{'round':>5} {'J':>8} {'effort':>8} {'SL [m]':>7} {'SF [Hz]':>7} {'GRF [BW]':>8} {'met [W/kg]':>10} "
           f"{'iters':>5} {'restor.':>7} {'time [s]':>8}  status")
-    for folder in folders:
+    for folder in [args.out / "start", *folders]:
         r = round_row(model, folder, effort=effort, weights=weights, step_length=step_length)
         rows.append(r)
         print(f"{r['round']:>5} {r['objective']:>8.4f} {r['terms']['effort']:>8.4f} {r['stride_length']:>7.3f} "
