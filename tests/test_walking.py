@@ -363,10 +363,12 @@ def test_rounds_go_on_from_each_end_with_walkings_own_solver(tmp_path, monkeypat
     seen = []
 
     def optimiser(shooting, guess, *, settings, iterations, folder, label, wall_time, solver, optimiser, ascent,
-                  **_):
+                  objectives=None, infeasible=(), **_):
         seen.append((label, folder.name, guess.final_time, wall_time, solver, ascent, iterations, optimiser))
         shorter = Guess(0.99 * guess.final_time, guess.states, guess.controls)
-        info = {"objective": 1.0 - 0.1 * len(seen), "status": "wall time", "iterations": 3, "feasible": True,
+        k = int(folder.name[5:])  # the round
+        objective = 1.0 - 0.1 * k if objectives is None else objectives[k - 1]
+        info = {"objective": objective, "status": "wall time", "iterations": 3, "feasible": k not in infeasible,
                 "ipopt_converged": False, "fslp": None, **max_speed.step_record(shooting, shorter),
                 "wall_time": 10.0}
         return solution_arrays(shooting, shooting.scale(shooting.pack(shorter.final_time, shorter.states,
@@ -391,5 +393,20 @@ def test_rounds_go_on_from_each_end_with_walkings_own_solver(tmp_path, monkeypat
     assert [s[1] for s in seen] == ["round3"] and seen[0][2] == pytest.approx(sol["t"][-1])
     assert len(info3["rounds"]) == 3
     assert max_speed.rounds_finished(info3, 3) and not max_speed.rounds_finished(info3, 4)
+    assert info3["end_round"] == 3
+
+    seen.clear()  # a round worse than an earlier one (its re-seat cost more than it gained): the end is the best
+    monkeypatch.setattr(max_speed, "optimise_stage", partial(optimiser, objectives=[0.9, 0.95, 0.97]))
+    best, worse = walking.run_rounds(model, guess, build, settings=replace(settings, rounds=3),
+                                     folder=tmp_path / "worse", threads=1, resume=False, label="activation_100")
+    assert worse["end_round"] == 1 and worse["objective"] == 0.9 and len(worse["rounds"]) == 3
+    assert best["t"][-1] == pytest.approx(0.99 * guess.final_time)  # round 1's end ...
+    assert seen[2][2] == pytest.approx(0.99 ** 2 * guess.final_time)  # ... though round 3 went on from round 2's
+
+    seen.clear()  # an infeasible round stops the rounds, and the end is the best feasible one before it
+    monkeypatch.setattr(max_speed, "optimise_stage", partial(optimiser, infeasible=(2,)))
+    _, stopped = walking.run_rounds(model, guess, build, settings=replace(settings, rounds=3),
+                                    folder=tmp_path / "infeasible", threads=1, resume=False, label="activation_100")
+    assert len(seen) == 2 and stopped["feasible"] and stopped["end_round"] == 1
     with pytest.raises(ValueError, match="rounds >= 1"):
         replace(walking.QUICK, rounds=0)

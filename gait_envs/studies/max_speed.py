@@ -1211,10 +1211,13 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
     last round's (its BFGS blocks, scale and multipliers, from that round's FSLP checkpoint;
     ``fslp.read_hessian``), not afresh; the first round's from ``hessian_start`` where
     given (another run's end: ``sprint_checkpoint``).  They stop after an end that is not feasible, or
-    first-order optimal (FSLP), or converged (IPOPT).  The info is the last round's, with ``iterations``
-    and ``wall_time`` summed over the rounds and ``rounds``, a record of each."""
+    first-order optimal (FSLP), or converged (IPOPT).  The end is the best feasible round's (lowest
+    objective; the last round's where none is better or none is feasible), though each round goes on from
+    the last: a re-seat can cost more than a round gains (a scratch eighth round after
+    results/walking-s36-rounds' seven: J 0.427 -> 0.513 before its IPOPT).  The info is the end's, with ``iterations`` and ``wall_time`` summed
+    over the rounds, ``rounds``, a record of each, and ``end_round``, which one it is."""
     n_nodes, many = settings.nodes, settings.sprint_rounds > 1
-    records, sol, info, hessian = [], None, None, hessian_start
+    records, sol, info, hessian, best = [], None, None, hessian_start, None
     for k in range(settings.sprint_rounds):
         where = folder / f"round{k + 1}" if many else folder
         done = where / "round.json"
@@ -1246,14 +1249,20 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
                         "substeps": int(np.sum(solution_substeps(sol))), "timestep": info["timestep"],
                         "timestep_max": info["timestep_max"], "rk4_stability_ratio": info["rk4_stability_ratio"],
                         "wall_time": info["wall_time"]})
-        guess = solution_guess(sol)
+        if info["feasible"] and (best is None or info["objective"] < best[1]["objective"]):
+            best = (sol, info, k + 1)
+        guess = solution_guess(sol)  # the next round goes on from the last end (from an earlier, better one it
+        # would repeat the round after that one: the same end on the same re-derived steps)
         checkpoint = where / FSLP_CHECKPOINT
         if settings.sprint_optimiser == "fsqp" and checkpoint.is_file():  # the next round's steps are re-derived
             hessian = read_hessian(checkpoint, same_discretisation=False)
         if not info["feasible"] or info["ipopt_converged"] or (info["fslp"] or {}).get("first_order_optimal"):
             break
+    end_round = len(records)
+    if best is not None and (not info["feasible"] or best[1]["objective"] < info["objective"]):
+        sol, info, end_round = best
     return sol, info | {"iterations": sum(r["iterations"] for r in records),
-                        "wall_time": sum(r["wall_time"] for r in records), "rounds": records}
+                        "wall_time": sum(r["wall_time"] for r in records), "rounds": records, "end_round": end_round}
 
 
 def sprint_checkpoint(out: Path) -> Path | None:
