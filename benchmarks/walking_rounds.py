@@ -21,8 +21,7 @@ from gait_envs.studies.walking_terms import term_values
 
 def round_folders(out: Path) -> list[Path]:
     """OUT/run/round<k>/ that hold a finished round, in order."""
-    found = [p for p in (out / "run").glob("round*") if p.name[5:].isdigit() and (p / "round.json").is_file()]
-    return sorted(found, key=lambda p: int(p.name[5:]))
+    return [p for p in max_speed.round_folders(out / "run") if (p / "round.json").is_file()]
 
 
 def round_row(model, folder: Path, *, effort: str, weights, step_length: float) -> dict:

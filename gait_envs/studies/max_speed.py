@@ -1205,8 +1205,8 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
     its steps are derived from the same end).  Each round's FSLP starts at ``ascent.radius``, not at the
     radius the last one ended with: a small first step wins back what re-seating the start on its new
     steps cost, and larger first LPs failed their projections ("Session 32").  Each round's record has its
-    ``objective``, and with ``objective_is_speed`` (eq. 5.14's, minus the speed) its ``speed``.  With several rounds,
-    FSLP ends a round early where its iterate's RK4 steps come within ``RESTEP_RATIO`` of their
+    ``objective``, and with ``objective_is_speed`` (eq. 5.14's, minus the speed) its ``speed``.  With several
+    rounds, FSLP ends a round early where its iterate's RK4 steps come within ``RESTEP_RATIO`` of their
     stability limit (``restep_stop``).  With fsqp each round's quasi-Newton Hessian starts from the
     last round's (its BFGS blocks, scale and multipliers, from that round's FSLP checkpoint;
     ``fslp.read_hessian``), not afresh; the first round's from ``hessian_start`` where
@@ -1214,8 +1214,9 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
     first-order optimal (FSLP), or converged (IPOPT).  The end is the best feasible round's (lowest
     objective; the last round's where none is better or none is feasible), though each round goes on from
     the last: a re-seat can cost more than a round gains (a scratch eighth round after
-    results/walking-s36-rounds' seven: J 0.427 -> 0.513 before its IPOPT).  The info is the end's, with ``iterations`` and ``wall_time`` summed
-    over the rounds, ``rounds``, a record of each, and ``end_round``, which one it is."""
+    results/walking-s36-rounds' seven: J 0.427 -> 0.513 before its IPOPT).  The info is the end's, with
+    ``iterations`` and ``wall_time`` summed over the rounds, ``rounds``, a record of each, and
+    ``end_round``, which one it is."""
     n_nodes, many = settings.nodes, settings.sprint_rounds > 1
     records, sol, info, hessian, best = [], None, None, hessian_start, None
     for k in range(settings.sprint_rounds):
@@ -1249,8 +1250,8 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
                         "substeps": int(np.sum(solution_substeps(sol))), "timestep": info["timestep"],
                         "timestep_max": info["timestep_max"], "rk4_stability_ratio": info["rk4_stability_ratio"],
                         "wall_time": info["wall_time"]})
-        if info["feasible"] and (best is None or info["objective"] < best[1]["objective"]):
-            best = (sol, info, k + 1)
+        if info["feasible"] and (best is None or info["objective"] <= best[1]["objective"]):
+            best = (sol, info, k + 1)  # the latest of equals: the last round where none is better
         guess = solution_guess(sol)  # the next round goes on from the last end (from an earlier, better one it
         # would repeat the round after that one: the same end on the same re-derived steps)
         checkpoint = where / FSLP_CHECKPOINT
@@ -1259,10 +1260,15 @@ def sprint_rounds(model, guess: Guess, build, *, settings: ChainSettings, folder
         if not info["feasible"] or info["ipopt_converged"] or (info["fslp"] or {}).get("first_order_optimal"):
             break
     end_round = len(records)
-    if best is not None and (not info["feasible"] or best[1]["objective"] < info["objective"]):
+    if best is not None:
         sol, info, end_round = best
     return sol, info | {"iterations": sum(r["iterations"] for r in records),
                         "wall_time": sum(r["wall_time"] for r in records), "rounds": records, "end_round": end_round}
+
+
+def round_folders(folder: Path) -> list[Path]:
+    """``sprint_rounds``' folder/round<k>/ in round order (round10 after round9)."""
+    return sorted((p for p in Path(folder).glob("round*") if p.name[5:].isdigit()), key=lambda p: int(p.name[5:]))
 
 
 def sprint_checkpoint(out: Path) -> Path | None:
@@ -1270,7 +1276,7 @@ def sprint_checkpoint(out: Path) -> Path | None:
     (OUT/sprint/round<k>/, or OUT/sprint/ for a stage of one round); None where there is none (an
     IPOPT stage, or checkpoints not kept)."""
     sprint = Path(out) / "sprint"
-    rounds = sorted((p for p in sprint.glob("round*") if p.name[5:].isdigit()), key=lambda p: int(p.name[5:]))
+    rounds = round_folders(sprint)
     checkpoint = (rounds[-1] if rounds else sprint) / FSLP_CHECKPOINT
     return checkpoint if checkpoint.is_file() else None
 
