@@ -324,7 +324,11 @@ class StageDriver:
         """Is the solution's t_f feasible for finer dynamics?  Newton-projects it, t_f held, onto
         RK4 at <= ``max_timestep`` in every interval, or at the given ``substeps`` (one count or
         one per interval; a coarse step may leave stiff contact unresolved, so an optimum could
-        exploit integration error)."""
+        exploit integration error).  Where Newton stalls short of the tolerance (its halved steps
+        no longer cut the largest violation: walking's activation (1,0,0) end stopped at 1.6e-7
+        against 1e-7), Levenberg-Marquardt goes on from its best point (``restore_then_project``, at
+        most ``max_iterations`` each); ``restored`` says so, and ``max_state_change`` is how far
+        the feasible node states lie from the solution's [physical units]."""
         if (max_timestep is None) == (substeps is None):
             raise ValueError("verify needs exactly one of max_timestep and substeps")
         guess = solution_guess(solution)
@@ -337,11 +341,20 @@ class StageDriver:
             initial = float(np.max(np.abs(shooting.defects(w))))
             result = project(shooting, w, tolerance=self.projection_tolerance, max_iterations=max_iterations,
                              verbose=False)
+            restored = not result.converged and np.isfinite(result.max_defect)
+            if restored:
+                newton = result
+                result = restore_then_project(shooting, newton.w, tolerance=self.projection_tolerance,
+                                              iterations=max_iterations, verbose=False)
+                result = replace(result, iterations=newton.iterations + result.iterations)
+            change = np.max(np.abs(shooting.unpack(shooting.unscale(result.w))[1] - guess.states))
         finally:
             shooting.close()
-        print(f"verification at {shooting.timestep(tf) * 1e3:.3f} ms: defect {initial:.2e} -> {result.max_defect:.2e} "
+        print(f"verification at {shooting.timestep(tf) * 1e3:.3f} ms: defect {initial:.2e} -> {result.max_defect:.2e}"
+              f"{' (Newton, then Levenberg-Marquardt)' if restored else ''} "
               f"({'feasible' if result.converged else 'not feasible'}, t_f {tf:.4f} s held)", flush=True)
         report = {"timestep": shooting.timestep(tf), "substeps": substeps, "initial_max_defect": initial,
                   "converged": bool(result.converged), "max_defect": float(result.max_defect),
-                  "iterations": int(result.iterations), "wall_time": time.perf_counter() - start}
+                  "iterations": int(result.iterations), "restored": bool(restored),
+                  "max_state_change": float(change), "wall_time": time.perf_counter() - start}
         return Verification(report, solution_arrays(shooting, result.w) if result.converged else None)

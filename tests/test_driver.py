@@ -146,6 +146,40 @@ def test_verification_and_read_outs_of_the_optimum(tmp_path):
     solved.shooting.close()
 
 
+def test_a_verification_newton_cannot_finish_goes_on_by_levenberg_marquardt(tmp_path, monkeypatch):
+    """Where the verification's Newton projection stalls (as at walking's activation (1,0,0) end:
+    1.6e-7 against 1e-7), Levenberg-Marquardt goes on from Newton's best point and reaches the
+    finer step's constraints; the report says so and how far the node states moved, which is
+    about the size of the bump (node 10's speed off by 1e-3 m/s) and zero where Newton finishes."""
+    import gait_envs.optimizers.driver as driver_module
+    from gait_envs.optimizers.feasibility import Projection
+
+    driver = point_mass_driver()
+    solved = driver.solve(guess(), settings(), out=tmp_path)
+    sol = solution_arrays(solved.shooting, solved.w)
+    solved.shooting.close()
+    plain = driver.verify(sol, max_timestep=MAX_TIMESTEP / 2).report
+    assert plain["converged"] and not plain["restored"] and plain["max_state_change"] < 1e-9
+    sol["qvel"][10] += 1e-3
+    stalls = []
+
+    def newton_stalls(shooting_, w, **kwargs):
+        stalls.append(1)
+        return Projection(w, float(np.max(np.abs(shooting_.defects(w)))), 0.0, 2, False)
+
+    monkeypatch.setattr(driver_module, "project", newton_stalls)
+    check = driver.verify(sol, max_timestep=MAX_TIMESTEP / 2)
+    report = check.report
+    assert stalls == [1] and report["restored"] and report["converged"] and report["max_defect"] <= 1e-9
+    assert report["initial_max_defect"] > 1e-5 and 1e-5 < report["max_state_change"] <= 2e-3
+    assert report["iterations"] >= 3  # Newton's 2, then at least one Levenberg-Marquardt step
+    assert np.max(replay_defects(driver.build(n_nodes=2, substeps=1, final_time_max=1.0).model, check.solution)) < 1e-8
+    monkeypatch.setattr(driver_module, "restore_then_project",
+                        lambda shooting_, w, **kwargs: Projection(w, 1e-4, 0.0, 5, False))
+    failed = driver.verify(sol, max_timestep=MAX_TIMESTEP / 2)
+    assert failed.solution is None and failed.report["restored"] and not failed.report["converged"]
+
+
 def test_a_last_iterate_newton_cannot_project_is_restored_before_the_candidates(monkeypatch):
     """When Newton's projection fails from IPOPT's last iterate (as on the walking problem, whose
     iterates stay 1e-2 off the constraints), ``restoration_iterations`` restore that iterate by
