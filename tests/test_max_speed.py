@@ -528,6 +528,8 @@ def test_quick_variant_reports_what_it_got(quick_run, model):
     for name in ("fig5-1_kinematics_kinetics.png", "fig5-2_activations.png", "fig5-3_energy_power.png",
                  "stick_figure.png", "walk/solution.npz", "run/solution.npz", "sprint/solution.npz"):
         assert (out / name).is_file(), name
+    assert summary["figures"] == ["fig5-1_kinematics_kinetics.png", "fig5-2_activations.png",
+                                  "fig5-3_energy_power.png", "stick_figure.png"]  # names in OUT
 
 
 def test_quick_variant_resumes_from_its_stages(quick_run, capsys):

@@ -242,8 +242,10 @@ def test_quick_sweep_resumes_the_chain_and_tabulates(quick_run, capsys):
     assert row["weights"] == [1.0, 0.0, 1.0] and row["stride_frequency"] > 0
     case = json.loads((out / "runs" / "activation_101" / "summary.json").read_text())
     assert case["speed"] == pytest.approx(walking.SPEED, abs=1e-6) and case["iterations"] == 0
-    assert all((out / f).is_file() for f in ("fig4-1_stride.png", "fig4-2_kinematics_kinetics.png",
-                                             "fig4-8_metabolic_rate.png"))
+    # the figures are named as files in their folder, so a results folder can move
+    assert {"fig4-1_stride.png", "fig4-2_kinematics_kinetics.png", "fig4-8_metabolic_rate.png"} <= set(summary["figures"])
+    assert case["figures"] and all((out / "runs" / "activation_101" / f).is_file() for f in case["figures"])
+    assert all((out / f).is_file() for f in summary["figures"])
     start = read_solution(out / "start" / "solution.npz")  # the case started from the start stage as continued
     assert case["objective_terms"]["start"]["trunk"] == pytest.approx(
         np.mean(np.degrees(start["qpos"][:, 2]) ** 2), rel=1e-9)

@@ -1692,7 +1692,7 @@ def report(model, sol: dict, *, build, threads: int, out: Path, quick: bool, sta
     measures = step_measures(model, sol, fine)
     audit = loophole_audit(model, fine)
     write_solution(out / "solution.npz", model=MUSCULO_BIPED, **{k: sol[k] for k in ("t", "qpos", "qvel", "act", "ctrl", "timestep")})
-    figures = [str(p) for p in write_all(out, model=model, sol=sol, fine=fine)]
+    figures = [p.name for p in write_all(out, model=model, sol=sol, fine=fine)]
     iterations = sum(int(stages[k].get("iterations", 0)) for k in ("run", "flight", "sprint") if k in stages)
     summary = {
         "study": "max-speed",

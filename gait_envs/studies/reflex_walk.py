@@ -200,7 +200,7 @@ def run(args: argparse.Namespace) -> dict:
     figures = []
     strikes = stance_starts(traj["t"][:-1], traj["grf"][:, 1, 1], body_weight)
     if len(strikes) >= 2:
-        figures = [str(p) for p in plot_cycle(traj, (strikes[-2], strikes[-1]), model=model,
+        figures = [p.name for p in plot_cycle(traj, (strikes[-2], strikes[-1]), model=model,
                                               body_weight=body_weight, out=out)]
     clearance = swing_clearance(model, traj, body_weight=body_weight, settle=min(5.0, 0.3 * walked))
     gravity = -float(model.opt.gravity[2])

@@ -469,7 +469,7 @@ def run(args: argparse.Namespace) -> dict:
     summary = _summary(args.sweep, nominal, records, cov, quick=bool(args.quick),
                        wall_time=time.perf_counter() - start, backend=args.backend, workers=args.workers)
     summary["hessian_start"] = args.hessian_start
-    summary["figures"] = [str(p) for p in _figures(out, args.sweep, summary)]
+    summary["figures"] = [p.name for p in _figures(out, args.sweep, summary)]
     write_json(out / "summary.json", summary)
     atomic_write(out / "summary.md", lambda fh: fh.write(table(summary).encode()))
     return summary

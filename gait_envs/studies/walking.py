@@ -306,7 +306,7 @@ def report(model, sol: dict, start_sol: dict, *, effort: str, weights, step_leng
         "timestep_max": float(np.max(sol["timestep"])),
         "iterations": int(info["iterations"]), "stage": info, "wall_time": wall_time,
         "audit": loophole_audit(model, fine), "active_bounds": bounds, "active_constraints": constraints,
-        "experiment": EXPERIMENT, "units": UNITS, "figures": [str(p) for p in figures],
+        "experiment": EXPERIMENT, "units": UNITS, "figures": [p.name for p in figures],
     }
 
 
@@ -378,7 +378,7 @@ def run_all(args: argparse.Namespace, settings: WalkingSettings) -> dict:
     summary = {"study": "walking", "quick": bool(args.quick), "speed": SPEED, "runs": rows,
                "experiment": EXPERIMENT, "thesis": THESIS, "units": UNITS, "wall_time": time.perf_counter() - clock,
                "settings": None if args.tabulate else asdict(settings), "tabulated": bool(args.tabulate)}
-    summary["figures"] = [str(p) for p in _overview_figures(out, rows)]
+    summary["figures"] = [p.name for p in _overview_figures(out, rows)]
     write_json(out / "summary.json", summary)
     return summary
 
