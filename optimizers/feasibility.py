@@ -25,6 +25,7 @@ MAX_HALVINGS = 8  # step halvings before the projection gives up
 LM_DAMPING = 1e-6  # restore: initial Levenberg-Marquardt damping (scaled units)
 LM_RETRIES = 12  # restore: damping increases (x 2, 4, 8, ...: at most 2^78) before it gives up
 LM_MIN_GAIN = 1e-3  # restore: least gain ratio (actual over predicted fall of |r|^2) of an accepted step
+FINISH_ITERATIONS = 5  # restore_then_project: Levenberg-Marquardt iterations after a stalled Newton projection
 ACTIVE_SET_PASSES = 4  # restore: step recomputations holding the variables it pushes through a bound
 
 
@@ -209,13 +210,29 @@ def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance
                          verbose: bool = True, deadline: float | None = None) -> Projection:
     """``restore`` (at most ``iterations``), then ``project`` from its end if it stopped short:
     Levenberg-Marquardt reaches the region where Newton's steps converge, Newton finishes there.
-    Neither starts an iteration after ``deadline``."""
+    Where Newton stalls too (its steps hold every variable on a bound, so near an end with
+    activations at their floor they may not cut the largest violation: a walking round's re-seat
+    stopped so at 2.5e-7 against 1e-7), ``restore`` goes on from the better of the two ends for at
+    most ``FINISH_ITERATIONS``; its active set frees the variables its step moves inwards.  The
+    best of the three ends is returned.  None starts an iteration after ``deadline``."""
     restored = restore(shooting, w, tolerance=tolerance, max_iterations=iterations, verbose=verbose, deadline=deadline)
     if restored.converged:
         return restored
     projected = project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose,
                         deadline=deadline)
-    return replace(projected, iterations=restored.iterations + projected.iterations)
+    projected = replace(projected, iterations=restored.iterations + projected.iterations)
+    if projected.converged or not np.isfinite(_worst(projected)) or past(deadline):
+        return projected
+    start = projected if _worst(projected) <= _worst(restored) else restored
+    finished = restore(shooting, start.w, tolerance=tolerance, max_iterations=FINISH_ITERATIONS, verbose=verbose,
+                       deadline=deadline)
+    finished = replace(finished, iterations=projected.iterations + finished.iterations)
+    return finished if finished.converged or _worst(finished) <= _worst(start) else replace(
+        start, iterations=finished.iterations)
+
+
+def _worst(p: Projection) -> float:
+    return max(p.max_defect, p.max_violation)
 
 
 def reseat(shooting: MultipleShooting, w: np.ndarray, columns, *, sweeps: int = 2) -> np.ndarray:

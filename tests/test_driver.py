@@ -254,3 +254,36 @@ def test_a_passed_deadline_stops_the_projection_and_the_candidates():
     assert project_result(shooting, result, tolerance=1e-9, restoration_iterations=20, deadline=gone) is None
     assert project_result(shooting, result, tolerance=1e-9, restoration_iterations=20, deadline=ahead).converged
     shooting.close()
+
+
+def test_where_newton_stalls_after_the_restoration_levenberg_marquardt_finishes(monkeypatch):
+    """``restore_then_project``: a restoration cut short (no iterations here), then a Newton
+    projection that stalls (as from a walking round's re-seat at 2.5e-7, activations on their
+    floor), is finished by at most ``FINISH_ITERATIONS`` more Levenberg-Marquardt iterations from
+    the better end; without them, or past the deadline, the better unfinished end comes back."""
+    from gait_envs.optimizers import feasibility
+
+    driver = point_mass_driver()
+    shooting = driver.transcribe(n_nodes=N_NODES, substeps=1, final_time_max=3.0)
+    bumped = shooting.unscale(shooting.check_guess(guess()))
+    bumped[1 + shooting.nx:1 + 2 * shooting.nx] += 0.2  # node 1 off
+    last = shooting.scale(bumped)
+    newton = []
+
+    def stalls(shooting_, w, **kwargs):
+        newton.append(1)
+        return feasibility.Projection(w, float(np.max(np.abs(shooting_.defects(w)))), 0.0, 3, False)
+
+    monkeypatch.setattr(feasibility, "project", stalls)
+    finished = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=0, verbose=False)
+    assert newton == [1] and finished.converged and finished.max_defect <= 1e-9
+    assert 3 < finished.iterations <= 3 + feasibility.FINISH_ITERATIONS
+    monkeypatch.setattr(feasibility, "FINISH_ITERATIONS", 0)
+    kept = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=0, verbose=False)
+    bump = float(np.max(np.abs(shooting.defects(last))))
+    assert not kept.converged and kept.max_defect == pytest.approx(bump) and bump > 0.1 and np.array_equal(kept.w, last)
+    monkeypatch.setattr(feasibility, "FINISH_ITERATIONS", 5)
+    gone = time.perf_counter() - 1.0
+    late = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=5, verbose=False, deadline=gone)
+    assert not late.converged and late.iterations == 3 and np.array_equal(late.w, last)
+    shooting.close()
