@@ -29,8 +29,7 @@ def round_row(model, folder: Path, *, effort: str, weights, step_length: float) 
     bookkeeping (a folder without round.json, the start, has none: round 0)."""
     sol = read_solution(folder / "solution.npz")
     info = read_json(folder / "round.json") if (folder / "round.json").is_file() else {}
-    problem, terms = walking.declare(model, n_nodes=len(sol["t"]), substeps=solution_substeps(sol),
-                                     step_length=step_length, effort=effort, weights=weights)
+    problem, terms = walking.declared_at(model, sol, step_length=step_length, effort=effort, weights=weights)
     shooting = MultipleShooting(problem, threads=1)
     try:
         values = term_values(terms, shooting, shooting.check_guess(solution_guess(sol), tolerance=1e-6))
@@ -67,7 +66,7 @@ def main() -> None:
         parser.error(f"{args.out / 'run'} holds no finished round (round<k>/round.json): was it run with --rounds?")
     model = walking.walking_model()
     start = read_solution(args.out / "start" / "solution.npz")
-    step_length = float(start["qpos"][-1, 0] - start["qpos"][0, 0])  # as walking.optimise declares the bounds
+    step_length = walking.bounds_step_length(start)
     rows = []
     print(f"{'round':>5} {'J':>8} {'effort':>8} {'SL [m]':>7} {'SF [Hz]':>7} {'GRF [BW]':>8} {'met [W/kg]':>10} "
           f"{'iters':>5} {'restor.':>7} {'time [s]':>8}  status")

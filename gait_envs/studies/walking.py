@@ -160,6 +160,17 @@ def declare(model, *, n_nodes: int, substeps: int, step_length: float, effort: s
     return problem, add_walking_objective(problem, effort, weights)
 
 
+def declared_at(model, sol: dict, *, step_length: float, effort: str, weights) -> tuple[ShootingProblem, dict]:
+    """``declare``'s problem and terms at ``sol``'s nodes and RK4 steps: the one it was solved on."""
+    return declare(model, n_nodes=len(sol["t"]), substeps=solution_substeps(sol), step_length=step_length,
+                   effort=effort, weights=weights)
+
+
+def bounds_step_length(start_sol: dict) -> float:
+    """The step length Appendix B's x bounds are drawn from (x up to twice it): the start stage's."""
+    return float(start_sol["qpos"][-1, 0] - start_sol["qpos"][0, 0])
+
+
 def start_problem(model, *, n_nodes: int, substeps: int, speed: float, stride_frequency: float) -> ShootingProblem:
     """A continuation step of the start stage: the walking constraints at ``speed`` with t_f
     fixed at 1/(2 ``stride_frequency``); eps1 as the objective (the stage does not optimise it)."""
@@ -207,7 +218,7 @@ def optimise(start_sol: dict, *, effort: str, weights, settings: WalkingSettings
     model = walking_model()
     weights = tuple(float(w) for w in weights)
     name = case_name(effort, weights)
-    step_length = float(start_sol["qpos"][-1, 0] - start_sol["qpos"][0, 0])
+    step_length = bounds_step_length(start_sol)
     build = partial(_factory, model, effort=effort, weights=weights, step_length=step_length)
     guess = solution_guess(start_sol)
 
@@ -266,8 +277,7 @@ def report(model, sol: dict, start_sol: dict, *, effort: str, weights, step_leng
 
     n = len(sol["t"])
     substeps = solution_substeps(sol)
-    problem, terms = declare(model, n_nodes=n, substeps=substeps, step_length=step_length, effort=effort,
-                             weights=weights)
+    problem, terms = declared_at(model, sol, step_length=step_length, effort=effort, weights=weights)
     shooting = MultipleShooting(problem, threads=threads)
     try:
         w = shooting.check_guess(solution_guess(sol), tolerance=1e-6)
