@@ -213,18 +213,20 @@ def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance
     Where Newton stalls too (its steps hold every variable on a bound, so near an end with
     activations at their floor they may not cut the largest violation: a walking round's re-seat
     stopped so at 2.5e-7 against 1e-7), ``restore`` goes on from the better of the two ends for at
-    most ``FINISH_ITERATIONS``; its active set frees the variables its step moves inwards.  The
-    best of the three ends is returned.  None starts an iteration after ``deadline``."""
+    most ``FINISH_ITERATIONS`` (and at most ``iterations``: no iterations asked, none run); its
+    active set frees the variables its step moves inwards.  The best of the three ends is returned.
+    None starts an iteration after ``deadline``."""
     restored = restore(shooting, w, tolerance=tolerance, max_iterations=iterations, verbose=verbose, deadline=deadline)
     if restored.converged:
         return restored
     projected = project(shooting, restored.w, tolerance=tolerance, max_iterations=iterations, verbose=verbose,
                         deadline=deadline)
     projected = replace(projected, iterations=restored.iterations + projected.iterations)
-    if projected.converged or not np.isfinite(_worst(projected)) or past(deadline):
+    finish = min(FINISH_ITERATIONS, iterations)
+    if projected.converged or not finish or not np.isfinite(_worst(projected)) or past(deadline):
         return projected
     start = projected if _worst(projected) <= _worst(restored) else restored
-    finished = restore(shooting, start.w, tolerance=tolerance, max_iterations=FINISH_ITERATIONS, verbose=verbose,
+    finished = restore(shooting, start.w, tolerance=tolerance, max_iterations=finish, verbose=verbose,
                        deadline=deadline)
     finished = replace(finished, iterations=projected.iterations + finished.iterations)
     return finished if finished.converged or _worst(finished) <= _worst(start) else replace(

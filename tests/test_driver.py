@@ -257,10 +257,11 @@ def test_a_passed_deadline_stops_the_projection_and_the_candidates():
 
 
 def test_where_newton_stalls_after_the_restoration_levenberg_marquardt_finishes(monkeypatch):
-    """``restore_then_project``: a restoration cut short (no iterations here), then a Newton
+    """``restore_then_project``: a restoration cut short (here it stops at once), then a Newton
     projection that stalls (as from a walking round's re-seat at 2.5e-7, activations on their
-    floor), is finished by at most ``FINISH_ITERATIONS`` more Levenberg-Marquardt iterations from
-    the better end; without them, or past the deadline, the better unfinished end comes back."""
+    floor), is finished by at most min(``FINISH_ITERATIONS``, ``iterations``) more
+    Levenberg-Marquardt iterations from the better end; without them (none asked, or past the
+    deadline) the better unfinished end comes back."""
     from gait_envs.optimizers import feasibility
 
     driver = point_mass_driver()
@@ -268,22 +269,36 @@ def test_where_newton_stalls_after_the_restoration_levenberg_marquardt_finishes(
     bumped = shooting.unscale(shooting.check_guess(guess()))
     bumped[1 + shooting.nx:1 + 2 * shooting.nx] += 0.2  # node 1 off
     last = shooting.scale(bumped)
-    newton = []
+    bump = float(np.max(np.abs(shooting.defects(last))))
+    calls, real_restore = [], feasibility.restore
 
     def stalls(shooting_, w, **kwargs):
-        newton.append(1)
+        calls.append("newton")
         return feasibility.Projection(w, float(np.max(np.abs(shooting_.defects(w)))), 0.0, 3, False)
 
+    def cut_short_first(shooting_, w, **kwargs):
+        calls.append(f"restore {kwargs['max_iterations']}")
+        if len(calls) == 1:
+            return feasibility.Projection(w, float(np.max(np.abs(shooting_.defects(w)))), 0.0, 0, False)
+        return real_restore(shooting_, w, **kwargs)
+
     monkeypatch.setattr(feasibility, "project", stalls)
-    finished = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=0, verbose=False)
-    assert newton == [1] and finished.converged and finished.max_defect <= 1e-9
+    monkeypatch.setattr(feasibility, "restore", cut_short_first)
+    finished = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=8, verbose=False)
+    assert calls == ["restore 8", "newton", f"restore {feasibility.FINISH_ITERATIONS}"]
+    assert finished.converged and finished.max_defect <= 1e-9
     assert 3 < finished.iterations <= 3 + feasibility.FINISH_ITERATIONS
-    monkeypatch.setattr(feasibility, "FINISH_ITERATIONS", 0)
-    kept = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=0, verbose=False)
-    bump = float(np.max(np.abs(shooting.defects(last))))
-    assert not kept.converged and kept.max_defect == pytest.approx(bump) and bump > 0.1 and np.array_equal(kept.w, last)
-    monkeypatch.setattr(feasibility, "FINISH_ITERATIONS", 5)
+    calls.clear()
+    fewer = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=2, verbose=False)
+    assert calls == ["restore 2", "newton", "restore 2"] and fewer.iterations == 3 + 2
+    assert not fewer.converged and max(fewer.max_defect, fewer.max_violation) < 1e-5 * bump  # two steps, not five
+    calls.clear()
+    monkeypatch.setattr(feasibility, "restore", real_restore)
+    none = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=0, verbose=False)
+    assert calls == ["newton"] and not none.converged and none.max_defect == pytest.approx(bump) and bump > 0.1
+    assert np.array_equal(none.w, last)
+    calls.clear()
     gone = time.perf_counter() - 1.0
     late = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=5, verbose=False, deadline=gone)
-    assert not late.converged and late.iterations == 3 and np.array_equal(late.w, last)
+    assert calls == ["newton"] and not late.converged and late.iterations == 3 and np.array_equal(late.w, last)
     shooting.close()
