@@ -27,6 +27,9 @@ from gait_envs.optimizers.ipopt import SolveResult, SolverOptions, solve
 from gait_envs.optimizers.problem import ShootingProblem
 from gait_envs.optimizers.shooting import Guess, MultipleShooting, solution_arrays, solution_guess
 
+DEADLINE_CONTRACTION = 0.5  # under a deadline, a Newton projection stops once a step cuts the violation by less
+DEADLINE_MIN_NEWTON = 3  # ... but not before this many steps (its first, damped, steps may fall slowly)
+
 
 class ProblemFactory(Protocol):
     """Builds the problem for a node count, RK4 substeps (one count, or one per interval) and an
@@ -124,10 +127,20 @@ def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance
     own: no projection or restoration starts an iteration past it, and the candidates' Newton
     projections come before the last iterate's restoration.  The restored last iterate is the end if
     it converges in time, else the first candidate that projected: a restoration that creeps
-    (walking's metabolic (1,1,1): 1.5e-5 after 180 s) no longer costs the run every candidate."""
+    (walking's metabolic (1,1,1): 1.5e-5 after 180 s) no longer costs the run every candidate.
+    There a Newton projection also stops once a step past the ``DEADLINE_MIN_NEWTON``-th cuts the
+    violation by less than ``DEADLINE_CONTRACTION``: a metabolic round's failed projections (8.9e-7,
+    8.1e-7 against 1e-7) spent up to 30 Jacobians each and left the restoration no time.
+
+    The last iterate's restoration starts from its Newton projection's best point (never worse
+    than the iterate itself), where it is finite: near a stall Levenberg-Marquardt finishes in an
+    iteration or two what it would take 5-15 to redo from the iterate.  A candidate equal to one
+    already tried is skipped."""
+
+    stop = {} if deadline is None else {"contraction": DEADLINE_CONTRACTION, "min_iterations": DEADLINE_MIN_NEWTON}
 
     def newton(w, tf):
-        trial = project(shooting, w, tolerance=tolerance, verbose=False, deadline=deadline)
+        trial = project(shooting, w, tolerance=tolerance, verbose=False, deadline=deadline, **stop)
         print(f"{label}: projecting an iterate at t_f {tf:.4f} s: "
               f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
         return trial
@@ -139,14 +152,22 @@ def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance
               f"{'converged' if trial.converged else f'failed (max defect {trial.max_defect:.1e})'}", flush=True)
         return trial
 
-    tries = [(k, w, shooting.unscale(w)[0]) for k, w in enumerate([result.last_w] + [c.w for c in result.candidates])]
-    tries = [t for t in tries if t[2] <= final_time_limit]
+    tries = []
+    for k, w in enumerate([result.last_w] + [c.w for c in result.candidates]):
+        tf = shooting.unscale(w)[0]
+        if tf <= final_time_limit and not any(np.array_equal(w, t[1]) for t in tries):
+            tries.append((k, w, tf))
     restore_last = bool(restoration_iterations) and bool(tries) and tries[0][0] == 0
+    restore_from = result.last_w  # Newton's best point from the last iterate, once tried
+
+    def newton_best(trial):
+        return trial.w if np.isfinite(max(trial.max_defect, trial.max_violation)) else result.last_w
+
     if deadline is None:  # the last iterate (restored where Newton fails), then each candidate
         for k, w_try, tf in tries:
             trial = newton(w_try, tf)
             if not trial.converged and k == 0 and restore_last:
-                trial = restoration(w_try)
+                trial = restoration(newton_best(trial))
             if trial.converged:
                 return trial
         return None
@@ -159,11 +180,13 @@ def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance
         trial = newton(w_try, tf)
         if trial.converged and k == 0:
             return trial
+        if k == 0:
+            restore_from = newton_best(trial)
         if trial.converged:
             fallback = trial  # a candidate: the last iterate's restoration may still beat it
             break
     if restore_last and not past(deadline):
-        trial = restoration(result.last_w)
+        trial = restoration(restore_from)
         if trial.converged:
             return trial
     return fallback

@@ -227,6 +227,53 @@ def test_a_last_iterate_newton_cannot_project_is_restored_before_the_candidates(
     shooting.close()
 
 
+def test_the_last_iterate_is_restored_from_its_newton_projections_best_point(monkeypatch):
+    """Where Newton's projection of IPOPT's last iterate fails, the restoration starts from
+    Newton's best point, not the iterate again (a metabolic round's Newton reached 8.9e-7 from
+    9.5e-3, and its restoration would have redone that).  Under a deadline each Newton projection
+    also stops on a poor contraction, and a candidate equal to one tried is not tried again."""
+    import gait_envs.optimizers.driver as driver_module
+    from gait_envs.optimizers import SolveResult, project_result
+    from gait_envs.optimizers.feasibility import Projection
+
+    driver = point_mass_driver()
+    shooting = driver.transcribe(n_nodes=N_NODES, substeps=1, final_time_max=3.0)
+    feasible = shooting.unscale(shooting.check_guess(guess()))
+    off, halfway = feasible.copy(), feasible.copy()
+    off[1 + shooting.nx:1 + 2 * shooting.nx] += 0.2
+    halfway[1 + shooting.nx:1 + 2 * shooting.nx] += 0.1
+    last, halfway = shooting.scale(off), shooting.scale(halfway)
+    newton_calls, restored_from = [], []
+
+    def newton_stalls(shooting_, w, **kwargs):
+        newton_calls.append((w.copy(), kwargs))
+        return Projection(halfway if np.array_equal(w, last) else w, 0.1, 0.0, 3, False)
+
+    def restoration(shooting_, w, **kwargs):
+        restored_from.append(w.copy())
+        return Projection(w, 0.0, 0.0, 1, True)
+
+    monkeypatch.setattr(driver_module, "project", newton_stalls)
+    monkeypatch.setattr(driver_module, "restore_then_project", restoration)
+    Candidate = type("Candidate", (), {})
+    same, other = Candidate(), Candidate()
+    same.w, other.w = last.copy(), shooting.check_guess(guess(2.9))
+    result = SolveResult(w=last, status="", success=False, iterations=1, objective=0.0, max_defect=0.2,
+                         max_violation=0.2, wall_time=0.0, history=[], last_w=last, candidates=[same, other])
+    end = project_result(shooting, result, tolerance=1e-9, restoration_iterations=20,
+                         deadline=time.perf_counter() + 600.0)
+    assert end.converged and len(newton_calls) == 2  # the last iterate and the other candidate, not its copy
+    assert np.array_equal(newton_calls[1][0], other.w)
+    assert all(kw["contraction"] == driver_module.DEADLINE_CONTRACTION
+               and kw["min_iterations"] == driver_module.DEADLINE_MIN_NEWTON for _, kw in newton_calls)
+    assert len(restored_from) == 1 and np.array_equal(restored_from[0], halfway)
+    newton_calls.clear(), restored_from.clear()
+    end = project_result(shooting, result, tolerance=1e-9, restoration_iterations=20)
+    assert end.converged and len(newton_calls) == 1 and "contraction" not in newton_calls[0][1]
+    assert np.array_equal(restored_from[0], halfway)
+    shooting.close()
+
+
 def test_a_passed_deadline_stops_the_projection_and_the_candidates():
     """After its ``deadline`` no Newton or Levenberg-Marquardt iteration starts and no further
     candidate is tried: a bumped iterate (node 1 moved) that both reach the constraints from comes
