@@ -133,9 +133,9 @@ def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance
     8.1e-7 against 1e-7) spent up to 30 Jacobians each and left the restoration no time.
 
     The last iterate's restoration starts from its Newton projection's best point (never worse
-    than the iterate itself), where it is finite: near a stall Levenberg-Marquardt finishes in an
-    iteration or two what it would take 5-15 to redo from the iterate.  A candidate equal to one
-    already tried is skipped."""
+    than the iterate itself), where it is finite: Levenberg-Marquardt starts nearer the constraints
+    (walking rounds: 1e-5 to 6e-4 where the iterate is about 1e-2 off; 3-7 iterations to 1e-7).
+    A candidate equal to one already tried is skipped."""
 
     stop = {} if deadline is None else {"contraction": DEADLINE_CONTRACTION, "min_iterations": DEADLINE_MIN_NEWTON}
 
