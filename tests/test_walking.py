@@ -217,6 +217,7 @@ def test_quick_run_meets_the_linear_constraints_and_reports(quick_run, model):
                 "periodicity_violation", "iterations", "wall_time", "max_continuity_violation", "active_bounds"):
         assert key in s
     assert {"effort", "trunk", "grf"} <= set(s["objective_terms"]["end"]) and s["units"]["metabolic_rate"]
+    assert set(walking.MEASURES) <= set(s["units"])  # every gait measure says its unit
     sol = read_solution(out / "solution.npz")
     assert len(sol["t"]) == walking.QUICK.nodes
     assert all((out / f).is_file() for f in ("fig4-6_kinematics_kinetics.png", "fig4-7_activations.png",

@@ -76,8 +76,9 @@ THESIS = {  # §4.3: ranges over the four weight sets of each effort
     "wall_time_h": {"activation": 1.0, "mechanical and metabolic": [1.5, 26.0]},
 }
 UNITS = {
-    "speed": "m/s, (x_n - x_1) / t_f of the hip", "stride_length": "m (two steps)", "stride_frequency": "Hz",
-    "step_time": "s", "peak_grf_bw": "body weights, largest vertical GRF of a foot (fine replay)",
+    "speed": "m/s, (x_n - x_1) / t_f of the hip", "stride_length": "m (two steps)", "step_length": "m",
+    "stride_frequency": "Hz", "step_time": "s", "peak_grf_bw": "body weights, largest vertical GRF of a foot (fine replay)",
+    "touchdowns_per_stride": max_speed.UNITS["touchdowns_per_stride"],
     "metabolic_rate": "W/kg, whole-body Umberger (2010) rate with 1.2 W/kg for non-muscle tissue, mean over the step",
     "trunk_angle_range": "deg from the vertical (min, max), fine replay", "trunk_excursion": "deg, max - min",
     "contact_fraction": "share of the gait cycle one foot is loaded",
