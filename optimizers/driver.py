@@ -161,7 +161,7 @@ def project_result(shooting: MultipleShooting, result: SolveResult, *, tolerance
     restore_from = result.last_w  # Newton's best point from the last iterate, once tried
 
     def newton_best(trial):
-        return trial.w if np.isfinite(max(trial.max_defect, trial.max_violation)) else result.last_w
+        return trial.w if np.isfinite(trial.worst) else result.last_w
 
     if deadline is None:  # the last iterate (restored where Newton fails), then each candidate
         for k, w_try, tf in tries:

@@ -47,6 +47,11 @@ class Projection:
     iterations: int
     converged: bool
 
+    @property
+    def worst(self) -> float:
+        """The larger of the two violations [physical units]."""
+        return max(self.max_defect, self.max_violation)
+
 
 def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 30,
             verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
@@ -82,7 +87,7 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
             if best is None:
                 best = Projection(w.copy(), np.inf, np.inf, iteration, False)  # a diverging simulation
             break
-        if best is None or max(defect, node_violation) < max(best.max_defect, best.max_violation):
+        if best is None or max(defect, node_violation) < best.worst:
             best = Projection(w.copy(), defect, node_violation, iteration, False)
         if verbose:
             print(f"projection {iteration:2d}: max defect {defect:.3e}, node constraints {node_violation:.3e}",
@@ -223,18 +228,14 @@ def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance
                         deadline=deadline)
     projected = replace(projected, iterations=restored.iterations + projected.iterations)
     finish = min(FINISH_ITERATIONS, iterations)
-    if projected.converged or not finish or not np.isfinite(_worst(projected)) or past(deadline):
+    if projected.converged or not finish or not np.isfinite(projected.worst) or past(deadline):
         return projected
-    start = projected if _worst(projected) <= _worst(restored) else restored
+    start = projected if projected.worst <= restored.worst else restored
     finished = restore(shooting, start.w, tolerance=tolerance, max_iterations=finish, verbose=verbose,
                        deadline=deadline)
     finished = replace(finished, iterations=projected.iterations + finished.iterations)
-    return finished if finished.converged or _worst(finished) <= _worst(start) else replace(
+    return finished if finished.converged or finished.worst <= start.worst else replace(
         start, iterations=finished.iterations)
-
-
-def _worst(p: Projection) -> float:
-    return max(p.max_defect, p.max_violation)
 
 
 def reseat(shooting: MultipleShooting, w: np.ndarray, columns, *, sweeps: int = 2) -> np.ndarray:
