@@ -22,7 +22,7 @@ from gait_envs.optimizers.objectives import Variables
 from gait_envs.optimizers.stability import RK4_LIMIT, stiffest_rates
 from gait_envs.studies import max_speed
 from gait_envs.studies.musculo_figures import strides
-from gait_envs.studies.musculo_step import loophole_audit, replay, step_measures, symmetry, touchdowns
+from gait_envs.studies.musculo_step import loophole_audit, replay, step_measures, swing_brush, symmetry, touchdowns
 
 
 @pytest.fixture(scope="module")
@@ -409,6 +409,30 @@ def test_touchdowns_count_landings_per_stride():
     assert touchdowns(relanding, swing) == 2  # lifts and lands again within its stance
     assert touchdowns(np.ones(6, bool), np.ones(6, bool)) == 0  # standing
     assert touchdowns(np.array([0, 0, 0, 0, 1, 1], bool), np.array([1, 1, 0, 0, 0, 0], bool)) == 1  # across steps
+
+
+def test_swing_brush_is_the_loading_outside_a_foots_stance():
+    """A step of 10 ms samples: the right foot stands through it; the left (its mirror in the next
+    step) pushes off, swings, touches the floor for 20 ms with 5 N that brakes by 3 N, and lands
+    at the step's end; the brush is that touch, not the stance that wraps round the stride's end."""
+    t = np.linspace(0.0, 0.1, 11)
+    right = np.tile([10.0, 500.0], (11, 1))
+    left = np.zeros((11, 2))
+    left[:3] = [20.0, 300.0]  # push-off
+    left[5:7] = [-3.0, 5.0]  # the brush: samples 5 and 6, each held 10 ms
+    left[10] = [0.0, 400.0]  # landing (the next step's first sample)
+    brush = swing_brush(t, right, left, weight=100.0)
+    assert brush["brush_time"] == pytest.approx(0.02)
+    assert brush["brush_peak_grf_bw"] == pytest.approx(0.05)
+    assert brush["brush_horizontal_impulse"] == pytest.approx(-0.06)
+    assert touchdowns(right[:, 1] > 1.0, left[:, 1] > 1.0) == 2  # the brush is the second landing
+    left[5:7] = 0.0
+    assert swing_brush(t, right, left, weight=100.0)["brush_time"] == 0.0  # a walk with a clear swing
+    below = left.copy()
+    below[5] = [0.0, 0.5]  # under the 0.01 BW contact threshold: not a loading
+    assert swing_brush(t, right, below, weight=100.0)["brush_peak_grf_bw"] == 0.0
+    standing = swing_brush(t, right, right, weight=100.0)
+    assert standing == {"brush_time": 0.0, "brush_peak_grf_bw": 0.0, "brush_horizontal_impulse": 0.0}
 
 
 def test_audit_reports_the_knee_stop_and_the_velocity_clamp(model):

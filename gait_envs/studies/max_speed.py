@@ -223,6 +223,9 @@ UNITS = {
     "contact_time": "s of one foot's stance per stride", "contact_fraction": "share of the gait cycle one foot is loaded",
     "swing_time": "s of one foot's swing per stride",
     "touchdowns_per_stride": "landings of one foot per stride (a run: 1; a foot that lifts and lands again in stance: 2)",
+    "brush_time": "s per stride one foot is loaded outside its stance (its longest loading): a swinging toe on the floor",
+    "brush_peak_grf_bw": "body weights, largest vertical GRF of those loadings",
+    "brush_horizontal_impulse": "N s, horizontal GRF impulse of those loadings per stride (negative: it brakes)",
     "effective_impulse": "N s, vertical GRF impulse above body weight per stance (Weyand et al. 2000)",
     "propulsive_work": "J, positive joint work while a loaded foot pushes forward (GRF_x > 0), per stance",
     "peak_ankle_power": "W/kg, largest ankle moment x angular velocity / body mass",
@@ -1646,7 +1649,7 @@ def verify_run(model, run_sol: dict, *, threads: int, verify_timestep: float | N
 
 MEASURES = ("speed", "mean_node_hip_speed", "stride_length", "step_length", "stride_frequency", "step_time",
             "peak_grf_bw", "contact_time", "contact_fraction", "swing_time", "effective_impulse", "propulsive_work",
-            "peak_ankle_power", "touchdowns_per_stride")
+            "peak_ankle_power", "touchdowns_per_stride", "brush_time", "brush_peak_grf_bw", "brush_horizontal_impulse")
 
 
 def run_readout(model, run_sol: dict, *, liftoff: float | None = None) -> dict:

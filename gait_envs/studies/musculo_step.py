@@ -359,12 +359,37 @@ def touchdowns(right: np.ndarray, left: np.ndarray) -> int:
     return int(np.sum(cycle & ~np.roll(cycle, 1)))
 
 
+def swing_brush(t: np.ndarray, right: np.ndarray, left: np.ndarray, weight: float) -> dict:
+    """A foot's loadings per stride outside its stance (its longest loading): a swinging toe
+    that brushes the floor.  ``right``/``left``: (samples, 2) GRF (x, y) [N] of each foot over
+    one step at times ``t``; the stride is the right foot's step, then the left's (its mirror in
+    the next step), read cyclically as in ``touchdowns``.  Gives the time loaded [s], the peak
+    vertical GRF [BW] and the horizontal impulse [N s] (negative: it brakes) of those loadings."""
+    dt = np.tile(np.diff(np.asarray(t, float)), 2)  # each sample holds until the next
+    force = np.concatenate([np.asarray(right, float)[:-1], np.asarray(left, float)[:-1]])
+    loaded = force[:, 1] > CONTACT_THRESHOLD * weight
+    brush = {"brush_time": 0.0, "brush_peak_grf_bw": 0.0, "brush_horizontal_impulse": 0.0}
+    if loaded.all() or not loaded.any():
+        return brush
+    shift = int(np.flatnonzero(~loaded)[0])  # start on an unloaded sample, so that no loading wraps round
+    dt, force, loaded = np.roll(dt, -shift), np.roll(force, -shift, axis=0), np.roll(loaded, -shift)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], loaded.astype(int), [0]])))
+    runs = [slice(a, b) for a, b in zip(edges[::2], edges[1::2])]
+    stance = int(np.argmax([dt[r].sum() for r in runs]))
+    brushes = [r for k, r in enumerate(runs) if k != stance]
+    if brushes:
+        brush = {"brush_time": float(sum(dt[r].sum() for r in brushes)),
+                 "brush_peak_grf_bw": float(max(force[r, 1].max() for r in brushes) / weight),
+                 "brush_horizontal_impulse": float(sum(np.dot(force[r, 0], dt[r]) for r in brushes))}
+    return brush
+
+
 def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
     """Gait measures of one symmetric step (a stride is it and its mirror): speed, stride
     length and frequency, peak vertical GRF, contact fraction of the cycle, positive joint work
     in the propulsive phase of support, peak joint powers, swing time and the effective vertical
     impulse (Weyand et al. 2000: the vertical GRF impulse above body weight while a foot is loaded),
-    and the ``touchdowns`` of a foot per stride."""
+    the ``touchdowns`` of a foot per stride and its ``swing_brush``."""
     t, x = solution["t"], solution["qpos"][:, 0]
     tf = float(t[-1] - t[0])
     weight, mass = body_weight(model), body_mass(model)
@@ -380,6 +405,7 @@ def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
     peak = {j: float(max(power[:, joints.index(f"{j}_{s}")].max() for s in SIDES) / mass) for j in LEG_JOINTS}
     return {
         "touchdowns_per_stride": touchdowns(loaded[:, 0], loaded[:, 1]),
+        **swing_brush(ft, grf[:, 0], grf[:, 1], weight),
         "speed": float((x[-1] - x[0]) / tf),
         "mean_node_hip_speed": float(np.mean(solution["qvel"][:, 0])),
         "step_length": float(x[-1] - x[0]),

@@ -78,7 +78,8 @@ THESIS = {  # §4.3: ranges over the four weight sets of each effort
 UNITS = {
     "speed": "m/s, (x_n - x_1) / t_f of the hip", "stride_length": "m (two steps)", "step_length": "m",
     "stride_frequency": "Hz", "step_time": "s", "peak_grf_bw": "body weights, largest vertical GRF of a foot (fine replay)",
-    "touchdowns_per_stride": max_speed.UNITS["touchdowns_per_stride"],
+    **{k: max_speed.UNITS[k] for k in ("touchdowns_per_stride", "brush_time", "brush_peak_grf_bw",
+                                       "brush_horizontal_impulse")},
     "metabolic_rate": "W/kg, whole-body Umberger (2010) rate with 1.2 W/kg for non-muscle tissue, mean over the step",
     "trunk_angle_range": "deg from the vertical (min, max), fine replay", "trunk_excursion": "deg, max - min",
     "contact_fraction": "share of the gait cycle one foot is loaded",
@@ -267,7 +268,7 @@ def metabolic_rate(model, sol: dict, fine: dict) -> float:
 
 
 MEASURES = ("speed", "stride_length", "step_length", "stride_frequency", "step_time", "peak_grf_bw", "contact_fraction",
-            "touchdowns_per_stride")
+            "touchdowns_per_stride", "brush_time", "brush_peak_grf_bw", "brush_horizontal_impulse")
 
 
 def report(model, sol: dict, start_sol: dict, *, effort: str, weights, step_length: float, info: dict,
