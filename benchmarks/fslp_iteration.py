@@ -59,7 +59,7 @@ def main() -> None:
                         tolerance=options.tolerance, max_iterations=6, verbose=False)
         if not start.converged:
             raise SystemExit(f"{args.solution} does not project onto its {which} RK4 steps "
-                             f"(max violation {max(start.max_defect, start.max_violation):.2e})")
+                             f"(max violation {start.worst:.2e})")
         w = start.w
         lin = _Linearisation(shooting)
         nudged = w.copy()

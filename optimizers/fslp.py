@@ -343,12 +343,12 @@ def fslp(shooting: MultipleShooting, w: np.ndarray, options: FSLPOptions = FSLPO
 
     current = project(shooting, w, tolerance=options.tolerance, max_iterations=0, verbose=False)  # its violations
     if not current.converged:
-        first = max(current.max_defect, current.max_violation)
+        first = current.worst
         current = project(shooting, w, tolerance=options.tolerance, max_iterations=options.newton_iterations,
                           verbose=False)
         if not current.converged:
             raise ValueError(f"{label}: the start is not feasible (max violation {first:.3e}) and Newton's projection "
-                             f"stopped at {max(current.max_defect, current.max_violation):.3e}; FSLP needs a "
+                             f"stopped at {current.worst:.3e}; FSLP needs a "
                              f"feasible start")
     w = current.w
     history, status, predicted, linear = [], "iteration limit", None, None

@@ -338,7 +338,7 @@ def test_where_newton_stalls_after_the_restoration_levenberg_marquardt_finishes(
     calls.clear()
     fewer = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=2, verbose=False)
     assert calls == ["restore 2", "newton", "restore 2"] and fewer.iterations == 3 + 2
-    assert not fewer.converged and max(fewer.max_defect, fewer.max_violation) < 1e-5 * bump  # two steps, not five
+    assert not fewer.converged and fewer.worst < 1e-5 * bump  # two steps, not five
     calls.clear()
     monkeypatch.setattr(feasibility, "restore", real_restore)
     none = feasibility.restore_then_project(shooting, last, tolerance=1e-9, iterations=0, verbose=False)

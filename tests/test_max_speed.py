@@ -630,7 +630,7 @@ def test_run_continuation_resumes_after_its_last_written_step(quick_run, tmp_pat
     seen = []
 
     def finish(shooting, end, bounds, **kwargs):
-        seen.append(max(end.max_defect, end.max_violation))
+        seen.append(end.worst)
         return replace(end, converged=True, iterations=end.iterations + 3), True
 
     monkeypatch.setattr(max_speed, "finish_step", finish)
@@ -895,7 +895,7 @@ def test_finish_step_reseats_then_takes_newton_steps(model):
     end = Projection(w, defect, 0.0, 7, False)
     finished, reseated = max_speed.finish_step(shooting, end, bounds, verbose=False)
     assert reseated and finished.converged and finished.iterations > 7
-    assert max(finished.max_defect, finished.max_violation) <= max_speed.PROJECTION_TOLERANCE
+    assert finished.worst <= max_speed.PROJECTION_TOLERANCE
     assert np.max(np.abs(shooting.defects(finished.w))) <= max_speed.PROJECTION_TOLERANCE
     for kept in (Projection(w, 2 * max_speed.NEWTON_START, 0.0, 7, False), finished):
         returned, reseated = max_speed.finish_step(shooting, kept, bounds, verbose=False)

@@ -513,7 +513,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
         guess = Guess(final_time, states, controls)
         peak = np.abs(controls[:, residual_columns(residual)]).max(axis=0) * gears
         log.append({"range": scale, "share": share, "root_range": root_scale, "speed": v, "step_time": tf,
-                    "feasible": bool(end.converged), "max_violation": max(end.max_defect, end.max_violation),
+                    "feasible": bool(end.converged), "max_violation": end.worst,
                     "iterations": end.iterations, "residual_peak": peak.tolist(),
                     "wall_time": time.perf_counter() - started, **record_k})
         print(f"jog homotopy {k + 1}/{len(schedule)}: residual range x{scale:g} (root x{root_scale:g}) at "
@@ -537,7 +537,7 @@ def jog_stage(model: mujoco.MjModel, *, n_nodes: int, threads: int, folder: Path
                       **record_end}
         backoffs = []
         print(f"jog: without the residual motors: {'feasible' if end.converged else 'not feasible'} "
-              f"(max violation {max(end.max_defect, end.max_violation):.1e})", flush=True)
+              f"(max violation {end.worst:.1e})", flush=True)
         write_solution(backoff_file(folder), model=MUSCULO_BIPED, **sol)
         write_json(folder / "backoff.json", {"backoff_step": backoff, "motor_free": motor_free, "backoff": backoffs})
     else:

@@ -576,7 +576,7 @@ def finish_step(shooting: MultipleShooting, end: Projection, bounds: tuple[np.nd
     of a soleus near isometric in late stance, the re-seat moves them onto the joints and Newton's
     steps converge there; a round's Newton steps bring some of the drift back, the next re-seat
     removes it (docs/model-notes.md, "Session 17")."""
-    if end.converged or max(end.max_defect, end.max_violation) > NEWTON_START:
+    if end.converged or end.worst > NEWTON_START:
         return end, False
     scaled = scaled_bounds(shooting, bounds)
     columns = muscle_state_columns(shooting.problem)
@@ -588,7 +588,7 @@ def finish_step(shooting: MultipleShooting, end: Projection, bounds: tuple[np.nd
         newton = project(shooting, w, tolerance=PROJECTION_TOLERANCE, max_iterations=FINISH_NEWTON_MAX,
                          verbose=verbose, bounds=scaled, contraction=FINISH_CONTRACTION, min_iterations=FINISH_NEWTON)
         iterations += newton.iterations
-        if max(newton.max_defect, newton.max_violation) < max(best.max_defect, best.max_violation):
+        if newton.worst < best.worst:
             best = replace(newton, iterations=iterations)
         if newton.converged:
             break
@@ -680,8 +680,8 @@ def contact_walk(model, walk: dict, settings: ChainSettings, *, threads: int,
     initial = restore_within(shooting, first, bounds, max_iterations=0, verbose=False)
     end = restore_within(shooting, first, bounds, max_iterations=settings.restoration_iterations)
     reached = Guess(*shooting.unpack(shooting.unscale(end.w)))
-    info = {"speed": speed, "step_time": tf, "start_max_violation": max(initial.max_defect, initial.max_violation),
-            "max_violation": max(end.max_defect, end.max_violation), "max_defect": end.max_defect,
+    info = {"speed": speed, "step_time": tf, "start_max_violation": initial.worst,
+            "max_violation": end.worst, "max_defect": end.max_defect,
             "feasible": bool(end.converged), "iterations": end.iterations, **step_record(shooting, reached),
             "periodicity_violation": periodicity_violation(problem, reached.states),
             "bound_excess": _bound_excess(problem, reached.states), "model": "heel and ball (the sprint's)",
@@ -761,7 +761,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
                                                           verbose=False, bounds=scaled_bounds(shooting, bounds)),
                                           bounds)
             if reseated:
-                log[-1].update(feasible=bool(end.converged), max_violation=max(end.max_defect, end.max_violation),
+                log[-1].update(feasible=bool(end.converged), max_violation=end.worst,
                                iterations=log[-1]["iterations"] + end.iterations, reseated=True)
                 previous = _write_step(shooting, end, folder, log, settings)
             print(f"{label} continuation {k}/{steps} finished again: "
@@ -783,7 +783,7 @@ def periodic_run(model, walk: dict, settings: ChainSettings, *, threads: int, fo
         bounds = relaxed_bounds(problem, stretched, 1.0 - share)
         end, reseated = restored_step(shooting, guess, bounds, settings)
         log.append({"speed": v, "step_time": tf, "bounds_widened": 1.0 - share, "feasible": bool(end.converged),
-                    "max_violation": max(end.max_defect, end.max_violation), "iterations": end.iterations,
+                    "max_violation": end.worst, "iterations": end.iterations,
                     "reseated": reseated, "timestep": shooting.timestep(tf)})
         if liftoff is not None:
             log[-1]["clearance_widened"] = clearance_factor(share)
@@ -926,7 +926,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
             end, reseated = restored_step(shooting, previous, bounds, settings)
             log.append({"liftoff": liftoffs[-1], "clearance_widened": clearance_factor(k / steps),
                         "feasible": bool(end.converged), "iterations": end.iterations, "reseated": reseated,
-                        "max_violation": max(end.max_defect, end.max_violation),
+                        "max_violation": end.worst,
                         "timestep": shooting.timestep(previous.final_time)})
             print(f"flight continuation {k}/{steps}, liftoff {liftoffs[-1]:g}, clearance "
                   f"x{log[-1]['clearance_widened']:.2f}: {'feasible' if end.converged else 'not feasible'} "
@@ -939,7 +939,7 @@ def flight_run(model, run: dict, settings: ChainSettings, *, threads: int, folde
         end = restore(shooting, shooting.check_guess(interior(problem, lifted_feet(problem, previous))),
                       tolerance=PROJECTION_TOLERANCE, max_iterations=settings.restoration_iterations, verbose=True)
         log.append({"liftoff": liftoff, "feasible": bool(end.converged), "iterations": end.iterations,
-                    "max_violation": max(end.max_defect, end.max_violation), "timestep": shooting.timestep(previous.final_time)})
+                    "max_violation": end.worst, "timestep": shooting.timestep(previous.final_time)})
         print(f"flight continuation, liftoff {liftoff:g}: {'feasible' if end.converged else 'not feasible'} "
               f"(max violation {log[-1]['max_violation']:.1e})", flush=True)
         previous = Guess(*shooting.unpack(shooting.unscale(end.w)))
@@ -1157,11 +1157,11 @@ def speed_continuation(model, guess: Guess, *, settings: ChainSettings, step_len
         iterations = min(CONTINUATION_ITERATIONS, settings.restoration_iterations)
         end = restore(shooting, shooting.check_guess(interior(problem, guess)), tolerance=PROJECTION_TOLERANCE,
                       max_iterations=iterations, verbose=True, hold_final_time=False)
-        if not end.converged and max(end.max_defect, end.max_violation) <= NEWTON_START:
+        if not end.converged and end.worst <= NEWTON_START:
             end = project(shooting, end.w, tolerance=PROJECTION_TOLERANCE, max_iterations=iterations, verbose=True)
         reached = Guess(*shooting.unpack(shooting.unscale(end.w)))
         log.append({"target_speed": target, "converged": bool(end.converged), "iterations": end.iterations,
-                    "max_violation": max(end.max_defect, end.max_violation), "step_time": reached.final_time,
+                    "max_violation": end.worst, "step_time": reached.final_time,
                     "timestep": shooting.timestep(reached.final_time),
                     "wall_time": earlier + time.perf_counter() - start})
         print(f"sprint continuation: {target:.3f} m/s {'reached' if end.converged else 'not reached'} "
