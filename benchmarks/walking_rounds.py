@@ -1,7 +1,8 @@
 """What each round of a walking run (``gait-reproduce walking --rounds K``) reached: per round, eq. 4.3's
 J and its terms at the round's end, the stride, the peak vertical GRF and metabolic rate over a fine
-replay, a swinging toe's brush of the floor (its peak vertical GRF), the restoration that re-seated its start on its RK4 steps, its iterations and wall time; round 0
-is the run's start (OUT/start/).
+replay, the mechanical rate (eq. 4.5's joint work per second), a swinging toe's brush of the floor
+(its peak vertical GRF), the restoration that re-seated its start on its RK4 steps, its iterations and
+wall time; round 0 is the run's start (OUT/start/).
 
     python benchmarks/walking_rounds.py OUT [--effort E --weights W1,W2,W3] [--json FILE]
 
@@ -43,6 +44,7 @@ def round_row(model, folder: Path, *, effort: str, weights, step_length: float) 
             "stride_length": measures["stride_length"], "stride_frequency": measures["stride_frequency"],
             "peak_grf_bw": measures["peak_grf_bw"], "brush_peak_grf_bw": measures["brush_peak_grf_bw"],
             "brush_time": measures["brush_time"], "metabolic_rate": walking.metabolic_rate(model, sol, fine),
+            "mechanical_rate": measures["mechanical_rate"],
             "feasible": bool((info or read_json(folder / "stage.json"))["feasible"]),
             "max_defect": info.get("max_defect"),
             "iterations": info.get("iterations", 0), "restoration_iterations": restoration.get("iterations"),
@@ -70,13 +72,14 @@ def main() -> None:
     step_length = walking.bounds_step_length(start)
     rows = []
     print(f"{'round':>5} {'J':>8} {'effort':>8} {'SL [m]':>7} {'SF [Hz]':>7} {'GRF [BW]':>8} {'brush [BW]':>10} {'met [W/kg]':>10} "
-          f"{'iters':>5} {'restor.':>7} {'time [s]':>8}  status")
+          f"{'mech [W/kg]':>11} {'iters':>5} {'restor.':>7} {'time [s]':>8}  status")
     for folder in [args.out / "start", *folders]:
         r = round_row(model, folder, effort=effort, weights=weights, step_length=step_length)
         rows.append(r)
         print(f"{r['round']:>5} {r['objective']:>8.4f} {r['terms']['effort']:>8.4f} {r['stride_length']:>7.3f} "
               f"{r['stride_frequency']:>7.3f} {r['peak_grf_bw']:>8.2f} {r['brush_peak_grf_bw']:>10.3f} {r['metabolic_rate']:>10.2f} "
-              f"{r['iterations']:>5} {str(r['restoration_iterations']):>7} {r['wall_time']:>8.0f}  {r['status']}"
+              f"{r['mechanical_rate']:>11.3f} {r['iterations']:>5} {str(r['restoration_iterations']):>7} "
+              f"{r['wall_time']:>8.0f}  {r['status']}"
               f"{'' if r['feasible'] else ' (not feasible)'}", flush=True)
     if args.json is not None:
         write_json(args.json, {"out": str(args.out), "effort": effort, "weights": list(weights), "rounds": rows})

@@ -413,3 +413,22 @@ def test_rounds_go_on_from_each_end_with_walkings_own_solver(tmp_path, monkeypat
     assert len(seen) == 2 and stopped["feasible"] and stopped["end_round"] == 1
     with pytest.raises(ValueError, match="rounds >= 1"):
         replace(walking.QUICK, rounds=0)
+
+
+def test_mechanical_rate_of_the_fine_replay_is_eq_4_5s_effort_times_the_speed():
+    """The summaries' mechanical rate (``step_measures``: the fine replay, every sample) and the objective's eps2
+    (eq. 4.5: the nodes, the trapezoid rule, |p| smoothed) measure the same joint work: rate = eps2 x speed on a
+    committed mechanical-effort run, within 1 % (its start's eps2 is 25 % higher, so a rate of the wrong step fails)."""
+    from gait_envs.models.musculo import set_contact_points
+    from gait_envs.studies import max_speed
+    from gait_envs.studies.musculo_step import replay, step_measures
+
+    walk_model = load_model(MUSCULO_BIPED)
+    set_contact_points(walk_model, "walk")
+    run = "results/walking-s20/runs/mechanical_100"
+    sol = read_solution(f"{run}/solution.npz")
+    with open(f"{run}/summary.json") as f:
+        eps2 = json.load(f)["objective_terms"]["end"]["effort"]  # J/(kg m)
+    measures = step_measures(walk_model, sol, replay(walk_model, sol, max_speed.REPLAY_SUBSTEPS))
+    assert measures["speed"] == pytest.approx(walking.SPEED, rel=1e-6)
+    assert measures["mechanical_rate"] == pytest.approx(eps2 * measures["speed"], rel=1e-2)

@@ -248,7 +248,8 @@ def replay(model: mujoco.MjModel, solution: dict, substeps: int = 4) -> dict[str
     ``act``; ``point_grf`` (samples, points, 2) [N] at every active contact point and ``points``
     their site names; ``grf`` (samples, side, 2) summed per foot (x forward, z up) [N];
     ``moment`` (samples, 6) muscle + passive moments of the leg joints (``leg_joints`` order)
-    [N m]; ``leg_velocity`` their angular velocities [rad/s]; ``stop_moment`` the part of the
+    [N m], ``muscle_moment`` the muscles' part of them; ``leg_velocity`` their angular velocities
+    [rad/s]; ``stop_moment`` the part of the
     passive moments beyond each joint's range [N m]; ``force_velocity_argument`` the ratio
     F_SEE - F_HPE + F_LPE over a F_max f_l that muscle.c inverts, and ``vbar`` the normalised
     fibre velocities (samples, muscles)."""
@@ -262,7 +263,8 @@ def replay(model: mujoco.MjModel, solution: dict, substeps: int = 4) -> dict[str
     qadr = np.array([model.joint(j).qposadr[0] for j in leg_joints])
     ranges = model.jnt_range[[model.joint(j).id for j in leg_joints]]
     stiff = model.jnt_user[[model.joint(j).id for j in leg_joints], 2]
-    rec = {k: [] for k in ("t", "qpos", "qvel", "act", "point_grf", "moment", "stop_moment", "fv_arg", "vbar")}
+    rec = {k: [] for k in ("t", "qpos", "qvel", "act", "point_grf", "moment", "muscle_moment", "stop_moment", "fv_arg",
+                           "vbar")}
 
     def record():
         mujoco.mj_forward(model, data)
@@ -272,6 +274,7 @@ def replay(model: mujoco.MjModel, solution: dict, substeps: int = 4) -> dict[str
         rec["act"].append(data.act.copy())
         rec["point_grf"].append(data.userdata.reshape(-1, 3)[:len(points), :2].copy())
         rec["moment"].append(data.qfrc_actuator[dofs] + data.qfrc_spring[dofs] + data.qfrc_damper[dofs])
+        rec["muscle_moment"].append(data.qfrc_actuator[dofs].copy())
         theta = data.qpos[qadr]
         rec["stop_moment"].append(stiff * (np.maximum(ranges[:, 0] - theta, 0) ** 2
                                            - np.maximum(theta - ranges[:, 1], 0) ** 2))
@@ -389,7 +392,9 @@ def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
     length and frequency, peak vertical GRF, contact fraction of the cycle, positive joint work
     in the propulsive phase of support, peak joint powers, swing time and the effective vertical
     impulse (Weyand et al. 2000: the vertical GRF impulse above body weight while a foot is loaded),
-    the ``touchdowns`` of a foot per stride and its ``swing_brush``."""
+    the mechanical rate (eq. 4.5's integrand: the muscles' |moment x angular velocity| summed over
+    the six leg joints, per body mass, mean over the step [W/kg]), the ``touchdowns`` of a foot per
+    stride and its ``swing_brush``."""
     t, x = solution["t"], solution["qpos"][:, 0]
     tf = float(t[-1] - t[0])
     weight, mass = body_weight(model), body_mass(model)
@@ -417,6 +422,8 @@ def step_measures(model: mujoco.MjModel, solution: dict, fine: dict) -> dict:
         "contact_fraction": float(sum(contact_time) / (2 * tf)),
         "swing_time": float(2 * tf - sum(contact_time)),
         "effective_impulse": float(np.trapezoid(above_weight, ft)),
+        "mechanical_rate": float(np.trapezoid(np.abs(fine["muscle_moment"] * fine["leg_velocity"]).sum(axis=1), ft)
+                                 / (mass * tf)),
         "propulsive_work": float(np.trapezoid(np.where(propulsive, np.maximum(total_power, 0.0), 0.0), ft)),
         "peak_ankle_power": peak["ankle"],
         "peak_joint_power": peak,

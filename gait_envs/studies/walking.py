@@ -50,6 +50,7 @@ EXPERIMENT = {  # normal walking at 1.306 m/s, as the thesis compares
     "stride_length": 1.361, "stride_frequency": 0.9596,  # m, Hz (Kadaba et al. 1989)
     "peak_grf_bw": 1.10,  # body weights (Chao et al. 1983, +-0.08)
     "metabolic_rate": 4.7,  # W/kg (Burdett et al. 1983)
+    "mechanical_rate": 1.09,  # W/kg of joint work (Umberger & Martin 2007, as thesis §4.4 compares)
 }
 WEIGHT_SETS = ((1.0, 0.0, 0.0), (1.0, 0.0, 1.0), (1.0, 1.0, 0.0), (1.0, 1.0, 1.0))  # (w1, w2, w3), §4.2.4
 STEP_TIME = (0.3, 1.0)  # s, bounds of t_f (the thesis prints none): stride frequencies 0.5-1.67 Hz
@@ -71,6 +72,7 @@ THESIS = {  # §4.3: ranges over the four weight sets of each effort
                                                                           "metabolic": 1.13},
                     "(1,1,1)": {"activation": 1.17, "mechanical": 1.19, "metabolic": 1.13}},
     "metabolic_rate": {"activation": [4.46, 4.83], "metabolic": [3.37, 3.83], "mechanical": [7.82, 8.63]},
+    "mechanical_rate": {"activation": [1.59, 2.62], "metabolic": [1.32, 1.90], "mechanical": [0.57, 0.93]},  # §4.4
     "trunk_excursion": "up to -7.8 deg without the trunk term, within +-1 deg with it",
     "activation_effort_decrease_percent_100": 65.7,
     "wall_time_h": {"activation": 1.0, "mechanical and metabolic": [1.5, 26.0]},
@@ -81,6 +83,8 @@ UNITS = {
     **{k: max_speed.UNITS[k] for k in ("touchdowns_per_stride", "brush_time", "brush_peak_grf_bw",
                                        "brush_horizontal_impulse")},
     "metabolic_rate": "W/kg, whole-body Umberger (2010) rate with 1.2 W/kg for non-muscle tissue, mean over the step",
+    "mechanical_rate": "W/kg, eq. 4.5's integrand: sum over the six leg joints of |muscle moment x angular velocity| "
+                       "per body mass, mean over the step (fine replay); eps2 x speed",
     "trunk_angle_range": "deg from the vertical (min, max), fine replay", "trunk_excursion": "deg, max - min",
     "contact_fraction": "share of the gait cycle one foot is loaded",
     "objective_terms": "effort (eq. 4.4: -, eqs. 4.5/4.7: J/(kg m)), trunk (deg^2), grf (BW^4)",
@@ -268,7 +272,7 @@ def metabolic_rate(model, sol: dict, fine: dict) -> float:
 
 
 MEASURES = ("speed", "stride_length", "step_length", "stride_frequency", "step_time", "peak_grf_bw", "contact_fraction",
-            "touchdowns_per_stride", "brush_time", "brush_peak_grf_bw", "brush_horizontal_impulse")
+            "touchdowns_per_stride", "brush_time", "brush_peak_grf_bw", "brush_horizontal_impulse", "mechanical_rate")
 
 
 def report(model, sol: dict, start_sol: dict, *, effort: str, weights, step_length: float, info: dict,
