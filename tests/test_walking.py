@@ -17,8 +17,9 @@ from gait_envs.models import body_mass, body_weight, load_model
 from gait_envs.models.musculo import MUSCULO_BIPED, MusculoBiped, standing_state
 from gait_envs.optimizers import MultipleShooting
 from gait_envs.optimizers.readouts import NodeReadout
-from gait_envs.studies import walking
+from gait_envs.studies import max_speed, walking
 from gait_envs.studies import walking_terms as terms
+from gait_envs.studies.musculo_step import replay, step_measures
 
 N = 6  # nodes of the small problems
 
@@ -285,7 +286,6 @@ def test_the_projection_after_ipopt_keeps_its_deadline(tmp_path, monkeypatch):
     from dataclasses import replace
 
     from gait_envs.optimizers import SolveResult
-    from gait_envs.studies import max_speed
 
     start, guess, shooting = walking_start_transcription(threads=1)
     z = shooting.unscale(shooting.check_guess(guess))
@@ -322,8 +322,6 @@ def test_feasible_slp_lowers_the_effort_of_the_start_and_stays_on_the_constraint
     optimiser is refused by name, in the settings and on the command line."""
     from dataclasses import replace
 
-    from gait_envs.studies import max_speed
-
     start, guess, shooting = walking_start_transcription(threads=2)
     before = max_speed._objective(shooting, shooting.check_guess(guess))
     settings = replace(walking.WalkingSettings(), optimiser="fslp")
@@ -357,7 +355,6 @@ def test_rounds_go_on_from_each_end_with_walkings_own_solver(tmp_path, monkeypat
     from functools import partial
 
     from gait_envs.optimizers import Guess, solution_arrays, solution_guess
-    from gait_envs.studies import max_speed
 
     start = read_solution("results/walking/start/solution.npz")
     model = walking.walking_model()
@@ -419,16 +416,11 @@ def test_mechanical_rate_of_the_fine_replay_is_eq_4_5s_effort_times_the_speed():
     """The summaries' mechanical rate (``step_measures``: the fine replay, every sample) and the objective's eps2
     (eq. 4.5: the nodes, the trapezoid rule, |p| smoothed) measure the same joint work: rate = eps2 x speed on a
     committed mechanical-effort run, within 1 % (its start's eps2 is 25 % higher, so a rate of the wrong step fails)."""
-    from gait_envs.models.musculo import set_contact_points
-    from gait_envs.studies import max_speed
-    from gait_envs.studies.musculo_step import replay, step_measures
-
-    walk_model = load_model(MUSCULO_BIPED)
-    set_contact_points(walk_model, "walk")
     run = "results/walking-s20/runs/mechanical_100"
     sol = read_solution(f"{run}/solution.npz")
     with open(f"{run}/summary.json") as f:
         eps2 = json.load(f)["objective_terms"]["end"]["effort"]  # J/(kg m)
+    walk_model = walking.walking_model()
     measures = step_measures(walk_model, sol, replay(walk_model, sol, max_speed.REPLAY_SUBSTEPS))
     assert measures["speed"] == pytest.approx(walking.SPEED, rel=1e-6)
     assert measures["mechanical_rate"] == pytest.approx(eps2 * measures["speed"], rel=1e-2)

@@ -273,8 +273,9 @@ def replay(model: mujoco.MjModel, solution: dict, substeps: int = 4) -> dict[str
         rec["qvel"].append(data.qvel.copy())
         rec["act"].append(data.act.copy())
         rec["point_grf"].append(data.userdata.reshape(-1, 3)[:len(points), :2].copy())
-        rec["moment"].append(data.qfrc_actuator[dofs] + data.qfrc_spring[dofs] + data.qfrc_damper[dofs])
-        rec["muscle_moment"].append(data.qfrc_actuator[dofs].copy())
+        muscle = data.qfrc_actuator[dofs]  # a copy (fancy indexing)
+        rec["muscle_moment"].append(muscle)
+        rec["moment"].append(muscle + data.qfrc_spring[dofs] + data.qfrc_damper[dofs])
         theta = data.qpos[qadr]
         rec["stop_moment"].append(stiff * (np.maximum(ranges[:, 0] - theta, 0) ** 2
                                            - np.maximum(theta - ranges[:, 1], 0) ** 2))
