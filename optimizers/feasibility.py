@@ -4,8 +4,8 @@ a Levenberg-Marquardt restoration for guesses far from them (``restore``).
 IPOPT's iterates on the SLIP sprint improve t_f long before their continuity defects
 reach 1e-6 (the contact law is stiff, the Hessian a quasi-Newton one).  With t_f held,
 the minimum-norm Newton step dw = -A^T (A A^T)^-1 r on the violated constraints r
-(scaled variables, fixed and bound-pinned variables excluded; halved until the largest
-violation falls) converges quadratically from such iterates, so an improved, feasible
+(scaled variables, fixed variables excluded, those on a bound held there unless the step
+frees them inwards; halved until the largest violation falls) converges quadratically from such iterates, so an improved, feasible
 trajectory comes out of any stopped solve.
 """
 from __future__ import annotations
@@ -26,7 +26,7 @@ LM_DAMPING = 1e-6  # restore: initial Levenberg-Marquardt damping (scaled units)
 LM_RETRIES = 12  # restore: damping increases (x 2, 4, 8, ...: at most 2^78) before it gives up
 LM_MIN_GAIN = 1e-3  # restore: least gain ratio (actual over predicted fall of |r|^2) of an accepted step
 FINISH_ITERATIONS = 5  # restore_then_project: Levenberg-Marquardt iterations after a stalled Newton projection
-ACTIVE_SET_PASSES = 4  # restore: step recomputations holding the variables it pushes through a bound
+ACTIVE_SET_PASSES = 4  # project, restore: step computations of the bounds' active set (_bounded_step)
 
 
 def past(deadline: float | None, verbose: bool = False, what: str = "") -> bool:
@@ -56,7 +56,7 @@ class Projection:
 def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-9, max_iterations: int = 30,
             verbose: bool = True, bounds: tuple[np.ndarray, np.ndarray] | None = None,
             contraction: float | None = None, min_iterations: int = 0, deadline: float | None = None,
-            chord: sp.spmatrix | None = None) -> Projection:
+            chord: sp.spmatrix | None = None, release_bounds: bool = True) -> Projection:
     """Newton iterations on the defects and node constraints with t_f fixed, until the
     largest violation is below ``tolerance`` (physical units) or ``max_iterations``; ``bounds``
     (scaled lower, upper) as ``restore``'s.  With ``contraction``, also once an iteration past
@@ -65,7 +65,10 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
     ``deadline`` (a ``time.perf_counter()`` value; ``past``).  ``chord``: a defect Jacobian taken
     near ``w`` (``shooting.jacobian_matrix``) used for every step instead of a fresh one (the chord
     method: each step costs one rollout of the intervals instead of 1 + nx + nu; it converges
-    linearly, as fast as that Jacobian is close to the one at the iterates)."""
+    linearly, as fast as that Jacobian is close to the one at the iterates).  A variable on a bound
+    is held there unless the minimum-norm step's multipliers move it inwards (``_bounded_step``;
+    ``release_bounds=False`` holds every one: the plain Newton step): an end with activations on
+    their floor may need some of them off it."""
     if contraction is not None and not 0.0 < contraction < 1.0:
         raise ValueError(f"contraction={contraction!r} must lie in (0, 1)")
     _check_tolerance(tolerance)
@@ -102,11 +105,8 @@ def project(shooting: MultipleShooting, w: np.ndarray, *, tolerance: float = 1e-
         defect_jacobian = shooting.jacobian_matrix(w) if chord is None else chord
         jac = sp.vstack([defect_jacobian, sp.csc_matrix(je.sparse())[rows]]).tocsc()
         residual = np.concatenate([d, r_node[rows]])
-        free = movable & ~(((w <= lo) | (w >= hi)))
-        step = np.zeros_like(w)
-        a = jac[:, free]
-        normal = (a @ a.T + REGULARISATION * sp.identity(a.shape[0])).tocsc()
-        step[free] = -a.T @ spla.spsolve(normal, residual)
+        step = _bounded_step(jac, residual, w, lo, hi, movable, REGULARISATION, hold=True,
+                              release=release_bounds)
         # Halve the Newton step until the largest violation falls (a stiff contact can make
         # the full step overshoot into a diverging simulation).
         for _ in range(MAX_HALVINGS):
@@ -215,9 +215,8 @@ def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance
                          verbose: bool = True, deadline: float | None = None) -> Projection:
     """``restore`` (at most ``iterations``), then ``project`` from its end if it stopped short:
     Levenberg-Marquardt reaches the region where Newton's steps converge, Newton finishes there.
-    Where Newton stalls too (its steps hold every variable on a bound, so near an end with
-    activations at their floor they may not cut the largest violation: a walking round's re-seat
-    stopped so at 2.5e-7 against 1e-7), ``restore`` goes on from the better of the two ends for at
+    Where Newton stalls too (a walking round's re-seat stopped so at 2.5e-7 against 1e-7, when
+    Newton's steps still held every variable on a bound), ``restore`` goes on from the better of the two ends for at
     most ``FINISH_ITERATIONS`` (and at most ``iterations``: no iterations asked, none run); its
     active set frees the variables its step moves inwards.  The best of the three ends is returned.
     None starts an iteration after ``deadline``."""
@@ -284,18 +283,28 @@ def _setup(shooting: MultipleShooting, w: np.ndarray,
 
 
 def _bounded_step(jac: sp.csc_matrix, r: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                  movable: np.ndarray, damping: float) -> np.ndarray:
-    """Damped minimum-norm Gauss-Newton step over the movable variables, recomputed without
-    those on a bound that it pushes outwards (at most ``ACTIVE_SET_PASSES`` times)."""
-    free = movable.copy()
+                  movable: np.ndarray, damping: float, *, hold: bool = False, release: bool = False) -> np.ndarray:
+    """Damped minimum-norm Gauss-Newton step dw = -A^T m, (A A^T + damping I) m = r, over the movable
+    variables not held on a bound (at most ``ACTIVE_SET_PASSES`` computations).  A free variable on
+    a bound that the step pushes outwards is held there for good.  ``hold`` starts with every
+    variable on a bound held (else free); ``release`` then frees each held one once where -A^T m,
+    the step it would take (the sign of its bound multiplier), points inwards: the minimum-norm step
+    subject to the bounds wants it off its bound."""
+    on_lower, on_upper = movable & (w <= lo), movable & (w >= hi)
+    held = (on_lower | on_upper) if hold else np.zeros_like(movable)
+    releasable = held & release
     step = np.zeros_like(w)
     for _ in range(ACTIVE_SET_PASSES):
+        free = movable & ~held
         a = jac[:, free]
-        normal = (a @ a.T + damping * sp.identity(a.shape[0])).tocsc()
+        multipliers = spla.spsolve((a @ a.T + damping * sp.identity(a.shape[0])).tocsc(), r)
+        direction = -(jac.T @ multipliers)
         step = np.zeros_like(w)
-        step[free] = -a.T @ spla.spsolve(normal, r)
-        outward = free & (((w <= lo) & (step < 0)) | ((w >= hi) & (step > 0)))
-        if not outward.any():
+        step[free] = direction[free]
+        outward = free & ((on_lower & (step < 0)) | (on_upper & (step > 0)))
+        inward = releasable & ((on_lower & (direction > 0)) | (on_upper & (direction < 0)))
+        if not (outward.any() or inward.any()):
             break
-        free &= ~outward
+        held = (held | outward) & ~inward
+        releasable &= ~inward
     return step

@@ -435,6 +435,35 @@ def test_projection_stops_where_newton_stops_contracting(slip_model):
         project(shooting, noisy, verbose=False, contraction=1.5)
 
 
+def test_projection_frees_the_controls_it_must_move_off_their_bound():
+    """Bang-bang at |F| <= 0.9 N from rest overshoots the 1 m of a 2.2 s move (1.089 m): with the
+    end fixed at rest at 1 m, the defects close only if every control moves inwards, to about
+    0.83 N.  Newton holding each variable on its bound stalls at a 6.4e-3 m defect; the active set
+    frees those whose step points inwards, and the projection converges with the controls inside
+    their bounds.  (The bound is inside the ctrlrange: at MuJoCo's clamp the control's derivative
+    is one-sided.)"""
+    from gait_envs.optimizers.feasibility import project
+
+    problem = examples.point_mass_problem(mujoco.MjModel.from_xml_string(examples.POINT_MASS), 1.0, 11)
+    problem.bound_control("F", -0.9, 0.9)
+    shooting = MultipleShooting(problem)
+    final_time, n = 2.2, problem.n_nodes
+    h = final_time / (n - 1)
+    force = np.where(np.arange(n - 1) < (n - 1) // 2, 0.9, -0.9)
+    x, v = np.zeros(n), np.zeros(n)
+    for i in range(n - 1):  # exact for a constant force on a unit mass
+        x[i + 1], v[i + 1] = x[i] + v[i] * h + 0.5 * force[i] * h * h, v[i] + force[i] * h
+    assert x[-1] == pytest.approx(1.089)
+    x[-1], v[-1] = 1.0, 0.0
+    w = shooting.check_guess(Guess(final_time, np.column_stack([x, v]), force[:, None]))
+    assert np.max(np.abs(shooting.defects(w))) == pytest.approx(0.089)
+    result = project(shooting, w, tolerance=1e-9, verbose=False)
+    assert result.converged and result.iterations <= 3
+    _, states, controls = shooting.unpack(shooting.unscale(result.w))
+    assert np.all(np.abs(controls) < 0.9) and np.all(np.abs(controls) > 0.7)
+    assert states[-1] == pytest.approx([1.0, 0.0], abs=1e-12)
+
+
 def test_solve_keeps_near_feasible_candidates():
     """Every ``candidate_violations`` level keeps its lowest-objective iterate within that
     violation; the candidates come sorted by objective."""
