@@ -384,7 +384,8 @@ def test_walking_state_is_a_right_heel_strike_that_maxspeed_accepts(musculo_mode
 
 @pytest.mark.slow  # ~35 s; CI runs test_reflex_walk_study_quick (3 s walk) instead
 def test_reflex_walk_study_full_20_s(tmp_path):
-    """The issue's criterion in full: 20 s without a fall at 1.1-1.5 m/s (20-60 s of wall time)."""
+    """Issue 13's goals in full: 20 s without a fall at 1.2-1.4 m/s, the stride frequency within 10 % of
+    0.96 Hz and the peak vertical GRF at most 1.5 BW (20-60 s of wall time)."""
     import argparse
 
     from gait_envs.studies import reflex_walk
@@ -392,4 +393,6 @@ def test_reflex_walk_study_full_20_s(tmp_path):
     args = argparse.Namespace(out=tmp_path, quick=False, video=None, duration=None, params=None)
     summary = reflex_walk.run(args)
     assert summary["fell"] is False and summary["duration"] == pytest.approx(20.0, abs=1e-6)
-    assert 1.1 <= summary["speed"] <= 1.5
+    assert 1.2 <= summary["speed"] <= 1.4
+    assert abs(summary["stride_frequency"] / 0.96 - 1.0) <= 0.10
+    assert summary["peak_grf_bw"] <= 1.5
