@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from gait_envs.io import read_solution, write_json
+from gait_envs.models.musculo import MUSCLES
 from gait_envs.studies import max_speed, walking
 from gait_envs.studies.musculo_step import SIDES, replay
-
-MUSCLES = ("SOL", "TA", "GAS", "VAS", "HAM", "RF", "GLU", "HFL")
 
 
 def muscle_activity(model, sol: dict) -> dict[str, dict[str, float]]:
@@ -31,8 +30,7 @@ def muscle_activity(model, sol: dict) -> dict[str, dict[str, float]]:
     for muscle in MUSCLES:
         columns = [model.actuator_actadr[model.actuator(f"{muscle}_{side}").id] + 1 for side in SIDES]
         a = act[:, columns]
-        out[muscle] = {"peak": float(a.max()),
-                       "mean": float(np.mean([np.trapezoid(a[:, k], t) for k in range(len(SIDES))]) / (t[-1] - t[0]))}
+        out[muscle] = {"peak": float(a.max()), "mean": float(np.trapezoid(a, t, axis=0).mean() / (t[-1] - t[0]))}
     return out
 
 

@@ -44,17 +44,16 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     noisy = np.clip(w + args.noise * rng.uniform(-1.0, 1.0, w.shape), shooting.scaled_lower, shooting.scaled_upper)
     noisy[0] = w[0]  # t_f held
-    on_bound = int(np.count_nonzero((noisy <= shooting.scaled_lower) | (noisy >= shooting.scaled_upper)))
-    print(f"{args.solution}: {shooting.n_var} variables, {on_bound} on a bound after noise {args.noise:g}; "
-          f"largest defect {np.max(np.abs(shooting.defects(noisy))):.3e}", flush=True)
+    on_bound = (noisy <= shooting.scaled_lower) | (noisy >= shooting.scaled_upper)
+    print(f"{args.solution}: {shooting.n_var} variables, {np.count_nonzero(on_bound)} on a bound after noise "
+          f"{args.noise:g}; largest defect {np.max(np.abs(shooting.defects(noisy))):.3e}", flush=True)
     rows = {}
     for release in (False, True):
         start = time.perf_counter()
         result = project(shooting, noisy, tolerance=args.tolerance, max_iterations=args.iterations, verbose=False,
                          release_bounds=release)
         elapsed = time.perf_counter() - start
-        moved = int(np.count_nonzero(((noisy <= shooting.scaled_lower) | (noisy >= shooting.scaled_upper))
-                                     & (result.w != noisy)))
+        moved = int(np.count_nonzero(on_bound & (result.w != noisy)))
         rows[release] = (result, elapsed)
         print(f"{'active set' if release else 'bounds held':>11}: {result.iterations:2d} iterations, largest violation "
               f"{result.worst:.3e}, converged {result.converged}, {moved} variables moved off a bound, {elapsed:.1f} s",

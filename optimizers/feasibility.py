@@ -5,8 +5,8 @@ IPOPT's iterates on the SLIP sprint improve t_f long before their continuity def
 reach 1e-6 (the contact law is stiff, the Hessian a quasi-Newton one).  With t_f held,
 the minimum-norm Newton step dw = -A^T (A A^T)^-1 r on the violated constraints r
 (scaled variables, fixed variables excluded, those on a bound held there unless the step
-frees them inwards; halved until the largest violation falls) converges quadratically from such iterates, so an improved, feasible
-trajectory comes out of any stopped solve.
+frees them inwards; halved until the largest violation falls) converges quadratically from
+such iterates, so an improved, feasible trajectory comes out of any stopped solve.
 """
 from __future__ import annotations
 
@@ -216,8 +216,8 @@ def restore_then_project(shooting: MultipleShooting, w: np.ndarray, *, tolerance
     """``restore`` (at most ``iterations``), then ``project`` from its end if it stopped short:
     Levenberg-Marquardt reaches the region where Newton's steps converge, Newton finishes there.
     Where Newton stalls too (a walking round's re-seat stopped so at 2.5e-7 against 1e-7, when
-    Newton's steps still held every variable on a bound), ``restore`` goes on from the better of the two ends for at
-    most ``FINISH_ITERATIONS`` (and at most ``iterations``: no iterations asked, none run); its
+    Newton's steps still held every variable on a bound), ``restore`` goes on from the better of
+    the two ends for at most ``FINISH_ITERATIONS`` (and at most ``iterations``: no iterations asked, none run); its
     active set frees the variables its step moves inwards.  The best of the three ends is returned.
     None starts an iteration after ``deadline``."""
     restored = restore(shooting, w, tolerance=tolerance, max_iterations=iterations, verbose=verbose, deadline=deadline)
